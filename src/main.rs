@@ -1,0 +1,249 @@
+//! The `beliefsteer` command line.
+
+use anyhow::Context as _;
+use beliefsteer::output::{self, OutputError};
+use beliefsteer::planner::PlannerKind;
+use beliefsteer::scenario::{ConfigError, Scenario, ScenarioConfig, ScenarioKind};
+use beliefsteer::sim::{TraceRecorder, run_episode};
+use clap::{Args, Parser, Subcommand};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Risk-aware interactive driving: multimodal belief-space covariance steering with active
+/// probing, in a lane merge and an unsignalled intersection.
+#[derive(Parser)]
+#[command(name = "beliefsteer", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run one episode and write its trace (CSV), metrics (JSON) and figure (PNG).
+    Run(RunArgs),
+    /// Measure throughput.
+    #[command(subcommand)]
+    Bench(BenchCommand),
+}
+
+#[derive(Args)]
+struct RunArgs {
+    /// Scenario to run (the paper's built-in file of that kind). Ignored in favour of the file's
+    /// own `scenario` key when --config is given; giving both with different kinds is an error.
+    #[arg(long, value_enum)]
+    scenario: Option<ScenarioKind>,
+    /// A scenario file of the same form as experiments/paper_merge.toml or
+    /// experiments/paper_intersection.toml, used in place of the built-in one.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Planner driving the ego.
+    #[arg(long, value_enum, default_value_t = PlannerKind::Idm)]
+    planner: PlannerKind,
+    /// Experiment seed; with --trial it fixes the initial condition and the sensor noise.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Trial index under the seed.
+    #[arg(long, default_value_t = 0)]
+    trial: u32,
+    /// Output directory (created if missing). Files are named
+    /// SCENARIO-PLANNER-sSEED-tTRIAL.{trace.csv,metrics.json,png}.
+    #[arg(long, value_name = "DIR", default_value = "results/run")]
+    out: PathBuf,
+    /// Skip the figure.
+    #[arg(long)]
+    no_plot: bool,
+}
+
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// Episodes per second of the world on one core (no planner cost worth speaking of with idm),
+    /// and the peak memory.
+    World(BenchWorldArgs),
+}
+
+#[derive(Args)]
+struct BenchWorldArgs {
+    /// Episodes per scenario and timed pass.
+    #[arg(long, default_value_t = 500)]
+    episodes: u32,
+    /// Timed passes (the median is reported), after one warm-up pass.
+    #[arg(long, default_value_t = 3)]
+    repeats: u32,
+    /// Scenario (both when omitted).
+    #[arg(long, value_enum)]
+    scenario: Option<ScenarioKind>,
+    /// Planner.
+    #[arg(long, value_enum, default_value_t = PlannerKind::Idm)]
+    planner: PlannerKind,
+    /// Experiment seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Also write the figures as JSON to this file.
+    #[arg(long, value_name = "FILE")]
+    json: Option<PathBuf>,
+}
+
+/// A mistake in what the user asked for: exit code 2.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+struct UsageError(String);
+
+fn is_usage_error(e: &anyhow::Error) -> bool {
+    e.chain()
+        .any(|c| c.is::<ConfigError>() || c.is::<OutputError>() || c.is::<UsageError>())
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        None => run(RunArgs {
+            scenario: None,
+            config: None,
+            planner: PlannerKind::Idm,
+            seed: 0,
+            trial: 0,
+            out: PathBuf::from("results/run"),
+            no_plot: false,
+        }),
+        Some(Command::Run(args)) => run(args),
+        Some(Command::Bench(BenchCommand::World(args))) => bench_world(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            // One line: the outermost context and its causes.
+            let msg = e
+                .chain()
+                .map(|c| c.to_string())
+                .collect::<Vec<_>>()
+                .join(": ");
+            eprintln!("error: {msg}");
+            if is_usage_error(&e) {
+                ExitCode::from(2)
+            } else {
+                ExitCode::FAILURE
+            }
+        }
+    }
+}
+
+fn load_scenario(
+    scenario: Option<ScenarioKind>,
+    config: Option<&PathBuf>,
+) -> anyhow::Result<Scenario> {
+    let cfg = match config {
+        Some(path) => {
+            let cfg = ScenarioConfig::from_path(path)?;
+            if let Some(kind) = scenario
+                && kind != cfg.kind()
+            {
+                return Err(UsageError(format!(
+                    "--scenario {kind} contradicts {}, which describes scenario \"{}\" (drop --scenario or pick the matching file)",
+                    path.display(),
+                    cfg.kind()
+                ))
+                .into());
+            }
+            cfg
+        }
+        None => ScenarioConfig::builtin(scenario.unwrap_or(ScenarioKind::Merge)),
+    };
+    Ok(Scenario::new(cfg))
+}
+
+fn run(args: RunArgs) -> anyhow::Result<()> {
+    let scenario = load_scenario(args.scenario, args.config.as_ref())?;
+    output::prepare_dir(&args.out)?;
+    let mut planner = args.planner.build();
+    let mut recorder = TraceRecorder::default();
+    let summary = run_episode(
+        &scenario,
+        planner.as_mut(),
+        args.seed,
+        args.trial,
+        &mut [&mut recorder],
+    );
+    let stem = format!(
+        "{}-{}-s{}-t{}",
+        scenario.kind(),
+        args.planner,
+        args.seed,
+        args.trial
+    );
+    let csv = args.out.join(format!("{stem}.trace.csv"));
+    let json = args.out.join(format!("{stem}.metrics.json"));
+    output::write_atomic(&csv, recorder.trace.to_csv().as_bytes())?;
+    let metrics = serde_json::to_string_pretty(&summary).context("serialising the metrics")?;
+    output::write_atomic(&json, format!("{metrics}\n").as_bytes())?;
+    let mut wrote = vec![csv.display().to_string(), json.display().to_string()];
+    if !args.no_plot {
+        let png = args.out.join(format!("{stem}.png"));
+        beliefsteer::plot::render_episode(&recorder.trace, &scenario, &png)
+            .map_err(|e| UsageError(e.to_string()))?;
+        wrote.push(png.display().to_string());
+    }
+    let m = &summary.metrics;
+    let done = match scenario.kind() {
+        ScenarioKind::Merge => "time to merge",
+        ScenarioKind::Intersection => "time to cross",
+    };
+    let t = m
+        .time_to_complete
+        .map_or("-".to_string(), |t| format!("{t:.2} s"));
+    println!(
+        "{} · {} · seed {} trial {} · human {}: {} ({done} {t}, min gap {}, mean speed {:.2} m/s, long. jerk {:.3} m/s^3, ang. jerk {:.4} rad/s^3, {:.3} ms/step)",
+        summary.scenario,
+        summary.planner,
+        summary.seed,
+        summary.trial,
+        summary.human_type.name(),
+        m.outcome.name(),
+        m.min_gap.map_or("-".to_string(), |g| format!("{g:.2} m")),
+        m.mean_velocity,
+        m.mean_abs_long_jerk,
+        m.mean_abs_angular_jerk,
+        m.planner_ms_mean
+    );
+    println!("wrote {}", wrote.join(", "));
+    Ok(())
+}
+
+fn bench_world(args: BenchWorldArgs) -> anyhow::Result<()> {
+    let kinds: Vec<ScenarioKind> = match args.scenario {
+        Some(k) => vec![k],
+        None => ScenarioKind::ALL.to_vec(),
+    };
+    if args.episodes == 0 {
+        return Err(UsageError("--episodes 0: must be at least 1".into()).into());
+    }
+    let rows =
+        beliefsteer::bench::world(&kinds, args.planner, args.episodes, args.repeats, args.seed);
+    let peak = beliefsteer::bench::peak_memory_mib();
+    println!(
+        "| scenario | planner | episodes | steps | median s | episodes/s | steps/s | success |"
+    );
+    println!("|---|---|---:|---:|---:|---:|---:|---:|");
+    for r in &rows {
+        println!(
+            "| {} | {} | {} | {} | {:.3} | {:.0} | {:.0} | {:.1}% |",
+            r.scenario,
+            r.planner,
+            r.episodes,
+            r.steps,
+            r.seconds,
+            r.episodes_per_second,
+            r.steps_per_second,
+            100.0 * r.success_rate
+        );
+    }
+    match peak {
+        Some(p) => println!("peak resident memory: {p:.1} MiB (one thread)"),
+        None => println!("peak resident memory: unknown on this platform"),
+    }
+    if let Some(path) = args.json {
+        let doc = serde_json::json!({ "rows": rows, "peak_memory_mib": peak });
+        output::write_atomic(&path, format!("{doc:#}\n").as_bytes())?;
+    }
+    Ok(())
+}

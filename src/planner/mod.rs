@@ -1,0 +1,126 @@
+//! Planners: the [`Planner`] trait and the shipped planners.
+//!
+//! A planner sees the scenario (geometry, limits, dt) once per episode in [`Planner::reset`] and
+//! then, at every step, an [`Observation`]: the ego's own state exactly and every other vehicle's
+//! state with sensor noise. It returns a path-frame control `nu = (a_s, a_d)` and a status.
+//! Planners never print: anything worth keeping goes into the diagnostic slots they declare
+//! ([`Planner::diagnostic_names`]), which the recorders write into traces. A planner that cannot
+//! find a plan falls back to a safe action itself and says so in [`PlanStatus`].
+
+pub mod idm;
+
+use crate::scenario::Scenario;
+use crate::sim::vehicle::{EgoState, Lane, PathControl, PathState, UnicycleCommand};
+
+pub use idm::{IdmPlanner, IdmPlannerParams};
+
+/// What the planner is told once per episode.
+#[derive(Debug, Clone, Copy)]
+pub struct PlannerContext<'a> {
+    pub scenario: &'a Scenario,
+    /// Experiment seed and trial index (for planners with their own counter-based streams).
+    pub seed: u64,
+    pub trial: u32,
+}
+
+/// Another vehicle as the ego observes it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ObservedVehicle {
+    /// Index of the vehicle in the world (0 is the interacting human).
+    pub id: usize,
+    pub lane: Lane,
+    /// Observed position along its lane (m), with sensor noise.
+    pub s: f64,
+    /// Observed speed (m/s), with sensor noise, never negative.
+    pub v: f64,
+}
+
+/// What the ego knows at a step.
+#[derive(Debug, Clone, Copy)]
+pub struct Observation<'a> {
+    pub step: u32,
+    /// s
+    pub t: f64,
+    /// The ego's state (exact).
+    pub ego: EgoState,
+    /// The ego's state in its path frame.
+    pub ego_path: PathState,
+    /// The unicycle command applied in the previous step.
+    pub last_command: UnicycleCommand,
+    /// The other vehicles, the interacting human first.
+    pub others: &'a [ObservedVehicle],
+}
+
+/// Whether a plan is the planner's own or a fallback.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum PlanStatus {
+    /// The planner's intended action.
+    Nominal,
+    /// A safe fallback action; the reason is recorded.
+    Fallback(String),
+}
+
+/// A planner's decision for one step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plan {
+    pub control: PathControl,
+    pub status: PlanStatus,
+}
+
+impl Plan {
+    pub fn nominal(a_s: f64, a_d: f64) -> Self {
+        Self {
+            control: PathControl { a_s, a_d },
+            status: PlanStatus::Nominal,
+        }
+    }
+}
+
+/// A planner for the ego.
+pub trait Planner: Send {
+    /// The name used on the command line and in records.
+    fn name(&self) -> &str;
+
+    /// Names of the planner-specific values it reports at each step (trace columns).
+    fn diagnostic_names(&self) -> &[&'static str] {
+        &[]
+    }
+
+    /// Called once before an episode.
+    fn reset(&mut self, ctx: &PlannerContext<'_>);
+
+    /// Plans one step. `diagnostics` has one slot per [`Planner::diagnostic_names`] entry,
+    /// initialised to NaN.
+    fn plan(&mut self, obs: &Observation<'_>, diagnostics: &mut [f64]) -> Plan;
+}
+
+/// The planners this build ships.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, clap::ValueEnum, serde::Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "kebab-case")]
+pub enum PlannerKind {
+    /// Intelligent driver model with gap acceptance (passive reference).
+    Idm,
+}
+
+impl PlannerKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Idm => "idm",
+        }
+    }
+
+    /// A fresh planner of this kind with its default parameters.
+    pub fn build(self) -> Box<dyn Planner> {
+        match self {
+            Self::Idm => Box::new(IdmPlanner::new(IdmPlannerParams::default())),
+        }
+    }
+}
+
+impl std::fmt::Display for PlannerKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}

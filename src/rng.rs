@@ -1,0 +1,172 @@
+//! Counter-based random numbers: Philox4x32-10 (Salmon et al., "Parallel random numbers: as easy
+//! as 1, 2, 3", SC'11).
+//!
+//! Every random draw in beliefsteer is a pure function of a key (the experiment seed) and a
+//! counter that names *what* the draw is for: `(trial, stream, step, index)`. Nothing depends on
+//! the order in which draws are made, on the thread that makes them or on the backend (the WGSL
+//! shaders implement the same function with a 32-bit multiply-high emulated in 16-bit halves), so
+//! a trial's initial condition, its sensor noise and every Monte Carlo sample can be reproduced
+//! in isolation.
+
+/// Philox multipliers and Weyl key increments (Random123).
+const M0: u32 = 0xD251_1F53;
+const M1: u32 = 0xCD9E_8D57;
+const W0: u32 = 0x9E37_79B9;
+const W1: u32 = 0xBB67_AE85;
+
+#[inline]
+fn mulhilo(a: u32, b: u32) -> (u32, u32) {
+    let p = u64::from(a) * u64::from(b);
+    ((p >> 32) as u32, p as u32)
+}
+
+/// One Philox4x32-10 block: four 32-bit words from a 128-bit counter and a 64-bit key.
+#[inline]
+pub fn philox4x32_10(mut ctr: [u32; 4], mut key: [u32; 2]) -> [u32; 4] {
+    for round in 0..10 {
+        if round > 0 {
+            key[0] = key[0].wrapping_add(W0);
+            key[1] = key[1].wrapping_add(W1);
+        }
+        let (hi0, lo0) = mulhilo(M0, ctr[0]);
+        let (hi1, lo1) = mulhilo(M1, ctr[2]);
+        ctr = [hi1 ^ ctr[1] ^ key[0], lo1, hi0 ^ ctr[3] ^ key[1], lo0];
+    }
+    ctr
+}
+
+/// Splits a 64-bit seed into a Philox key.
+#[inline]
+pub fn key_from_seed(seed: u64) -> [u32; 2] {
+    [seed as u32, (seed >> 32) as u32]
+}
+
+/// A uniform in the open interval (0, 1) from 32 random bits: `(x + 0.5) / 2^32`. Exact in f64.
+#[inline]
+pub fn u01(x: u32) -> f64 {
+    (f64::from(x) + 0.5) * (1.0 / 4_294_967_296.0)
+}
+
+/// Two independent standard normals from two uniforms in (0, 1) (Box-Muller).
+#[inline]
+pub fn box_muller(u1: f64, u2: f64) -> (f64, f64) {
+    let r = (-2.0 * u1.ln()).sqrt();
+    let (s, c) = (std::f64::consts::TAU * u2).sin_cos();
+    (r * c, r * s)
+}
+
+/// What a stream of draws is for; part of the counter, so streams never overlap.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum Stream {
+    /// A trial's initial condition (positions, speeds, the human's type).
+    InitialCondition = 1,
+    /// The ego's sensor noise on the other vehicles' states.
+    SensorNoise = 2,
+}
+
+/// A sequential reader over one counter-based stream `(trial, stream, step, 0..)`.
+///
+/// Two readers built with the same arguments yield the same sequence on any machine.
+#[derive(Debug, Clone)]
+pub struct CounterRng {
+    key: [u32; 2],
+    ctr: [u32; 4],
+    block: [u32; 4],
+    used: usize,
+}
+
+impl CounterRng {
+    /// The stream of draws `stream` for `trial` at `step` under the experiment `seed`.
+    pub fn new(seed: u64, trial: u32, stream: Stream, step: u32) -> Self {
+        Self {
+            key: key_from_seed(seed),
+            ctr: [trial, stream as u32, step, 0],
+            block: [0; 4],
+            used: 4,
+        }
+    }
+
+    /// The next 32 random bits.
+    pub fn next_u32(&mut self) -> u32 {
+        if self.used == 4 {
+            self.block = philox4x32_10(self.ctr, self.key);
+            self.ctr[3] = self.ctr[3].wrapping_add(1);
+            self.used = 0;
+        }
+        let x = self.block[self.used];
+        self.used += 1;
+        x
+    }
+
+    /// A uniform in (0, 1).
+    pub fn uniform(&mut self) -> f64 {
+        u01(self.next_u32())
+    }
+
+    /// A uniform in `[lo, hi]` (exactly `lo` when the range is a single point).
+    pub fn uniform_in(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.uniform()
+    }
+
+    /// A standard normal (the first of a Box-Muller pair; the second is discarded so that each
+    /// draw consumes exactly two words).
+    pub fn normal(&mut self) -> f64 {
+        let u1 = self.uniform();
+        let u2 = self.uniform();
+        box_muller(u1, u2).0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Known-answer vectors of Random123's `kat_vectors` for philox4x32-10.
+    #[test]
+    fn philox_known_answers() {
+        assert_eq!(
+            philox4x32_10([0; 4], [0; 2]),
+            [0x6627_e8d5, 0xe169_c58d, 0xbc57_ac4c, 0x9b00_dbd8]
+        );
+        assert_eq!(
+            philox4x32_10([u32::MAX; 4], [u32::MAX; 2]),
+            [0x408f_276d, 0x41c8_3b0e, 0xa20b_c7c6, 0x6d54_51fd]
+        );
+        assert_eq!(
+            philox4x32_10(
+                [0x243f_6a88, 0x85a3_08d3, 0x1319_8a2e, 0x0370_7344],
+                [0xa409_3822, 0x299f_31d0]
+            ),
+            [0xd16c_fe09, 0x94fd_cceb, 0x5001_e420, 0x2412_6ea1]
+        );
+    }
+
+    #[test]
+    fn streams_are_reproducible_and_distinct() {
+        let a: Vec<u32> = {
+            let mut r = CounterRng::new(7, 3, Stream::InitialCondition, 0);
+            (0..9).map(|_| r.next_u32()).collect()
+        };
+        let b: Vec<u32> = {
+            let mut r = CounterRng::new(7, 3, Stream::InitialCondition, 0);
+            (0..9).map(|_| r.next_u32()).collect()
+        };
+        assert_eq!(a, b);
+        let mut c = CounterRng::new(7, 4, Stream::InitialCondition, 0);
+        assert_ne!(a[0], c.next_u32());
+    }
+
+    #[test]
+    fn uniforms_are_open_and_normals_are_standard() {
+        assert!(u01(0) > 0.0 && u01(u32::MAX) < 1.0);
+        let mut r = CounterRng::new(1, 0, Stream::SensorNoise, 0);
+        let n = 200_000;
+        let xs: Vec<f64> = (0..n).map(|_| r.normal()).collect();
+        let mean = xs.iter().sum::<f64>() / n as f64;
+        let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+        // Standard errors: 1/sqrt(n) = 0.0022 for the mean, sqrt(2/n) = 0.0032 for the variance.
+        assert!(mean.abs() < 0.01, "mean {mean}");
+        assert!((var - 1.0).abs() < 0.015, "variance {var}");
+    }
+}

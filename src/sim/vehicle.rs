@@ -1,0 +1,495 @@
+//! Vehicle models.
+//!
+//! **Ego.** Simulated as a kinematic unicycle with state `(x, y, theta, v)` and controls
+//! `(a, omega)` (longitudinal acceleration, yaw rate), integrated exactly for controls held over
+//! one step. Planners plan with the linear model of DESIGN.md in the ego's path frame,
+//! `xi = (s, s_dot, d, d_dot)`, `nu = (a_s, a_d)`:
+//!
+//! ```text
+//! xi[k+1] = A xi[k] + B nu[k],   A = [1 dt 0 0; 0 1 0 0; 0 0 1 dt; 0 0 0 1],
+//!                                 B = [dt^2/2 0; dt 0; 0 dt^2/2; 0 dt]
+//! ```
+//!
+//! the exact zero-order-hold discretisation of two double integrators. [`command_from_path_control`]
+//! turns a planned `nu` into the unicycle command that reaches the planned path-frame velocity
+//! `(s_dot + a_s dt, d_dot + a_d dt)` after one step, within the acceleration and yaw-rate bounds,
+//! so heading, yaw rate and angular jerk are real quantities and the bounds really bind.
+//!
+//! **Humans.** One-dimensional along their lane, state `(s, v)`, acceleration held over a step,
+//! speed never negative.
+
+use crate::geometry::{OrientedRect, Vec2, wrap_angle};
+use nalgebra::{Matrix4, Matrix4x2, Vector2, Vector4};
+use serde::{Deserialize, Serialize};
+
+/// The ego's pose and speed in the world frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EgoState {
+    /// m
+    pub x: f64,
+    /// m
+    pub y: f64,
+    /// rad, from the world x axis
+    pub heading: f64,
+    /// m/s, never negative
+    pub v: f64,
+}
+
+/// A unicycle command held over one step.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct UnicycleCommand {
+    /// Longitudinal acceleration (m/s^2).
+    pub accel: f64,
+    /// Yaw rate (rad/s).
+    pub yaw_rate: f64,
+}
+
+/// The ego's actuator limits.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EgoLimits {
+    /// Strongest braking (m/s^2, negative).
+    pub accel_min: f64,
+    /// Strongest acceleration (m/s^2).
+    pub accel_max: f64,
+    /// Largest yaw rate magnitude (rad/s).
+    pub yaw_rate_max: f64,
+    /// Top speed (m/s).
+    pub speed_max: f64,
+}
+
+/// A straight reference path: the frame in which `s` runs along `heading` from `origin` and `d`
+/// is the signed lateral offset (positive to the left).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PathFrame {
+    pub origin: Vec2,
+    pub heading: f64,
+}
+
+/// The ego's planning state `xi = (s, s_dot, d, d_dot)` in its path frame.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct PathState {
+    pub s: f64,
+    pub s_dot: f64,
+    pub d: f64,
+    pub d_dot: f64,
+}
+
+/// The planning control `nu = (a_s, a_d)` (m/s^2).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct PathControl {
+    pub a_s: f64,
+    pub a_d: f64,
+}
+
+impl PathFrame {
+    pub fn tangent(&self) -> Vec2 {
+        Vec2::from_heading(self.heading)
+    }
+
+    /// World point at path coordinates `(s, d)`.
+    pub fn to_world(&self, s: f64, d: f64) -> Vec2 {
+        self.origin + self.tangent() * s + self.tangent().perp() * d
+    }
+
+    /// The ego's planning state in this frame.
+    pub fn path_state(&self, ego: &EgoState) -> PathState {
+        let rel = Vec2::new(ego.x, ego.y) - self.origin;
+        let psi = ego.heading - self.heading;
+        PathState {
+            s: rel.dot(self.tangent()),
+            s_dot: ego.v * psi.cos(),
+            d: rel.dot(self.tangent().perp()),
+            d_dot: ego.v * psi.sin(),
+        }
+    }
+
+    /// The ego state with path-frame state `xi` (heading along the path-frame velocity).
+    pub fn ego_state(&self, xi: &PathState) -> EgoState {
+        let p = self.to_world(xi.s, xi.d);
+        let v = xi.s_dot.hypot(xi.d_dot);
+        let psi = if v > 0.0 {
+            xi.d_dot.atan2(xi.s_dot)
+        } else {
+            0.0
+        };
+        EgoState {
+            x: p.x,
+            y: p.y,
+            heading: self.heading + psi,
+            v,
+        }
+    }
+}
+
+/// The linear planning model `xi[k+1] = A xi[k] + B nu[k]`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LinearPathModel {
+    pub dt: f64,
+    pub a: Matrix4<f64>,
+    pub b: Matrix4x2<f64>,
+}
+
+impl LinearPathModel {
+    /// The exact zero-order-hold discretisation of two decoupled double integrators.
+    pub fn exact(dt: f64) -> Self {
+        #[rustfmt::skip]
+        let a = Matrix4::new(
+            1.0, dt, 0.0, 0.0,
+            0.0, 1.0, 0.0, 0.0,
+            0.0, 0.0, 1.0, dt,
+            0.0, 0.0, 0.0, 1.0,
+        );
+        let h = 0.5 * dt * dt;
+        #[rustfmt::skip]
+        let b = Matrix4x2::new(
+            h, 0.0,
+            dt, 0.0,
+            0.0, h,
+            0.0, dt,
+        );
+        Self { dt, a, b }
+    }
+
+    /// One step of the model.
+    pub fn step(&self, xi: &PathState, nu: &PathControl) -> PathState {
+        let x = Vector4::new(xi.s, xi.s_dot, xi.d, xi.d_dot);
+        let y = self.a * x + self.b * Vector2::new(nu.a_s, nu.a_d);
+        PathState {
+            s: y[0],
+            s_dot: y[1],
+            d: y[2],
+            d_dot: y[3],
+        }
+    }
+}
+
+/// The unicycle command that realises the path-frame control `nu` over one step of `dt`.
+///
+/// The target path-frame velocity `(s_dot + a_s dt, d_dot + a_d dt)` (with `s_dot` not allowed
+/// to go negative: the ego never reverses) gives a target speed and heading; the command is the
+/// acceleration and yaw rate that reach them in one step, clipped to `limits` and so that the
+/// speed stays in `[0, speed_max]`.
+pub fn command_from_path_control(
+    ego: &EgoState,
+    frame: &PathFrame,
+    nu: &PathControl,
+    dt: f64,
+    limits: &EgoLimits,
+) -> UnicycleCommand {
+    let xi = frame.path_state(ego);
+    let s_dot = (xi.s_dot + nu.a_s * dt).max(0.0);
+    let d_dot = xi.d_dot + nu.a_d * dt;
+    let v_target = s_dot.hypot(d_dot).min(limits.speed_max);
+    let psi = wrap_angle(ego.heading - frame.heading);
+    let psi_target = if v_target > 1e-3 {
+        d_dot.atan2(s_dot)
+    } else {
+        psi
+    };
+    let accel_lo = limits.accel_min.max(-ego.v / dt);
+    let accel_hi = limits.accel_max.min((limits.speed_max - ego.v) / dt);
+    let accel = ((v_target - ego.v) / dt).clamp(accel_lo, accel_hi.max(accel_lo));
+    let yaw_rate =
+        (wrap_angle(psi_target - psi) / dt).clamp(-limits.yaw_rate_max, limits.yaw_rate_max);
+    UnicycleCommand { accel, yaw_rate }
+}
+
+/// The unicycle after holding `cmd` for `dt`, integrated exactly.
+///
+/// With `phi(t) = theta + omega t` and `v(t) = v + a t`, the position is
+/// `p + Re/Im of F(dt) - F(0)` with `F(t) = e^{i phi(t)} (a / omega^2 - i v(t) / omega)`;
+/// for `|omega dt| < 1e-9` the straight-line limit is used.
+pub fn step_unicycle(ego: &EgoState, cmd: &UnicycleCommand, dt: f64) -> EgoState {
+    let (v0, th0, a, w) = (ego.v, ego.heading, cmd.accel, cmd.yaw_rate);
+    let v1 = (v0 + a * dt).max(0.0);
+    let th1 = th0 + w * dt;
+    let (dx, dy) = if (w * dt).abs() < 1e-9 {
+        let dist = v0 * dt + 0.5 * a * dt * dt;
+        let th = th0 + 0.5 * w * dt;
+        (dist * th.cos(), dist * th.sin())
+    } else {
+        // F(t) = e^{i phi} (c - i v(t)/w), c = a / w^2; Re and Im of the increment.
+        let f = |v: f64, th: f64| {
+            let (s, c) = th.sin_cos();
+            let re_k = a / (w * w);
+            let im_k = -v / w;
+            (c * re_k - s * im_k, s * re_k + c * im_k)
+        };
+        let (x1, y1) = f(v1, th1);
+        let (x0, y0) = f(v0, th0);
+        (x1 - x0, y1 - y0)
+    };
+    EgoState {
+        x: ego.x + dx,
+        y: ego.y + dy,
+        heading: wrap_angle(th1),
+        v: v1,
+    }
+}
+
+/// A straight lane that a human drives along.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Lane {
+    pub origin: Vec2,
+    pub heading: f64,
+}
+
+impl Lane {
+    /// World position of the point `s` metres along the lane.
+    pub fn point(&self, s: f64) -> Vec2 {
+        self.origin + Vec2::from_heading(self.heading) * s
+    }
+}
+
+/// A human vehicle's state along its lane.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct HumanState {
+    /// m along the lane
+    pub s: f64,
+    /// m/s, never negative
+    pub v: f64,
+}
+
+impl HumanState {
+    /// The state after holding `accel` for `dt`; a vehicle that would reverse stops instead.
+    pub fn step(&self, accel: f64, dt: f64) -> Self {
+        let v1 = self.v + accel * dt;
+        if v1 >= 0.0 {
+            Self {
+                s: self.s + self.v * dt + 0.5 * accel * dt * dt,
+                v: v1,
+            }
+        } else {
+            // Stops part-way: distance v^2 / (2 |a|).
+            Self {
+                s: self.s + self.v * self.v / (-2.0 * accel),
+                v: 0.0,
+            }
+        }
+    }
+}
+
+/// Footprint dimensions (m).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Footprint {
+    pub length: f64,
+    pub width: f64,
+}
+
+impl Footprint {
+    pub fn rect(&self, center: Vec2, heading: f64) -> OrientedRect {
+        OrientedRect::new(center, heading, self.length, self.width)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// exp([[Ac, Bc], [0, 0]] dt) computed as its (terminating) Taylor series: the top blocks are
+    /// the exact zero-order-hold A and B.
+    #[test]
+    fn a_and_b_match_the_matrix_exponential() {
+        for dt in [0.1, 0.05, 0.37] {
+            let mut m = nalgebra::SMatrix::<f64, 6, 6>::zeros();
+            m[(0, 1)] = 1.0;
+            m[(2, 3)] = 1.0;
+            m[(1, 4)] = 1.0;
+            m[(3, 5)] = 1.0;
+            let md = m * dt;
+            let mut term = nalgebra::SMatrix::<f64, 6, 6>::identity();
+            let mut sum = term;
+            for k in 1..12 {
+                term = term * md / k as f64;
+                sum += term;
+            }
+            let model = LinearPathModel::exact(dt);
+            for r in 0..4 {
+                for c in 0..4 {
+                    assert!((model.a[(r, c)] - sum[(r, c)]).abs() < 1e-15);
+                }
+                for c in 0..2 {
+                    assert!((model.b[(r, c)] - sum[(r, 4 + c)]).abs() < 1e-15);
+                }
+            }
+            // Closed form: a constant a_s for n steps moves s by a n^2 dt^2 / 2.
+            let mut xi = PathState::default();
+            let nu = PathControl {
+                a_s: 2.0,
+                a_d: -1.0,
+            };
+            for _ in 0..10 {
+                xi = model.step(&xi, &nu);
+            }
+            let t = 10.0 * dt;
+            assert!((xi.s - t * t).abs() < 1e-12);
+            assert!((xi.s_dot - 2.0 * t).abs() < 1e-12);
+            assert!((xi.d + 0.5 * t * t).abs() < 1e-12);
+        }
+    }
+
+    fn limits() -> EgoLimits {
+        EgoLimits {
+            accel_min: -6.0,
+            accel_max: 3.0,
+            yaw_rate_max: 0.6,
+            speed_max: 20.0,
+        }
+    }
+
+    #[test]
+    fn unicycle_integration_is_exact_on_a_circle_and_a_line() {
+        // Constant speed and yaw rate: a circle of radius v / omega.
+        let mut e = EgoState {
+            x: 0.0,
+            y: 0.0,
+            heading: 0.0,
+            v: 5.0,
+        };
+        let cmd = UnicycleCommand {
+            accel: 0.0,
+            yaw_rate: 0.5,
+        };
+        for _ in 0..20 {
+            e = step_unicycle(&e, &cmd, 0.1);
+        }
+        let r = 10.0;
+        let th: f64 = 1.0;
+        assert!((e.x - r * th.sin()).abs() < 1e-12);
+        assert!((e.y - r * (1.0 - th.cos())).abs() < 1e-12);
+        // Straight, constant acceleration: x = v t + a t^2 / 2.
+        let mut e = EgoState {
+            x: 1.0,
+            y: 2.0,
+            heading: 0.0,
+            v: 5.0,
+        };
+        for _ in 0..10 {
+            e = step_unicycle(
+                &e,
+                &UnicycleCommand {
+                    accel: 1.0,
+                    yaw_rate: 0.0,
+                },
+                0.1,
+            );
+        }
+        assert!((e.x - (1.0 + 5.0 + 0.5)).abs() < 1e-12 && (e.y - 2.0).abs() < 1e-15);
+        assert!((e.v - 6.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn straight_run_keeps_heading_and_lane_change_turns_left_then_right() {
+        let frame = PathFrame {
+            origin: Vec2::new(0.0, 0.0),
+            heading: 0.0,
+        };
+        let model = LinearPathModel::exact(0.1);
+        let lim = limits();
+        // Straight: a_d = 0 gives zero yaw rate and a heading that stays at zero.
+        let mut e = EgoState {
+            x: 0.0,
+            y: 0.0,
+            heading: 0.0,
+            v: 8.0,
+        };
+        for _ in 0..30 {
+            let cmd = command_from_path_control(
+                &e,
+                &frame,
+                &PathControl { a_s: 1.0, a_d: 0.0 },
+                0.1,
+                &lim,
+            );
+            assert_eq!(cmd.yaw_rate, 0.0);
+            assert!((cmd.accel - 1.0).abs() < 1e-12);
+            e = step_unicycle(&e, &cmd, 0.1);
+        }
+        assert_eq!(e.heading, 0.0);
+        assert!((e.v - 11.0).abs() < 1e-9);
+        // A lane change to the left (+d): lateral acceleration for 1 s, then braking for 1 s.
+        let mut e = EgoState {
+            x: 0.0,
+            y: 0.0,
+            heading: 0.0,
+            v: 8.0,
+        };
+        let mut yaw = Vec::new();
+        let mut head = Vec::new();
+        let mut xi_lin = frame.path_state(&e);
+        for k in 0..20 {
+            let a_d = if k < 10 { 1.0 } else { -1.0 };
+            let nu = PathControl { a_s: 0.0, a_d };
+            let cmd = command_from_path_control(&e, &frame, &nu, 0.1, &lim);
+            e = step_unicycle(&e, &cmd, 0.1);
+            xi_lin = model.step(&xi_lin, &nu);
+            yaw.push(cmd.yaw_rate);
+            head.push(e.heading);
+        }
+        assert!(yaw[..10].iter().all(|&w| w > 0.0), "{yaw:?}");
+        assert!(yaw[10..].iter().all(|&w| w < 0.0), "{yaw:?}");
+        assert!(head[..19].iter().all(|&h| h > 0.0));
+        assert!(head[19].abs() < 1e-6);
+        // The unicycle tracks the linear model's lateral motion closely (1 m lane change).
+        let xi = frame.path_state(&e);
+        assert!((xi_lin.d - 1.0).abs() < 1e-12);
+        assert!((xi.d - xi_lin.d).abs() < 0.02, "{} vs {}", xi.d, xi_lin.d);
+        assert!(xi.d_dot.abs() < 1e-6);
+    }
+
+    #[test]
+    fn bounds_bind() {
+        let frame = PathFrame {
+            origin: Vec2::new(0.0, 0.0),
+            heading: 0.0,
+        };
+        let lim = limits();
+        let e = EgoState {
+            x: 0.0,
+            y: 0.0,
+            heading: 0.0,
+            v: 1.0,
+        };
+        let cmd = command_from_path_control(
+            &e,
+            &frame,
+            &PathControl {
+                a_s: -50.0,
+                a_d: 40.0,
+            },
+            0.1,
+            &lim,
+        );
+        assert_eq!(cmd.yaw_rate, 0.6);
+        assert!(cmd.accel >= -6.0 && cmd.accel <= 3.0);
+        // Never reverses: from 0.2 m/s, full braking stops in one step and no further.
+        let e = EgoState {
+            x: 0.0,
+            y: 0.0,
+            heading: 0.0,
+            v: 0.2,
+        };
+        let cmd = command_from_path_control(
+            &e,
+            &frame,
+            &PathControl {
+                a_s: -6.0,
+                a_d: 0.0,
+            },
+            0.1,
+            &lim,
+        );
+        assert!((cmd.accel + 2.0).abs() < 1e-12);
+        assert_eq!(step_unicycle(&e, &cmd, 0.1).v, 0.0);
+    }
+
+    #[test]
+    fn human_stops_rather_than_reverses() {
+        let h = HumanState { s: 0.0, v: 1.0 };
+        let h1 = h.step(-5.0, 0.5);
+        assert_eq!(h1.v, 0.0);
+        assert!((h1.s - 0.1).abs() < 1e-15);
+        let h2 = h.step(2.0, 0.5);
+        assert!((h2.s - 0.75).abs() < 1e-15 && (h2.v - 2.0).abs() < 1e-15);
+    }
+}

@@ -1,0 +1,300 @@
+//! The command line: outputs, and bad input gets one line naming the field, the value and what
+//! is allowed, with exit code 2 (never a panic).
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn beliefsteer(args: &[&str], cwd: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_beliefsteer"))
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .expect("the binary runs")
+}
+
+/// Exit code 2 and a single-line message on stderr containing every `needle`.
+fn assert_usage_error(out: &Output, needles: &[&str]) {
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "stderr: {err}");
+    assert!(!err.contains("panicked"), "{err}");
+    for n in needles {
+        assert!(err.contains(n), "expected {n:?} in {err:?}");
+    }
+}
+
+fn assert_one_line(out: &Output) {
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.trim_end().lines().count(), 1, "{err:?}");
+}
+
+/// The paper's merge file with `from` replaced by `to`, written into `dir`.
+fn edited(dir: &Path, from: &str, to: &str) -> String {
+    let text = beliefsteer::scenario::PAPER.merge;
+    assert!(text.contains(from), "{from}");
+    let path = dir.join("edited.toml");
+    std::fs::write(&path, text.replacen(from, to, 1)).unwrap();
+    path.display().to_string()
+}
+
+#[test]
+fn run_writes_trace_metrics_and_figure() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = beliefsteer(
+        &[
+            "run",
+            "--scenario",
+            "intersection",
+            "--seed",
+            "3",
+            "--trial",
+            "2",
+            "--out",
+            "o",
+        ],
+        dir.path(),
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let o = dir.path().join("o");
+    let csv = std::fs::read_to_string(o.join("intersection-idm-s3-t2.trace.csv")).unwrap();
+    let metrics: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(o.join("intersection-idm-s3-t2.metrics.json")).unwrap(),
+    )
+    .unwrap();
+    let png = std::fs::read(o.join("intersection-idm-s3-t2.png")).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    // One CSV row per step plus the header and the final state.
+    let steps = metrics["metrics"]["steps"].as_u64().unwrap() as usize;
+    assert_eq!(csv.lines().count(), steps + 2);
+    assert_eq!(metrics["seed"], 3);
+    assert_eq!(metrics["trial"], 2);
+    assert_eq!(metrics["scenario"], "intersection");
+    // No temporary files are left behind.
+    for e in std::fs::read_dir(&o).unwrap() {
+        let name = e.unwrap().file_name().into_string().unwrap();
+        assert!(!name.starts_with('.'), "{name}");
+    }
+}
+
+#[test]
+fn no_arguments_runs_the_default_merge() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = beliefsteer(&[], dir.path());
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.starts_with("merge · idm · seed 0 trial 0"),
+        "{stdout}"
+    );
+    assert!(
+        dir.path()
+            .join("results/run/merge-idm-s0-t0.trace.csv")
+            .exists()
+    );
+}
+
+#[test]
+fn a_config_file_replaces_the_builtin_scenario() {
+    let dir = tempfile::tempdir().unwrap();
+    // A longer ramp and no traffic: still a valid merge.
+    let text = beliefsteer::scenario::PAPER
+        .merge
+        .replace("ramp_end = 90.0", "ramp_end = 150.0")
+        .replace("count = 2", "count = 0");
+    std::fs::write(dir.path().join("m.toml"), text).unwrap();
+    let out = beliefsteer(
+        &["run", "--config", "m.toml", "--out", "o", "--no-plot"],
+        dir.path(),
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let csv = std::fs::read_to_string(dir.path().join("o/merge-idm-s0-t0.trace.csv")).unwrap();
+    // Only the interacting human: no h1 columns.
+    assert!(csv.lines().next().unwrap().contains("h0_s") && !csv.contains("h1_s"));
+    // --scenario contradicting the file is refused.
+    let out = beliefsteer(
+        &["run", "--config", "m.toml", "--scenario", "intersection"],
+        dir.path(),
+    );
+    assert_usage_error(&out, &["--scenario intersection", "m.toml", "merge"]);
+}
+
+#[test]
+fn a_file_that_is_not_toml() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("bad.toml"),
+        "scenario = \"merge\"\n[sim\ndt = 0.1\n",
+    )
+    .unwrap();
+    let out = beliefsteer(&["run", "--config", "bad.toml"], dir.path());
+    assert_usage_error(&out, &["bad.toml", "not valid TOML", "line 2"]);
+    assert_one_line(&out);
+}
+
+#[test]
+fn a_missing_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = beliefsteer(&["run", "--config", "nope.toml"], dir.path());
+    assert_usage_error(&out, &["nope.toml", "cannot read"]);
+}
+
+#[test]
+fn an_unknown_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = edited(dir.path(), "dt = 0.1", "dt = 0.1\ndtt = 0.2");
+    let out = beliefsteer(&["run", "--config", &f], dir.path());
+    assert_usage_error(&out, &["sim.dtt", "unknown field", "expected one of"]);
+    assert_one_line(&out);
+}
+
+#[test]
+fn a_missing_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = edited(dir.path(), "ramp_end = 90.0", "");
+    let out = beliefsteer(&["run", "--config", &f], dir.path());
+    assert_usage_error(&out, &["road", "missing field `ramp_end`"]);
+    assert_one_line(&out);
+}
+
+#[test]
+fn a_value_of_the_wrong_type() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = edited(dir.path(), "count = 2", "count = \"two\"");
+    let out = beliefsteer(&["run", "--config", &f], dir.path());
+    assert_usage_error(&out, &["traffic.count", "two"]);
+}
+
+#[test]
+fn a_negative_speed_range() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = edited(
+        dir.path(),
+        "ego_speed = [7.0, 10.0]",
+        "ego_speed = [-7.0, 10.0]",
+    );
+    let out = beliefsteer(&["run", "--config", &f], dir.path());
+    assert_usage_error(
+        &out,
+        &["initial.ego_speed", "[-7, 10]", "0 <= low <= high <= 20"],
+    );
+    assert_one_line(&out);
+}
+
+#[test]
+fn an_empty_range() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = edited(
+        dir.path(),
+        "human_speed = [8.0, 12.0]",
+        "human_speed = [12.0, 8.0]",
+    );
+    let out = beliefsteer(&["run", "--config", &f], dir.path());
+    assert_usage_error(&out, &["initial.human_speed", "[12, 8]", "empty range"]);
+    let f = edited(dir.path(), "human_speed = [8.0, 12.0]", "human_speed = []");
+    let out = beliefsteer(&["run", "--config", &f], dir.path());
+    assert_usage_error(&out, &["initial.human_speed", "two numbers", "0 number(s)"]);
+}
+
+#[test]
+fn a_non_positive_dt() {
+    let dir = tempfile::tempdir().unwrap();
+    for bad in ["dt = 0.0", "dt = -0.1"] {
+        let f = edited(dir.path(), "dt = 0.1", bad);
+        let out = beliefsteer(&["run", "--config", &f], dir.path());
+        assert_usage_error(&out, &["sim.dt", "must be in (0, 1] s"]);
+        assert_one_line(&out);
+    }
+}
+
+#[test]
+fn inconsistent_risk_thresholds() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = edited(dir.path(), "risk_target = 0.6", "risk_target = 0.9");
+    let out = beliefsteer(&["run", "--config", &f], dir.path());
+    assert_usage_error(
+        &out,
+        &[
+            "human.aggressive.risk_target",
+            "0.9",
+            "[risk_lower, risk_upper]",
+        ],
+    );
+}
+
+#[test]
+fn an_unknown_scenario_in_a_file_and_on_the_command_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = edited(
+        dir.path(),
+        "scenario = \"merge\"",
+        "scenario = \"roundabout\"",
+    );
+    let out = beliefsteer(&["run", "--config", &f], dir.path());
+    assert_usage_error(
+        &out,
+        &["scenario", "roundabout", "\"merge\", \"intersection\""],
+    );
+    let out = beliefsteer(&["run", "--scenario", "roundabout"], dir.path());
+    assert_usage_error(&out, &["roundabout", "merge", "intersection"]);
+}
+
+#[test]
+fn an_unknown_planner() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = beliefsteer(&["run", "--planner", "magic"], dir.path());
+    assert_usage_error(&out, &["magic", "idm"]);
+}
+
+#[test]
+fn an_output_directory_that_cannot_be_written() {
+    let dir = tempfile::tempdir().unwrap();
+    // A regular file where the directory should be.
+    std::fs::write(dir.path().join("taken"), "x").unwrap();
+    let out = beliefsteer(&["run", "--out", "taken/sub"], dir.path());
+    assert_usage_error(&out, &["cannot create output directory", "taken/sub"]);
+    assert_one_line(&out);
+    assert_eq!(
+        std::fs::read_to_string(dir.path().join("taken")).unwrap(),
+        "x"
+    );
+}
+
+#[test]
+fn every_subcommand_explains_its_options() {
+    let dir = tempfile::tempdir().unwrap();
+    for args in [
+        &["--help"][..],
+        &["run", "--help"],
+        &["bench", "--help"],
+        &["bench", "world", "--help"],
+    ] {
+        let out = beliefsteer(args, dir.path());
+        assert!(out.status.success());
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(text.contains("Usage:"), "{text}");
+    }
+    let out = beliefsteer(&["run", "--help"], dir.path());
+    let text = String::from_utf8_lossy(&out.stdout);
+    for opt in [
+        "--scenario",
+        "--config",
+        "--planner",
+        "--seed",
+        "--trial",
+        "--out",
+        "--no-plot",
+    ] {
+        assert!(text.contains(opt), "{opt} missing from run --help");
+    }
+}
