@@ -15,6 +15,8 @@
 
 #![allow(clippy::too_many_arguments)]
 
+pub mod belief;
+pub mod autodiff;
 pub mod bench;
 pub mod geometry;
 pub mod human;
@@ -22,9 +24,11 @@ pub mod math;
 pub mod output;
 pub mod planner;
 pub mod plot;
+pub mod risk;
 pub mod rng;
 pub mod scenario;
 pub mod sim;
+pub mod steering;
 
 /// The names most programs need.
 pub mod prelude {

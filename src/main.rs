@@ -25,6 +25,41 @@ enum Command {
     /// Measure throughput.
     #[command(subcommand)]
     Bench(BenchCommand),
+    // ---- covsteer subcommand (begin) ----
+    /// Solve a feedback covariance-steering problem (a lossless SDP); print the policy as JSON.
+    ///
+    /// The problem is x_{k+1} = A x_k + B u_k + D w_k, w_k ~ N(0, I), x_0 ~ N(mu0, sigma0), with
+    /// the policy u_k = K_k (x_k - mu_k) + v_k for k = 0..N-1, steering the mean to mu_N = mu_n
+    /// and the covariance to Sigma_N = sigma_n ("equal") or Sigma_N <= sigma_n ("bound"), at
+    /// least expected cost sum_{k<N} E[x_k^T Q x_k + u_k^T R u_k].
+    ///
+    /// PROBLEM is a TOML file with exactly these keys (matrices as arrays of rows, vectors as
+    /// arrays; n states, m inputs, p noise channels):
+    ///
+    ///   A = [[1.0, 0.1], [0.0, 1.0]]          # n x n
+    ///   B = [[0.005], [0.1]]                  # n x m
+    ///   D = [[0.0], [0.05]]                   # n x p (W = D D^T)
+    ///   sigma0 = [[1.0, 0.0], [0.0, 0.5]]     # n x n, symmetric positive definite
+    ///   sigma_n = [[0.05, 0.0], [0.0, 0.05]]  # n x n, symmetric positive definite
+    ///   mu0 = [1.0, 0.0]                      # n
+    ///   mu_n = [0.0, 0.0]                     # n
+    ///   Q = [[1.0, 0.0], [0.0, 0.0]]          # n x n, symmetric positive semidefinite
+    ///   R = [[1.0]]                           # m x m, symmetric positive definite
+    ///   horizon = 20                          # N >= 1
+    ///   terminal = "equal"                    # or "bound"
+    ///
+    /// Examples: experiments/covsteer/*.toml. The JSON on stdout has status (clarabel's, e.g.
+    /// "Solved"), status_mean, status_covariance, cost, cost_mean, cost_covariance,
+    /// lossless_gap, gains (K_0..K_{N-1}, arrays of rows), feedforward (v_0..v_{N-1}), means
+    /// (mu_0..mu_N) and covariances (Sigma_0..Sigma_N).
+    ///
+    /// Exit codes: 0 solved; 1 not solved (infeasible or a solver failure: the JSON is still
+    /// printed, with the status); 2 bad input (unreadable file, not TOML, a missing or unknown
+    /// key, a wrong shape, a covariance that is not symmetric positive definite), with a
+    /// one-line error naming the key.
+    #[command(verbatim_doc_comment)]
+    Covsteer(CovsteerArgs),
+    // ---- covsteer subcommand (end) ----
 }
 
 #[derive(Args)]
@@ -84,14 +119,54 @@ struct BenchWorldArgs {
     json: Option<PathBuf>,
 }
 
+// ---- covsteer subcommand (begin) ----
+#[derive(Args)]
+struct CovsteerArgs {
+    /// The problem file (TOML; see `beliefsteer covsteer --help` for the keys).
+    #[arg(value_name = "PROBLEM.toml")]
+    problem: PathBuf,
+}
+
+fn covsteer(args: CovsteerArgs) -> anyhow::Result<()> {
+    use beliefsteer::steering::covsteer;
+    use std::io::Write as _;
+    let problem = covsteer::CovSteerProblem::from_path(&args.problem)?;
+    let solution = covsteer::solve(&problem)?;
+    // A closed pipe (`| head`) is not an error worth a panic.
+    let mut out = std::io::stdout().lock();
+    match writeln!(out, "{}", solution.to_json_string()).and_then(|()| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+            return Err(anyhow::Error::new(e).context("writing the solution to stdout"));
+        }
+        _ => {}
+    }
+    if solution.is_solved() {
+        Ok(())
+    } else {
+        Err(anyhow::anyhow!(
+            "{}: not solved: status {} (mean: {}, covariance: {})",
+            args.problem.display(),
+            solution.status,
+            solution.status_mean,
+            solution.status_covariance
+        ))
+    }
+}
+// ---- covsteer subcommand (end) ----
+
 /// A mistake in what the user asked for: exit code 2.
 #[derive(Debug, thiserror::Error)]
 #[error("{0}")]
 struct UsageError(String);
 
 fn is_usage_error(e: &anyhow::Error) -> bool {
-    e.chain()
-        .any(|c| c.is::<ConfigError>() || c.is::<OutputError>() || c.is::<UsageError>())
+    e.chain().any(|c| {
+        c.is::<ConfigError>()
+            || c.is::<OutputError>()
+            || c.is::<UsageError>()
+            // covsteer subcommand
+            || c.is::<beliefsteer::steering::covsteer::CovSteerError>()
+    })
 }
 
 fn main() -> ExitCode {
@@ -108,6 +183,7 @@ fn main() -> ExitCode {
         }),
         Some(Command::Run(args)) => run(args),
         Some(Command::Bench(BenchCommand::World(args))) => bench_world(args),
+        Some(Command::Covsteer(args)) => covsteer(args), // covsteer subcommand
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -6,6 +6,8 @@
 
 pub mod cei;
 pub mod idm;
+pub mod modes;
 
 pub use cei::{CeiDriver, CeiParams, ConflictModel, EgoView, HumanType};
 pub use idm::{IdmParams, Leader};
+pub use modes::{Interaction, ModeLibrary};

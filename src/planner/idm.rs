@@ -261,8 +261,8 @@ impl Planner for IdmPlanner {
         "idm"
     }
 
-    fn diagnostic_names(&self) -> &[&'static str] {
-        DIAGNOSTICS
+    fn diagnostic_names(&self) -> Vec<String> {
+        DIAGNOSTICS.iter().map(|s| s.to_string()).collect()
     }
 
     fn reset(&mut self, ctx: &PlannerContext<'_>) {

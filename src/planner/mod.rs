@@ -8,11 +8,13 @@
 //! find a plan falls back to a safe action itself and says so in [`PlanStatus`].
 
 pub mod idm;
+pub mod ours;
 
 use crate::scenario::Scenario;
 use crate::sim::vehicle::{EgoState, Lane, PathControl, PathState, UnicycleCommand};
 
 pub use idm::{IdmPlanner, IdmPlannerParams};
+pub use ours::{OursParams, OursPlanner};
 
 /// What the planner is told once per episode.
 #[derive(Debug, Clone, Copy)]
@@ -82,8 +84,8 @@ pub trait Planner: Send {
     fn name(&self) -> &str;
 
     /// Names of the planner-specific values it reports at each step (trace columns).
-    fn diagnostic_names(&self) -> &[&'static str] {
-        &[]
+    fn diagnostic_names(&self) -> Vec<String> {
+        Vec::new()
     }
 
     /// Called once before an episode.
@@ -102,12 +104,24 @@ pub trait Planner: Send {
 pub enum PlannerKind {
     /// Intelligent driver model with gap acceptance (passive reference).
     Idm,
+    /// The paper's planner: hierarchical belief, probing, CVaR, per-mode steering QPs.
+    Ours,
+    /// Ablation: no probing (lambda_H = 0).
+    OursNoprobe,
+    /// Ablation: no CVaR constraint.
+    OursNocvar,
+    /// Ablation: flat belief (one mode per intent).
+    OursFlat,
 }
 
 impl PlannerKind {
     pub fn name(self) -> &'static str {
         match self {
             Self::Idm => "idm",
+            Self::Ours => "ours",
+            Self::OursNoprobe => "ours-noprobe",
+            Self::OursNocvar => "ours-nocvar",
+            Self::OursFlat => "ours-flat",
         }
     }
 
@@ -115,6 +129,10 @@ impl PlannerKind {
     pub fn build(self) -> Box<dyn Planner> {
         match self {
             Self::Idm => Box::new(IdmPlanner::new(IdmPlannerParams::default())),
+            Self::Ours => Box::new(OursPlanner::new("ours", OursParams::default(), crate::human::ModeLibrary::builtin())),
+            Self::OursNoprobe => Box::new(OursPlanner::new("ours-noprobe", OursParams::no_probe(), crate::human::ModeLibrary::builtin())),
+            Self::OursNocvar => Box::new(OursPlanner::new("ours-nocvar", OursParams::no_cvar(), crate::human::ModeLibrary::builtin())),
+            Self::OursFlat => Box::new(OursPlanner::new("ours-flat", OursParams::flat(), crate::human::ModeLibrary::builtin())),
         }
     }
 }

@@ -39,7 +39,7 @@ pub struct StepRecord<'a> {
     pub command: UnicycleCommand,
     pub planner_seconds: f64,
     pub status: &'a PlanStatus,
-    pub diagnostic_names: &'a [&'static str],
+    pub diagnostic_names: &'a [String],
     pub diagnostics: &'a [f64],
     /// Gap to the interacting vehicle at `t` (`None` where the scenario does not define it).
     pub gap: Option<f64>,
@@ -88,7 +88,7 @@ pub fn run_episode(
         seed,
         trial,
     });
-    let names: Vec<&'static str> = planner.diagnostic_names().to_vec();
+    let names: Vec<String> = planner.diagnostic_names();
     let mut diagnostics = vec![f64::NAN; names.len()];
     let frame = scenario.geometry.ego_path();
     let sensor = scenario.config.sensor();

@@ -36,7 +36,7 @@ pub struct TraceAction {
 /// A whole episode, step by step.
 #[derive(Debug, Clone, Default)]
 pub struct Trace {
-    pub diagnostic_names: Vec<&'static str>,
+    pub diagnostic_names: Vec<String>,
     /// The lane of each human.
     pub lanes: Vec<Lane>,
     pub rows: Vec<TraceRow>,

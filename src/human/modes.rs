@@ -1,0 +1,496 @@
+//! The ego's mode library: Gaussian human response models, one per (intent, mode).
+//!
+//! This is the ego's *model* of the human (the ground truth is the CEI driver of
+//! [`crate::human::cei`], which the ego never reads). Mode (i, k) predicts the human's
+//! acceleration from the interaction state:
+//!
+//! ```text
+//! a_ik = kv_ik (v_ref + v*_ik - v_h) + kp_ik phi + e,   v*_ik ~ N(mu_ik, Sigma_ik),  e ~ N(0, sa_ik^2)
+//! ```
+//!
+//! where `N(mu_ik, Sigma_ik)` is the mode's target velocity Gaussian of the paper (Sec. III-A,
+//! relative to the speed `v_ref` at which the ego first saw the human) and `phi` in [0, 1] is the
+//! ego's *pressure* on the conflict, the channel through which the ego's motion influences the
+//! human (and through which probing is informative):
+//!
+//! * merge: `phi = sigma((d + tau_p d_dot - d_line) / kd) * sigma((s_e - s_h) / ks)`: the ego's
+//!   predicted lateral progress over the lane line times its longitudinal advantage;
+//! * crossing: `phi = sigma((t_h - t_e) / kt) * sigma((T_near - t_e) / kn) * sigma((e_1 - s_e) / 1 m)
+//!   * sigma((h_1 - s_h) / 1 m)`, with arrival times at the zone entries
+//!   `t = (entry - s) / sqrt(v^2 + c^2)`: the ego's time advantage while it is near the zone and
+//!   neither car has left it.
+//!
+//! Every function of the state is written over [`Real`], so the evaluator gets exact pathwise
+//! derivatives from dual numbers.
+//!
+//! **Likelihood** (the `l_ik = p(z | i, k)` of Algorithm 1). The observation is the human's
+//! observed speed; between consecutive observations the speed change under mode (i, k) is
+//! Gaussian with mean `a_ik dt` (at the target mean) and variance
+//! `(sa_ik dt)^2 + (kv_ik dt)^2 Sigma_ik + 2 sv^2` (sv the sensor's speed noise). Consecutive
+//! differences share an observation, so treating them as independent slightly overcounts the
+//! evidence; the intent-persistence factor gamma keeps the belief from locking in.
+//!
+//! Each mode also names the ego's target distribution under it (`ego_target`): where the ego
+//! should end up relative to the human (ahead or behind, with a gap) and with what spread. That is
+//! the target of `J_influence` (Eq. 8).
+
+use crate::autodiff::Real;
+use serde::Deserialize;
+
+/// Why a mode library was rejected.
+#[derive(Debug, thiserror::Error)]
+pub enum ModeLibraryError {
+    #[error("{source_name}: cannot read: {message}")]
+    Io { source_name: String, message: String },
+    #[error("{source_name}: {message}")]
+    Parse { source_name: String, message: String },
+    #[error("{source_name}: field `{field}` = {value}: {allowed}")]
+    Invalid {
+        source_name: String,
+        field: String,
+        value: String,
+        allowed: String,
+    },
+}
+
+/// Where the ego should end up relative to the human under a mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Place {
+    /// In front of the human (merge ahead, cross first).
+    Ahead,
+    /// Behind it (merge behind, let it cross first).
+    Behind,
+}
+
+/// The ego's target distribution under a mode.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EgoTarget {
+    pub place: Place,
+    /// Bumper-to-bumper gap to keep (m).
+    pub gap: f64,
+    /// Standard deviation of the terminal longitudinal position (m).
+    pub gap_sd: f64,
+    /// Standard deviation of the terminal speed (m/s).
+    pub speed_sd: f64,
+    /// Standard deviation of the terminal lateral position (m).
+    pub lateral_sd: f64,
+}
+
+/// One mode's response model.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Mode {
+    pub name: String,
+    /// Prior weight within its intent.
+    pub weight: f64,
+    /// `[mu, Sigma]`: the target velocity Gaussian (m/s relative to v_ref, m^2/s^2).
+    pub target_speed: [f64; 2],
+    /// kv (1/s).
+    pub speed_gain: f64,
+    /// kp (m/s^2 at full pressure).
+    pub pressure_gain: f64,
+    /// sa (m/s^2).
+    pub accel_sd: f64,
+    pub ego_target: EgoTarget,
+}
+
+impl Mode {
+    /// `mu_ik`
+    pub fn target_mean(&self) -> f64 {
+        self.target_speed[0]
+    }
+    /// `Sigma_ik`
+    pub fn target_var(&self) -> f64 {
+        self.target_speed[1]
+    }
+
+    /// The mode's acceleration at speed `v` under pressure `phi` for target speed `v_target`
+    /// (absolute), noise-free.
+    #[inline]
+    pub fn accel<T: Real>(&self, v_target: f64, v: T, phi: T) -> T {
+        (-v + v_target) * self.speed_gain + phi * self.pressure_gain
+    }
+
+    /// Variance of one step's observed speed change (module docs).
+    pub fn step_variance(&self, dt: f64, sensor_velocity_sd: f64) -> f64 {
+        (self.accel_sd * dt).powi(2)
+            + (self.speed_gain * dt).powi(2) * self.target_var()
+            + 2.0 * sensor_velocity_sd.powi(2)
+    }
+}
+
+/// An intent and its modes.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Intent {
+    pub name: String,
+    pub prior: f64,
+    #[serde(rename = "mode")]
+    pub modes: Vec<Mode>,
+}
+
+/// The shape of the pressure feature.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FeatureParams {
+    pub lateral_lookahead: f64,
+    pub lateral_scale: f64,
+    pub longitudinal_scale: f64,
+    pub time_scale: f64,
+    pub near_time: f64,
+    pub near_scale: f64,
+    pub speed_floor: f64,
+}
+
+/// The validated library.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModeLibrary {
+    pub features: FeatureParams,
+    #[serde(rename = "intent")]
+    pub intents: Vec<Intent>,
+}
+
+/// The shipped library, compiled in.
+pub const MODES_TOML: &str = include_str!("../../experiments/modes.toml");
+
+/// The interaction geometry the pressure feature needs, in the ego's path coordinate and the
+/// human's lane coordinate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Interaction {
+    /// Shared longitudinal axis; the lane line at lateral `line_d` of the ego's path frame.
+    Merge { line_d: f64 },
+    /// Zone intervals (entry, exit) on the ego's path and the human's lane.
+    Crossing {
+        ego_zone: (f64, f64),
+        human_zone: (f64, f64),
+    },
+}
+
+impl Interaction {
+    /// From a scenario's geometry.
+    pub fn of(geometry: &crate::scenario::Geometry) -> Self {
+        match geometry {
+            crate::scenario::Geometry::Merge(g) => Self::Merge {
+                line_d: g.boundary_d(),
+            },
+            crate::scenario::Geometry::Intersection(g) => Self::Crossing {
+                ego_zone: g.ego_zone,
+                human_zone: g.human_zone,
+            },
+        }
+    }
+}
+
+impl FeatureParams {
+    /// The ego's pressure `phi` on the conflict (module docs) from the ego's path state
+    /// `(s, s_dot, d, d_dot)` and the human's `(s_h, v_h)`.
+    #[inline]
+    pub fn pressure<T: Real>(&self, g: &Interaction, ego: &[T; 4], sh: T, vh: T) -> T {
+        match *g {
+            Interaction::Merge { line_d } => {
+                let lat = ((ego[2] + ego[3] * self.lateral_lookahead - line_d) / self.lateral_scale).sigmoid();
+                let adv = ((ego[0] - sh) / self.longitudinal_scale).sigmoid();
+                lat * adv
+            }
+            Interaction::Crossing {
+                ego_zone,
+                human_zone,
+            } => {
+                let c2 = self.speed_floor * self.speed_floor;
+                let te = (-ego[0] + ego_zone.0) / (ego[1] * ego[1] + c2).sqrt();
+                let th = (-sh + human_zone.0) / (vh * vh + c2).sqrt();
+                let adv = ((th - te) / self.time_scale).sigmoid();
+                let near = ((-te + self.near_time) / self.near_scale).sigmoid();
+                let ego_in = (-ego[0] + ego_zone.1).sigmoid();
+                let human_in = (-sh + human_zone.1).sigmoid();
+                adv * near * ego_in * human_in
+            }
+        }
+    }
+}
+
+impl ModeLibrary {
+    /// The shipped `experiments/modes.toml`.
+    pub fn builtin() -> Self {
+        Self::from_toml_str(MODES_TOML, "experiments/modes.toml").expect("the shipped mode library is valid (tested)")
+    }
+
+    /// Reads and validates a library file.
+    pub fn from_path(path: &std::path::Path) -> Result<Self, ModeLibraryError> {
+        let name = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| ModeLibraryError::Io {
+            source_name: name.clone(),
+            message: e.to_string(),
+        })?;
+        Self::from_toml_str(&text, &name)
+    }
+
+    /// Parses and validates library text.
+    pub fn from_toml_str(text: &str, source_name: &str) -> Result<Self, ModeLibraryError> {
+        let de = toml::Deserializer::parse(text).map_err(|e| ModeLibraryError::Parse {
+            source_name: source_name.into(),
+            message: e.message().replace('\n', " "),
+        })?;
+        let lib: ModeLibrary = serde_path_to_error::deserialize(de).map_err(|e| ModeLibraryError::Parse {
+            source_name: source_name.into(),
+            message: format!("field `{}`: {}", e.path(), e.inner().message().replace('\n', " ")),
+        })?;
+        lib.validate(source_name)?;
+        Ok(lib)
+    }
+
+    fn validate(&self, source_name: &str) -> Result<(), ModeLibraryError> {
+        let bad = |field: String, value: f64, allowed: &str| {
+            Err(ModeLibraryError::Invalid {
+                source_name: source_name.into(),
+                field,
+                value: value.to_string(),
+                allowed: allowed.into(),
+            })
+        };
+        let f = &self.features;
+        for (k, v) in [
+            ("lateral_scale", f.lateral_scale),
+            ("longitudinal_scale", f.longitudinal_scale),
+            ("time_scale", f.time_scale),
+            ("near_scale", f.near_scale),
+            ("speed_floor", f.speed_floor),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(format!("features.{k}"), v, "must be a finite number > 0");
+            }
+        }
+        for (k, v) in [("lateral_lookahead", f.lateral_lookahead), ("near_time", f.near_time)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(format!("features.{k}"), v, "must be a finite number >= 0");
+            }
+        }
+        if self.intents.is_empty() {
+            return bad("intent".into(), 0.0, "at least one [[intent]] is required");
+        }
+        let total: f64 = self.intents.iter().map(|i| i.prior).sum();
+        if (total - 1.0).abs() > 1e-6 {
+            return bad("intent.prior (sum)".into(), total, "intent priors must sum to 1 (within 1e-6)");
+        }
+        for (i, intent) in self.intents.iter().enumerate() {
+            let at = |k: &str| format!("intent[{i}] ({}).{k}", intent.name);
+            if !(intent.prior.is_finite() && intent.prior >= 0.0) {
+                return bad(at("prior"), intent.prior, "must be a probability >= 0");
+            }
+            if intent.modes.is_empty() {
+                return bad(at("mode"), 0.0, "an intent needs at least one [[intent.mode]]");
+            }
+            let wsum: f64 = intent.modes.iter().map(|m| m.weight).sum();
+            if (wsum - 1.0).abs() > 1e-6 {
+                return bad(at("mode.weight (sum)"), wsum, "mode weights within an intent must sum to 1 (within 1e-6)");
+            }
+            for (k, m) in intent.modes.iter().enumerate() {
+                let at = |key: &str| format!("intent[{i}] ({}).mode[{k}] ({}).{key}", intent.name, m.name);
+                if !(m.weight.is_finite() && m.weight >= 0.0) {
+                    return bad(at("weight"), m.weight, "must be a probability >= 0");
+                }
+                if !m.target_speed[0].is_finite() {
+                    return bad(at("target_speed[0]"), m.target_speed[0], "the mean must be finite");
+                }
+                // A 1x1 covariance is symmetric positive definite exactly when it is > 0.
+                if !(m.target_speed[1].is_finite() && m.target_speed[1] > 0.0) {
+                    return bad(at("target_speed[1]"), m.target_speed[1], "the covariance Sigma must be positive definite (> 0)");
+                }
+                for (key, v) in [("speed_gain", m.speed_gain), ("accel_sd", m.accel_sd)] {
+                    if !(v.is_finite() && v >= 0.0) {
+                        return bad(at(key), v, "must be a finite number >= 0");
+                    }
+                }
+                if !(m.accel_sd > 0.0) {
+                    return bad(at("accel_sd"), m.accel_sd, "must be > 0 (the response noise makes the likelihood proper)");
+                }
+                if !m.pressure_gain.is_finite() {
+                    return bad(at("pressure_gain"), m.pressure_gain, "must be finite");
+                }
+                let t = &m.ego_target;
+                for (key, v) in [("gap", t.gap)] {
+                    if !(v.is_finite() && v >= 0.0) {
+                        return bad(at(&format!("ego_target.{key}")), v, "must be a finite number >= 0");
+                    }
+                }
+                for (key, v) in [("gap_sd", t.gap_sd), ("speed_sd", t.speed_sd), ("lateral_sd", t.lateral_sd)] {
+                    if !(v.is_finite() && v > 0.0) {
+                        return bad(at(&format!("ego_target.{key}")), v, "a standard deviation must be > 0");
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Modes per intent (the belief's shape).
+    pub fn shape(&self) -> Vec<usize> {
+        self.intents.iter().map(|i| i.modes.len()).collect()
+    }
+
+    /// All modes, intent-major (mode (i, k) at offset sum_{j<i} K_j + k).
+    pub fn modes(&self) -> impl Iterator<Item = &Mode> {
+        self.intents.iter().flat_map(|i| i.modes.iter())
+    }
+
+    pub fn num_modes(&self) -> usize {
+        self.intents.iter().map(|i| i.modes.len()).sum()
+    }
+
+    /// The flat library of the `ours-flat` ablation (K_i = 1): each intent's modes merged into
+    /// one with the weight-averaged gains, the mixture's target-speed mean and variance, the
+    /// root-mean-square noise and the first mode's ego target.
+    pub fn flattened(&self) -> Self {
+        let intents = self
+            .intents
+            .iter()
+            .map(|i| {
+                let w = |f: fn(&Mode) -> f64| i.modes.iter().map(|m| m.weight * f(m)).sum::<f64>();
+                let mean = w(|m| m.target_speed[0]);
+                // Law of total variance: the mixture's target-speed variance.
+                let var = w(|m| m.target_speed[1] + m.target_speed[0].powi(2)) - mean * mean;
+                let first = &i.modes[0];
+                Intent {
+                    name: i.name.clone(),
+                    prior: i.prior,
+                    modes: vec![Mode {
+                        name: format!("{}-flat", i.name),
+                        weight: 1.0,
+                        target_speed: [mean, var.max(1e-6)],
+                        speed_gain: w(|m| m.speed_gain),
+                        pressure_gain: w(|m| m.pressure_gain),
+                        accel_sd: w(|m| m.accel_sd.powi(2)).sqrt(),
+                        ego_target: first.ego_target,
+                    }],
+                }
+            })
+            .collect();
+        Self {
+            features: self.features,
+            intents,
+        }
+    }
+
+    /// Log-likelihood of each mode (intent-major) for an observed speed change `dv_obs` over one
+    /// step of `dt` from the interaction state `(ego, s_h, v_h)` with reference speed `v_ref`.
+    pub fn log_likelihoods<T: Real>(
+        &self,
+        g: &Interaction,
+        ego: &[T; 4],
+        sh: T,
+        vh: T,
+        v_ref: f64,
+        dv_obs: T,
+        dt: f64,
+        sensor_velocity_sd: f64,
+        out: &mut [T],
+    ) {
+        let phi = self.features.pressure(g, ego, sh, vh);
+        for (m, o) in self.modes().zip(out.iter_mut()) {
+            let mean = m.accel(v_ref + m.target_mean(), vh, phi) * dt;
+            let var = m.step_variance(dt, sensor_velocity_sd);
+            let r = dv_obs - mean;
+            *o = -(r * r) / (2.0 * var) - 0.5 * (std::f64::consts::TAU * var).ln();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::autodiff::Dual;
+
+    #[test]
+    fn shipped_library_is_valid_and_three_by_three() {
+        let lib = ModeLibrary::builtin();
+        assert_eq!(lib.shape(), vec![3, 3, 3]);
+        let names: Vec<_> = lib.intents.iter().map(|i| i.name.as_str()).collect();
+        assert_eq!(names, ["aggressive", "neutral", "cooperative"]);
+        let flat = lib.flattened();
+        assert_eq!(flat.shape(), vec![1, 1, 1]);
+        // The flat mode's target is the mixture's: mean of (0, 0, -0.5) and the total variance.
+        let n = &flat.intents[1].modes[0];
+        assert!((n.target_speed[0] + 0.5 / 3.0).abs() < 1e-12);
+        let var = 0.25 + (0.0 + 0.0 + 0.25) / 3.0 - (0.5f64 / 3.0).powi(2);
+        assert!((n.target_speed[1] - var).abs() < 1e-12);
+    }
+
+    fn edited(from: &str, to: &str) -> Result<ModeLibrary, ModeLibraryError> {
+        assert!(MODES_TOML.contains(from));
+        ModeLibrary::from_toml_str(&MODES_TOML.replacen(from, to, 1), "m.toml")
+    }
+
+    #[test]
+    fn invalid_libraries_are_rejected_naming_the_field() {
+        let e = edited("target_speed = [2.0, 0.25]", "target_speed = [2.0, -0.25]").unwrap_err().to_string();
+        assert!(e.contains("intent[0] (aggressive).mode[0] (press-on).target_speed[1]") && e.contains("positive definite"), "{e}");
+        let e = edited("weight = 0.3333333333333334", "weight = 0.5").unwrap_err().to_string();
+        assert!(e.contains("mode.weight (sum)") && e.contains("sum to 1"), "{e}");
+        let e = edited("prior = 0.3333333333333334", "prior = 0.9").unwrap_err().to_string();
+        assert!(e.contains("intent.prior (sum)"), "{e}");
+        let e = edited("speed_gain = 0.5", "speed_gain = 0.5\nspeed_gainn = 1").unwrap_err().to_string();
+        assert!(e.contains("speed_gainn") && e.contains("unknown field"), "{e}");
+        let e = edited("place = \"behind\"", "place = \"beside\"").unwrap_err().to_string();
+        assert!(e.contains("beside"), "{e}");
+        let e = edited("lateral_scale = 0.5", "lateral_scale = 0.0").unwrap_err().to_string();
+        assert!(e.contains("features.lateral_scale"), "{e}");
+    }
+
+    #[test]
+    fn pressure_is_bounded_and_its_gradient_is_exact() {
+        let lib = ModeLibrary::builtin();
+        let f = lib.features;
+        let geoms = [
+            Interaction::Merge { line_d: 1.75 },
+            Interaction::Crossing { ego_zone: (-5.75, 2.25), human_zone: (-2.25, 5.75) },
+        ];
+        let states = [([-10.0, 8.0, 0.5, 0.8], -14.0, 10.0), ([-9.0, 5.0, 0.0, 0.0], -12.0, 6.0), ([0.0, 2.0, 2.5, 0.1], 1.0, 0.3)];
+        for g in &geoms {
+            for (ego, sh, vh) in states {
+                let p: f64 = f.pressure(g, &ego, sh, vh);
+                assert!((0.0..=1.0).contains(&p));
+                let de: [Dual<6>; 4] = std::array::from_fn(|i| Dual::var(ego[i], i));
+                let d = f.pressure(g, &de, Dual::var(sh, 4), Dual::var(vh, 5));
+                assert!((d.v - p).abs() < 1e-15);
+                let x0 = [ego[0], ego[1], ego[2], ego[3], sh, vh];
+                for k in 0..6 {
+                    let h = 1e-6;
+                    let at = |dx: f64| {
+                        let mut x = x0;
+                        x[k] += dx;
+                        f.pressure(g, &[x[0], x[1], x[2], x[3]], x[4], x[5])
+                    };
+                    let fd = (at(h) - at(-h)) / (2.0 * h);
+                    assert!((d.d[k] - fd).abs() < 1e-7, "{g:?} d/dx{k}: {} vs {fd}", d.d[k]);
+                }
+            }
+        }
+        // Merge: the ego ahead and well into the lane presses fully; far behind and on the ramp,
+        // not at all.
+        let g = geoms[0];
+        assert!(f.pressure(&g, &[10.0, 10.0, 3.5, 0.0], 0.0, 10.0) > 0.85);
+        assert!(f.pressure(&g, &[-20.0, 10.0, 0.0, 0.0], 0.0, 10.0) < 0.01);
+    }
+
+    #[test]
+    fn likelihoods_are_gaussian_in_the_speed_change() {
+        let lib = ModeLibrary::builtin();
+        let g = Interaction::Merge { line_d: 1.75 };
+        let ego = [0.0, 10.0, 3.5, 0.0];
+        let mut out = [0.0; 9];
+        lib.log_likelihoods(&g, &ego, -10.0, 10.0, 10.0, -0.2, 0.1, 0.1, &mut out);
+        let phi: f64 = lib.features.pressure(&g, &ego, -10.0, 10.0);
+        for (m, l) in lib.modes().zip(out) {
+            let mean = (m.speed_gain * m.target_mean() + m.pressure_gain * phi) * 0.1;
+            let var = (m.accel_sd * 0.1).powi(2) + (m.speed_gain * 0.1).powi(2) * m.target_var() + 2.0 * 0.01;
+            let want = -(-0.2 - mean).powi(2) / (2.0 * var) - 0.5 * (std::f64::consts::TAU * var).ln();
+            assert!((l - want).abs() < 1e-12);
+        }
+        // Braking under pressure is best explained by a cooperative mode.
+        let best = out.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).unwrap().0;
+        assert!(best >= 6, "{out:?}");
+    }
+}

@@ -1,0 +1,527 @@
+//! `ours`: the paper's planner, Algorithm 2 run as MPC at 10 Hz, and its ablations.
+//!
+//! At every step:
+//!
+//! 1. **Observe** the interacting human's `(s, v)` (sensor noise included).
+//! 2. **Update the belief** by Algorithm 1 ([`HierarchicalBelief::update`], with the
+//!    persistence factor gamma = 0.95) from the log-likelihood of the observed speed change under
+//!    every mode of the library, evaluated at the state the ego saw at the previous step
+//!    ([`ModeLibrary::log_likelihoods`]).
+//! 3. **Weight modes** `omega_ik = pi_i w_ik`; the active ones have `omega_ik > epsilon`
+//!    (1e-5).
+//! 4. **Evaluate and solve**: each active mode has its own plan, warm-started from its previous
+//!    plan shifted by one step, and improved by `sqp_iterations` sequential-convex iterations of
+//!    its steering QP ([`crate::steering::qp`], Eqs. 7-12). Each iteration evaluates, in one batch
+//!    for all modes, CVaR and its gradient at every mode's current plan (Eq. 6, S = 100,
+//!    alpha = 0.05), solves every mode's QP, and accepts a mode's new plan when its merit
+//!    `J_influence + beta max(0, CVaR - J_bar)` does not increase (otherwise it halves that mode's
+//!    trust region). The probing term uses `grad E[H]` at the warm-start mixed plan, estimated
+//!    once per step (its L = 5-step lookahead only sees the first controls).
+//! 5. **Mix**: `u_total = sum omega_ik nu_ik / sum omega_ik` over the modes whose plans came from
+//!    successful solves; apply its first control. If no mode's solve succeeded the planner falls
+//!    back to braking while keeping its lane, and says so.
+//!
+//! Mode targets (`J_influence`): the human's mean response under the mode along the ego's warm
+//!    start gives its predicted position and speed at the horizon; the mode's `ego_target` puts
+//!    the ego `gap` ahead of or behind it in the main lane at its speed (merge), or past the
+//!    conflict zone at the ego's cruising speed / stopped before it until the human has cleared
+//!    (intersection). The target covariance is `diag(gap_sd, speed_sd, lateral_sd, 0.5)^2`.
+//!
+//! Ablations (planner names): `ours-noprobe` (lambda_H = 0), `ours-nocvar` (no CVaR constraint;
+//! CVaR still evaluated once for the record), `ours-flat` (each intent's modes merged into one,
+//! K_i = 1).
+
+use super::{Observation, Plan, PlanStatus, Planner, PlannerContext};
+use crate::belief::HierarchicalBelief;
+use crate::human::modes::{Interaction, ModeLibrary, Place};
+use crate::risk::{CostParams, CpuEvaluator, Evaluation, Evaluator, Request, RequestKey, RiskParams, Snapshot};
+use crate::scenario::Geometry;
+use crate::sim::vehicle::{PathControl, PathState};
+use crate::steering::qp::{QpData, QpWeights, SteeringQp};
+use serde::{Deserialize, Serialize};
+
+/// Parameters of `ours` (paper defaults in [`Default`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OursParams {
+    /// S. Default 100 (paper).
+    pub samples: usize,
+    /// alpha. Default 0.05 (paper).
+    pub alpha: f64,
+    /// beta, the CVaR slack penalty. Default 5 (paper, our reading).
+    pub beta: f64,
+    /// lambda_H, the probing weight. Default 0.5 (paper).
+    pub lambda_h: f64,
+    /// gamma, intent persistence. Default 0.95 (paper, our reading).
+    pub gamma: f64,
+    /// epsilon, the mode activity threshold. Default 1e-5 (paper).
+    pub epsilon: f64,
+    /// N, horizon steps. Default 30 (paper).
+    pub horizon: usize,
+    /// L, expected-entropy lookahead. Default 5.
+    pub lookahead: usize,
+    /// Lookahead samples for `E[H]`. Default 64.
+    pub entropy_samples: usize,
+    /// J_bar, the CVaR limit (cost units: one step at the safe gap costs 1). Default 10.
+    pub cvar_limit: f64,
+    /// Sequential-convex iterations per step. Default 2.
+    pub sqp_iterations: usize,
+    /// Move blocking: controls held over blocks of this many steps in the QP. Default 3.
+    pub block: usize,
+    /// Initial trust region (m/s^2). Default 1.5.
+    pub trust_region: f64,
+    /// Control effort and smoothness weights. Defaults 0.02 and 0.5.
+    pub rho_u: f64,
+    pub rho_du: f64,
+    /// Lateral acceleration bound of the plan (m/s^2). Default 2.5.
+    pub lateral_accel_max: f64,
+    /// Intersection cruising speed above the initial speed (m/s). Default 1.0.
+    pub speed_gain: f64,
+    /// Use the CVaR constraint. Default true.
+    pub use_cvar: bool,
+    /// Merge each intent's modes into one (K_i = 1). Default false.
+    pub flat: bool,
+    pub process_noise: [f64; 4],
+    pub cost: CostParams,
+}
+
+impl Default for OursParams {
+    fn default() -> Self {
+        let r = RiskParams::default();
+        Self {
+            samples: r.samples,
+            alpha: r.alpha,
+            beta: 5.0,
+            lambda_h: 0.5,
+            gamma: 0.95,
+            epsilon: 1e-5,
+            horizon: r.horizon,
+            lookahead: r.entropy_lookahead,
+            entropy_samples: r.entropy_samples,
+            cvar_limit: 10.0,
+            sqp_iterations: 2,
+            block: 3,
+            trust_region: 1.5,
+            rho_u: 0.02,
+            rho_du: 0.5,
+            lateral_accel_max: 2.5,
+            speed_gain: 1.0,
+            use_cvar: true,
+            flat: false,
+            process_noise: r.process_noise,
+            cost: r.cost,
+        }
+    }
+}
+
+impl OursParams {
+    /// The `ours-noprobe` ablation.
+    pub fn no_probe() -> Self {
+        Self { lambda_h: 0.0, ..Self::default() }
+    }
+    /// The `ours-nocvar` ablation.
+    pub fn no_cvar() -> Self {
+        Self { use_cvar: false, ..Self::default() }
+    }
+    /// The `ours-flat` ablation.
+    pub fn flat() -> Self {
+        Self { flat: true, ..Self::default() }
+    }
+
+    fn risk(&self) -> RiskParams {
+        RiskParams {
+            samples: self.samples,
+            alpha: self.alpha,
+            horizon: self.horizon,
+            process_noise: self.process_noise,
+            entropy_lookahead: self.lookahead,
+            entropy_samples: self.entropy_samples,
+            cost: self.cost,
+        }
+    }
+}
+
+/// Per-step timing split (seconds), for `beliefsteer bench planner`.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StepTiming {
+    pub evaluation: f64,
+    pub qp: f64,
+    pub total: f64,
+}
+
+/// The `ours` planner.
+pub struct OursPlanner {
+    name: String,
+    params: OursParams,
+    library: ModeLibrary,
+    evaluator: Option<CpuEvaluator>,
+    geometry: Option<Geometry>,
+    belief: HierarchicalBelief,
+    qps: Vec<SteeringQp>,
+    plans: Vec<Vec<PathControl>>,
+    trust: Vec<f64>,
+    mixed: Vec<PathControl>,
+    last_control: PathControl,
+    prev: Option<([f64; 4], f64, f64)>,
+    v_ref: f64,
+    cruise_speed: f64,
+    limits: crate::sim::vehicle::EgoLimits,
+    length: f64,
+    seed: u64,
+    trial: u32,
+    /// Timing of the last step.
+    pub timing: StepTiming,
+}
+
+impl OursPlanner {
+    /// `name` is what records call it (`ours`, `ours-noprobe`, ...).
+    pub fn new(name: &str, params: OursParams, library: ModeLibrary) -> Self {
+        let library = if params.flat { library.flattened() } else { library };
+        let belief = HierarchicalBelief::uniform(&library.shape()).expect("a validated library has a valid shape");
+        Self {
+            name: name.to_string(),
+            params,
+            library,
+            evaluator: None,
+            geometry: None,
+            belief,
+            qps: Vec::new(),
+            plans: Vec::new(),
+            trust: Vec::new(),
+            mixed: Vec::new(),
+            last_control: PathControl::default(),
+            prev: None,
+            v_ref: 0.0,
+            cruise_speed: 0.0,
+            limits: crate::sim::vehicle::EgoLimits { accel_min: -6.0, accel_max: 3.0, yaw_rate_max: 0.6, speed_max: 20.0 },
+            length: 4.5,
+            seed: 0,
+            trial: 0,
+            timing: StepTiming::default(),
+        }
+    }
+
+    /// The current belief.
+    pub fn belief(&self) -> &HierarchicalBelief {
+        &self.belief
+    }
+
+    fn fallback(&self, xi: &PathState, lane_d: f64, why: String) -> Plan {
+        let a_d = (2.0 * (lane_d - xi.d) - 2.6 * xi.d_dot).clamp(-self.params.lateral_accel_max, self.params.lateral_accel_max);
+        Plan {
+            control: PathControl { a_s: -3.0f64.max(self.limits.accel_min), a_d },
+            status: PlanStatus::Fallback(why),
+        }
+    }
+
+    /// The mode's target `mu*` and precision `Sigma*^-1` (module docs).
+    fn target(&self, mode: usize, xi: &PathState, hs: f64, hv: f64, plan: &[PathControl]) -> ([f64; 4], [f64; 4]) {
+        let m = self.library.modes().nth(mode).expect("mode index");
+        let ev = self.evaluator.as_ref().expect("reset before plan");
+        let dt = ev.dt;
+        // The human's mean response along the ego's plan.
+        let mut x = [xi.s, xi.s_dot, xi.d, xi.d_dot];
+        let (mut sh, mut vh) = (hs, hv);
+        let v_target = self.v_ref + m.target_mean();
+        for u in plan {
+            let phi = self.library.features.pressure(&ev.interaction, &x, sh, vh);
+            let a = m.accel(v_target, vh, phi);
+            let v1 = (vh + a * dt).max(0.0);
+            sh += 0.5 * (vh + v1) * dt;
+            vh = v1;
+            x = [x[0] + x[1] * dt + 0.5 * u.a_s * dt * dt, x[1] + u.a_s * dt, x[2] + x[3] * dt + 0.5 * u.a_d * dt * dt, x[3] + u.a_d * dt];
+        }
+        let t = m.ego_target;
+        let horizon = plan.len() as f64 * dt;
+        let precision = [1.0 / (t.gap_sd * t.gap_sd), 1.0 / (t.speed_sd * t.speed_sd), 1.0 / (t.lateral_sd * t.lateral_sd), 4.0];
+        let target = match ev.interaction {
+            Interaction::Merge { line_d } => {
+                let s = match t.place {
+                    Place::Ahead => sh + self.length + t.gap,
+                    Place::Behind => sh - self.length - t.gap,
+                };
+                [s, vh.max(0.0), 2.0 * line_d, 0.0]
+            }
+            Interaction::Crossing { ego_zone, human_zone } => {
+                let go = [(ego_zone.1 + t.gap).max(xi.s + self.cruise_speed * horizon), self.cruise_speed, 0.0, 0.0];
+                match t.place {
+                    Place::Ahead => go,
+                    // Wait before the zone until the human has cleared it.
+                    Place::Behind if sh < human_zone.1 => [(ego_zone.0 - t.gap).min(xi.s + self.cruise_speed * horizon), 0.0, 0.0, 0.0],
+                    Place::Behind => go,
+                }
+            }
+        };
+        (target, precision)
+    }
+}
+
+fn shift(plan: &[PathControl]) -> Vec<PathControl> {
+    let mut v: Vec<PathControl> = plan.iter().skip(1).copied().collect();
+    v.push(*plan.last().unwrap_or(&PathControl::default()));
+    v
+}
+
+impl Planner for OursPlanner {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn diagnostic_names(&self) -> Vec<String> {
+        let mut names: Vec<String> = self.library.intents.iter().map(|i| format!("pi_{}", i.name)).collect();
+        for i in &self.library.intents {
+            for m in &i.modes {
+                names.push(format!("w_{}_{}", i.name, m.name));
+            }
+        }
+        names.push("entropy".into());
+        names.push("expected_entropy".into());
+        for i in &self.library.intents {
+            for m in &i.modes {
+                names.push(format!("cvar_{}_{}", i.name, m.name));
+            }
+        }
+        for k in ["cvar_mixed_max", "slack_max", "active_modes", "qp_failures", "effort", "eval_ms", "qp_ms"] {
+            names.push(k.into());
+        }
+        names
+    }
+
+    fn reset(&mut self, ctx: &PlannerContext<'_>) {
+        let sc = ctx.scenario;
+        let p = self.params;
+        self.geometry = Some(sc.geometry);
+        self.limits = sc.limits;
+        self.length = sc.footprint.length;
+        self.seed = ctx.seed;
+        self.trial = ctx.trial;
+        self.evaluator = Some(CpuEvaluator {
+            params: p.risk(),
+            library: self.library.clone(),
+            interaction: Interaction::of(&sc.geometry),
+            dt: sc.dt,
+            footprint: sc.footprint,
+            sensor_velocity_sd: sc.config.sensor().velocity_std.max(1e-3),
+            gamma: p.gamma,
+        });
+        self.belief = HierarchicalBelief::uniform(&self.library.shape()).expect("valid shape");
+        let nm = self.library.num_modes();
+        if self.qps.len() != nm {
+            self.qps = self
+                .library
+                .modes()
+                .map(|m| {
+                    let t = m.ego_target;
+                    SteeringQp::new(
+                        p.horizon,
+                        sc.dt,
+                        QpWeights {
+                            target_precision: [1.0 / (t.gap_sd * t.gap_sd), 1.0 / (t.speed_sd * t.speed_sd), 1.0 / (t.lateral_sd * t.lateral_sd), 4.0],
+                            rho_u: p.rho_u,
+                            rho_du: p.rho_du,
+                            beta: p.beta,
+                        },
+                        p.block,
+                    )
+                })
+                .collect();
+        }
+        self.plans = vec![vec![PathControl::default(); p.horizon]; nm];
+        self.trust = vec![p.trust_region; nm];
+        self.mixed = vec![PathControl::default(); p.horizon];
+        self.last_control = PathControl::default();
+        self.prev = None;
+    }
+
+    fn plan(&mut self, obs: &Observation<'_>, diag: &mut [f64]) -> Plan {
+        let started = std::time::Instant::now();
+        let xi = obs.ego_path;
+        let lane_d = match self.geometry {
+            Some(Geometry::Merge(g)) if xi.d > g.boundary_d() => g.target_d(),
+            _ => 0.0,
+        };
+        let Some(ev) = self.evaluator.as_ref() else {
+            return self.fallback(&xi, lane_d, "planner used before reset".into());
+        };
+        let p = self.params;
+        let Some(h) = obs.others.first() else {
+            return self.fallback(&xi, lane_d, "no interacting vehicle observed".into());
+        };
+        let x_now = [xi.s, xi.s_dot, xi.d, xi.d_dot];
+        // 1-2. Belief update from the observed speed change.
+        if obs.step == 0 {
+            self.v_ref = h.v;
+            self.cruise_speed = (xi.s_dot + p.speed_gain).min(self.limits.speed_max);
+        }
+        if let Some((x_prev, s_prev, v_prev)) = self.prev {
+            let mut logl = vec![0.0; self.library.num_modes()];
+            self.library.log_likelihoods(&ev.interaction, &x_prev, s_prev, v_prev, self.v_ref, h.v - v_prev, ev.dt, ev.sensor_velocity_sd, &mut logl);
+            // A refused update (non-finite evidence) keeps the prior; nothing else to do.
+            let _ = self.belief.update(&logl, p.gamma);
+        }
+        self.prev = Some((x_now, h.s, h.v));
+        let pi = self.belief.pi();
+        let w: Vec<f64> = (0..self.belief.num_intents()).flat_map(|i| self.belief.w(i)).collect();
+        let omega = self.belief.omega();
+        let active: Vec<usize> = (0..omega.len()).filter(|&m| omega[m] > p.epsilon).collect();
+        let snapshot = Snapshot { ego: xi, human_s: h.s, human_v: h.v, human_v_ref: self.v_ref, pi: pi.clone(), w: w.clone() };
+        let key = |request: u32| RequestKey { seed: self.seed, trial: self.trial, step: obs.step, request };
+        let nm = omega.len() as u32;
+        // Warm starts.
+        for m in &active {
+            self.plans[*m] = shift(&self.plans[*m]);
+        }
+        self.mixed = shift(&self.mixed);
+        let mut eval_time = 0.0;
+        let mut qp_time = 0.0;
+        // The probing gradient, once per step at the warm-start mixed plan.
+        let probe: Option<(f64, Vec<PathControl>)> = if p.lambda_h > 0.0 {
+            let t0 = std::time::Instant::now();
+            let r = Request { snapshot: &snapshot, mode: 0, controls: &self.mixed, key: key(nm), cvar: false, entropy: true };
+            let e = ev.evaluate_one(&r);
+            eval_time += t0.elapsed().as_secs_f64();
+            Some((e.expected_entropy, e.entropy_grad.iter().map(|g| PathControl { a_s: p.lambda_h * g.a_s, a_d: p.lambda_h * g.a_d }).collect()))
+        } else {
+            None
+        };
+        let targets: Vec<([f64; 4], [f64; 4])> = (0..omega.len()).map(|m| if active.contains(&m) { self.target(m, &xi, h.s, h.v, &self.plans[m]) } else { ([0.0; 4], [0.0; 4]) }).collect();
+        let evaluate = |plans: &[Vec<PathControl>], out: &mut Vec<Evaluation>| {
+            let reqs: Vec<Request<'_>> = active.iter().map(|&m| Request { snapshot: &snapshot, mode: m, controls: &plans[m], key: key(m as u32), cvar: true, entropy: false }).collect();
+            ev.evaluate(&reqs, out);
+        };
+        let merit = |qp: &SteeringQp, m: usize, u: &[PathControl], cvar: f64| {
+            let c = if p.use_cvar { p.beta * (cvar - p.cvar_limit).max(0.0) } else { 0.0 };
+            qp.influence_cost(&xi, &targets[m].0, &self.last_control, u) + c
+        };
+        let bounds = (self.limits.accel_min, self.limits.accel_max, p.lateral_accel_max);
+        let mut evals: Vec<Evaluation> = Vec::new();
+        let t0 = std::time::Instant::now();
+        evaluate(&self.plans, &mut evals);
+        eval_time += t0.elapsed().as_secs_f64();
+        let mut ok = vec![false; omega.len()];
+        let mut failures = 0u32;
+        let mut slack_max: f64 = 0.0;
+        let iterations = if p.use_cvar { p.sqp_iterations.max(1) } else { 1 };
+        for _ in 0..iterations {
+            let t1 = std::time::Instant::now();
+            let mut candidates: Vec<Option<(Vec<PathControl>, f64)>> = Vec::with_capacity(active.len());
+            for (j, &m) in active.iter().enumerate() {
+                let e = &evals[j];
+                let sol = self.qps[m].solve(&QpData {
+                    xi0: xi,
+                    target: targets[m].0,
+                    u_prev: self.last_control,
+                    nominal: &self.plans[m],
+                    cvar: if p.use_cvar { Some((e.cvar, &e.cvar_grad)) } else { None },
+                    cvar_limit: p.cvar_limit,
+                    probe_grad: probe.as_ref().map(|(_, g)| g.as_slice()),
+                    bounds,
+                    trust_region: self.trust[m],
+                });
+                if sol.status.is_ok() {
+                    candidates.push(Some((sol.u, sol.slack)));
+                } else {
+                    failures += 1;
+                    candidates.push(None);
+                }
+            }
+            qp_time += t1.elapsed().as_secs_f64();
+            // Evaluate the candidates in one batch and accept those that do not worsen the merit.
+            let mut trial_plans = self.plans.clone();
+            for (j, &m) in active.iter().enumerate() {
+                if let Some((u, _)) = &candidates[j] {
+                    trial_plans[m] = u.clone();
+                }
+            }
+            let t2 = std::time::Instant::now();
+            let mut cand_evals = Vec::new();
+            if p.use_cvar {
+                evaluate(&trial_plans, &mut cand_evals);
+            }
+            eval_time += t2.elapsed().as_secs_f64();
+            for (j, &m) in active.iter().enumerate() {
+                let Some((u, slack)) = &candidates[j] else { continue };
+                let (new_cvar, old_cvar) = if p.use_cvar { (cand_evals[j].cvar, evals[j].cvar) } else { (0.0, 0.0) };
+                let better = merit(&self.qps[m], m, u, new_cvar) <= merit(&self.qps[m], m, &self.plans[m], old_cvar) + 1e-9;
+                if better || !ok[m] && !p.use_cvar {
+                    self.plans[m] = u.clone();
+                    if p.use_cvar {
+                        evals[j] = cand_evals[j].clone();
+                    }
+                    ok[m] = true;
+                    slack_max = slack_max.max(*slack);
+                } else {
+                    self.trust[m] = (self.trust[m] * 0.5).max(0.05);
+                    // The warm start itself was a solved plan at the last step.
+                    ok[m] = ok[m] || obs.step > 0;
+                }
+            }
+        }
+        if !p.use_cvar {
+            // CVaR is not used, but it is recorded.
+            let t3 = std::time::Instant::now();
+            evaluate(&self.plans, &mut evals);
+            eval_time += t3.elapsed().as_secs_f64();
+        }
+        for m in &active {
+            self.trust[*m] = (self.trust[*m] * 1.5).min(p.trust_region);
+        }
+        // 5. Mix.
+        let mut total = 0.0;
+        let mut mixed = vec![PathControl::default(); p.horizon];
+        for &m in &active {
+            if !ok[m] {
+                continue;
+            }
+            total += omega[m];
+            for (a, b) in mixed.iter_mut().zip(&self.plans[m]) {
+                a.a_s += omega[m] * b.a_s;
+                a.a_d += omega[m] * b.a_d;
+            }
+        }
+        // Diagnostics.
+        let ni = pi.len();
+        let mut k = 0;
+        for v in pi.iter().chain(&w) {
+            diag[k] = *v;
+            k += 1;
+        }
+        diag[k] = self.belief.entropy();
+        diag[k + 1] = probe.as_ref().map_or(f64::NAN, |p| p.0);
+        k += 2;
+        let base = k;
+        let mut cvar_max: f64 = f64::NAN;
+        for (j, &m) in active.iter().enumerate() {
+            diag[base + m] = evals[j].cvar;
+            if ok[m] {
+                cvar_max = if cvar_max.is_nan() { evals[j].cvar } else { cvar_max.max(evals[j].cvar) };
+            }
+        }
+        k = base + omega.len();
+        let _ = ni;
+        diag[k] = cvar_max;
+        diag[k + 1] = slack_max;
+        diag[k + 2] = active.len() as f64;
+        diag[k + 3] = f64::from(failures);
+        if total <= 0.0 {
+            diag[k + 5] = 1e3 * eval_time;
+            diag[k + 6] = 1e3 * qp_time;
+            let plan = self.fallback(&xi, lane_d, format!("no mode's steering QP succeeded ({failures} failures)"));
+            diag[k + 4] = plan.control.a_s.hypot(plan.control.a_d);
+            self.last_control = plan.control;
+            return plan;
+        }
+        for c in &mut mixed {
+            c.a_s /= total;
+            c.a_d /= total;
+        }
+        let u0 = mixed[0];
+        self.mixed = mixed;
+        self.last_control = u0;
+        diag[k + 4] = u0.a_s.hypot(u0.a_d);
+        diag[k + 5] = 1e3 * eval_time;
+        diag[k + 6] = 1e3 * qp_time;
+        self.timing = StepTiming { evaluation: eval_time, qp: qp_time, total: started.elapsed().as_secs_f64() };
+        Plan { control: u0, status: PlanStatus::Nominal }
+    }
+}

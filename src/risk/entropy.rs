@@ -1,0 +1,154 @@
+//! The expected posterior entropy `E[H(pi(t+L), w(t+L))]` of an L-step lookahead and its exact
+//! gradient (see the parent module's docs), with Algorithm 1 written over [`Real`] so that dual
+//! numbers carry derivatives through the belief updates.
+
+use super::{CpuEvaluator, MAX_LOOKAHEAD, Request, RiskStream};
+use crate::autodiff::{Dual, Real};
+use crate::rng::key_from_seed;
+use crate::sim::vehicle::PathControl;
+
+/// Derivative slots: (a_s, a_d) of each lookahead step.
+pub(crate) type D = Dual<{ 2 * MAX_LOOKAHEAD }>;
+
+/// `log sum exp` of the values.
+fn log_sum_exp<T: Real>(xs: impl Iterator<Item = T> + Clone) -> T {
+    let m = xs.clone().map(|x| x.val()).fold(f64::NEG_INFINITY, f64::max);
+    if m == f64::NEG_INFINITY {
+        return T::cst(f64::NEG_INFINITY);
+    }
+    let s = xs.fold(T::cst(0.0), |acc, x| if x.val() == f64::NEG_INFINITY { acc } else { acc + (x - m).exp() });
+    s.ln() + m
+}
+
+/// `log(gamma e^x + (1 - gamma) c)`: the persistence mixing of DESIGN.md in log space.
+fn forget<T: Real>(x: T, gamma: f64, c: f64) -> T {
+    if gamma >= 1.0 {
+        return x;
+    }
+    if x.val() == f64::NEG_INFINITY {
+        return T::cst(((1.0 - gamma) * c).ln());
+    }
+    (x.exp() * gamma + (1.0 - gamma) * c).ln()
+}
+
+/// One step of Algorithm 1 in log space, after the persistence factor gamma:
+/// `L_i = sum_k w_ik l_ik`, `pi_i <- pi_i L_i / sum_j pi_j L_j`, `w_ik <- w_ik l_ik / L_i`.
+/// An intent whose every mode has zero likelihood keeps its w (and gets pi = 0).
+pub fn update_log<T: Real>(log_pi: &mut [T], log_w: &mut [T], shape: &[usize], logl: &[T], gamma: f64) {
+    let ni = shape.len() as f64;
+    let mut off = 0;
+    let mut log_l = [T::cst(0.0); 64];
+    for (i, &k) in shape.iter().enumerate() {
+        log_pi[i] = forget(log_pi[i], gamma, 1.0 / ni);
+        for j in off..off + k {
+            log_w[j] = forget(log_w[j], gamma, 1.0 / k as f64);
+        }
+        let li = log_sum_exp((off..off + k).map(|j| log_w[j] + logl[j]));
+        if li.val() > f64::NEG_INFINITY {
+            for j in off..off + k {
+                log_w[j] = log_w[j] + logl[j] - li;
+            }
+        }
+        log_l[i] = li;
+        off += k;
+    }
+    let z = log_sum_exp((0..shape.len()).map(|i| log_pi[i] + log_l[i]));
+    for i in 0..shape.len() {
+        log_pi[i] = log_pi[i] + log_l[i] - z;
+    }
+}
+
+/// Eq. 4: `H = -sum_i pi_i log pi_i - sum_i sum_k w_ik log w_ik` (0 log 0 = 0).
+pub fn entropy_log<T: Real>(log_pi: &[T], log_w: &[T]) -> T {
+    let term = |acc: T, lp: &T| {
+        if lp.val() == f64::NEG_INFINITY {
+            acc
+        } else {
+            acc - lp.exp() * *lp
+        }
+    };
+    let h = log_pi.iter().fold(T::cst(0.0), term);
+    log_w.iter().fold(h, term)
+}
+
+/// `E[H]` and `dE[H]/du_t` (t < L; zero beyond) for a request.
+pub(crate) fn expected_entropy(ev: &CpuEvaluator, r: &Request<'_>) -> (f64, Vec<PathControl>) {
+    let p = &ev.params;
+    let lookahead = p.entropy_lookahead.min(r.controls.len());
+    let shape = ev.library.shape();
+    let nm = ev.library.num_modes();
+    let modes: Vec<_> = ev.library.modes().collect();
+    let snap = r.snapshot;
+    // Joint weights omega_ik = pi_i w_ik and their CDF for the stratified true modes.
+    let mut cdf = Vec::with_capacity(nm);
+    let mut acc = 0.0;
+    let mut off = 0;
+    for (i, &k) in shape.iter().enumerate() {
+        for j in off..off + k {
+            acc += snap.pi[i] * snap.w[j];
+            cdf.push(acc);
+        }
+        off += k;
+    }
+    let key = key_from_seed(r.key.seed);
+    let dt = ev.dt;
+    let h = 0.5 * dt * dt;
+    let samples = p.entropy_samples;
+    let mut total = D::cst(0.0);
+    let log_pi0: Vec<D> = snap.pi.iter().map(|&x| D::cst(x.ln())).collect();
+    let log_w0: Vec<D> = snap.w.iter().map(|&x| D::cst(x.ln())).collect();
+    let mut logl = vec![D::cst(0.0); nm];
+    for j in 0..samples {
+        let u = (j as f64 + 0.5) / samples as f64 * acc;
+        let truth = cdf.iter().position(|&c| u < c).unwrap_or(nm - 1);
+        let mode = modes[truth];
+        let mut log_pi = log_pi0.clone();
+        let mut log_w = log_w0.clone();
+        let mut x = [snap.ego.s, snap.ego.s_dot, snap.ego.d, snap.ego.d_dot].map(D::cst);
+        let (mut sh, mut vh) = (D::cst(snap.human_s), D::cst(snap.human_v));
+        let mut v_obs_prev = D::cst(snap.human_v);
+        let mut v_target = 0.0;
+        for t in 0..lookahead {
+            let z = super::rollout::normals(key, &r.key, RiskStream::Entropy, j, t, 0);
+            if t == 0 {
+                v_target = snap.human_v_ref + mode.target_mean() + mode.target_var().sqrt() * z[2];
+            }
+            let c = &r.controls[t];
+            let a_s = D::var(c.a_s, 2 * t);
+            let a_d = D::var(c.a_d, 2 * t + 1);
+            // The true human responds to the ego's current state.
+            let phi = ev.library.features.pressure(&ev.interaction, &x, sh, vh);
+            let a = mode.accel(v_target, vh, phi) + z[0] * mode.accel_sd;
+            let xn = [x[0] + x[1] * dt + a_s * h, x[1] + a_s * dt, x[2] + x[3] * dt + a_d * h, x[3] + a_d * dt];
+            let v1 = vh + a * dt;
+            let v1 = if v1.val() < 0.0 { D::cst(0.0) } else { v1 };
+            let s1 = sh + (vh + v1) * (0.5 * dt);
+            // The ego observes the new speed and updates its belief from the state it saw.
+            let v_obs = v1 + z[1] * ev.sensor_velocity_sd;
+            ev.library.log_likelihoods(
+                &ev.interaction,
+                &x,
+                sh,
+                v_obs_prev,
+                snap.human_v_ref,
+                v_obs - v_obs_prev,
+                dt,
+                ev.sensor_velocity_sd,
+                &mut logl,
+            );
+            update_log(&mut log_pi, &mut log_w, &shape, &logl, ev.gamma);
+            v_obs_prev = v_obs;
+            (x, sh, vh) = (xn, s1, v1);
+        }
+        total = total + entropy_log(&log_pi, &log_w);
+    }
+    let mean = total / samples as f64;
+    let mut grad = vec![PathControl::default(); r.controls.len()];
+    for (t, g) in grad.iter_mut().enumerate().take(lookahead) {
+        *g = PathControl {
+            a_s: mean.d[2 * t],
+            a_d: mean.d[2 * t + 1],
+        };
+    }
+    (mean.v, grad)
+}

@@ -1,0 +1,223 @@
+//! Monte Carlo risk and information: the CPU reference evaluator.
+//!
+//! For a batch of [`Request`]s (an episode snapshot, a mode (i, k) and a candidate control
+//! sequence `u_0..u_{N-1}` over the 30-step horizon), the evaluator returns per request:
+//!
+//! * **CVaR, VaR and the mean** of the cost over `S` sampled rollouts (Eq. 6):
+//!   `CVaR_alpha(i, k) = (1/m) sum_{s=1}^m J^(s)_desc`, `m = max(1, ceil(alpha S))` (with
+//!   `alpha S` that is integral up to rounding treated as integral: `ceil(alpha S - 1e-9)`), VaR
+//!   the m-th largest cost;
+//! * the **pathwise gradient** of CVaR with respect to the controls,
+//!   `(1/m) sum_{s in worst m} dJ^(s)/du`, by the adjoint (reverse) recursion through each of the
+//!   worst rollouts (ties in cost are broken by sample index);
+//! * on request, the **expected posterior entropy** `E[H(pi(t+L), w(t+L))]` after an `L`-step
+//!   lookahead under the plan (Eqs. 4-5) and its gradient with respect to `u_0..u_{L-1}`.
+//!
+//! **Rollout of sample s.** The ego follows the linear path-frame model with process noise,
+//! `xi_{t+1} = A xi_t + B u_t + w_t`, one standard normal disturbance per axis and step scaled
+//! by `process_noise` (so `w_t = (n_s z_1, n_sd z_1, n_d z_2, n_dd z_2)`, like an unmodelled
+//! acceleration); the human follows the
+//! mode's response model (`crate::human::modes`) with its target speed drawn once per sample,
+//! `v* ~ N(v_ref + mu_ik, Sigma_ik)`, and response noise `e_t ~ N(0, sa_ik^2)`:
+//! `a_t = kv (v* - v_t) + kp phi(xi_t, s_t, v_t) + e_t`, `v_{t+1} = max(0, v_t + a_t dt)`,
+//! `s_{t+1} = s_t + (v_t + v_{t+1}) dt / 2`. The ego's controls move the human through the
+//! pressure `phi`: that is the influence channel the gradient sees.
+//!
+//! **Cost.** `J^(s) = sum_{t=1}^N lambda_t exp(-(g_t - g_safe) / kappa)`, smooth in the controls
+//! and rising steeply as the clearance `g_t` goes to zero: merge, `g = sqrt(ds^2 + eps^2) - L`
+//! (bumper to bumper along the lane) weighted by the ego's lateral overlap with the main lane
+//! `lambda = sigma((d - (d_lane - W)) / kappa_d)`; crossing, `g = sqrt(de^2 + dh^2 + eps^2) - (L + W)/2`
+//! from the two cars' distances to the conflict point along their perpendicular paths,
+//! `lambda = 1`.
+//!
+//! **Expected entropy.** `S_H` lookahead samples, the true mode of sample j stratified over the
+//! current joint weights `omega` (inverse CDF at `(j + 1/2) / S_H`); the ego follows the plan's
+//! mean, the human the sample's mode with noise, the ego observes its speed with sensor noise and
+//! updates the belief by Algorithm 1 (with gamma) at each of the L steps; `E[H]` is the mean of
+//! the final entropies. Derivatives are exact (dual numbers through the whole lookahead,
+//! including the belief updates).
+//!
+//! **Random numbers** are Philox4x32-10 keyed by the experiment seed with counter
+//! `(trial, step, request, stream | sample | t | block)`, so the same request gives the same
+//! numbers on any thread, in any batch, on any backend.
+
+pub mod entropy;
+pub mod rollout;
+
+pub use rollout::{CostParams, Snapshot};
+
+use crate::human::modes::{Interaction, ModeLibrary};
+use crate::sim::vehicle::PathControl;
+use rayon::prelude::*;
+
+/// The evaluator's parameters (paper defaults in [`Default`]).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RiskParams {
+    /// S, rollouts per request. Default 100 (paper).
+    pub samples: usize,
+    /// alpha, the CVaR tail fraction. Default 0.05 (paper).
+    pub alpha: f64,
+    /// N, planning horizon in steps. Default 30 (paper: 3 s at 10 Hz).
+    pub horizon: usize,
+    /// Per-step process noise scales on (s, s_dot, d, d_dot) (one normal per axis). Default
+    /// (0.02 m, 0.05 m/s, 0.01 m, 0.02 m/s).
+    pub process_noise: [f64; 4],
+    /// L, expected-entropy lookahead in steps. Default 5.
+    pub entropy_lookahead: usize,
+    /// S_H, lookahead samples. Default 64.
+    pub entropy_samples: usize,
+    pub cost: CostParams,
+}
+
+impl Default for RiskParams {
+    fn default() -> Self {
+        Self {
+            samples: 100,
+            alpha: 0.05,
+            horizon: 30,
+            process_noise: [0.02, 0.05, 0.01, 0.02],
+            entropy_lookahead: 5,
+            entropy_samples: 64,
+            cost: CostParams::default(),
+        }
+    }
+}
+
+/// The most lookahead steps supported (the dual numbers are `2 L_MAX` wide).
+pub const MAX_LOOKAHEAD: usize = 8;
+
+impl RiskParams {
+    /// The tail size `m = max(1, ceil(alpha S))`.
+    pub fn tail_size(&self) -> usize {
+        tail_size(self.alpha, self.samples)
+    }
+
+    /// Checks ranges; the message names the field, the value and what is allowed.
+    pub fn validate(&self) -> Result<(), String> {
+        let e = |f: &str, v: String, a: &str| Err(format!("field `{f}` = {v}: {a}"));
+        if self.samples == 0 || self.samples > 1 << 19 {
+            return e("samples", self.samples.to_string(), "must be in [1, 524288]");
+        }
+        if !(self.alpha > 0.0 && self.alpha < 1.0) {
+            return e("alpha", self.alpha.to_string(), "must be in (0, 1)");
+        }
+        if self.horizon == 0 || self.horizon > 255 {
+            return e("horizon", self.horizon.to_string(), "must be in [1, 255] steps");
+        }
+        if self.entropy_lookahead == 0 || self.entropy_lookahead > MAX_LOOKAHEAD.min(self.horizon) {
+            return e("entropy_lookahead", self.entropy_lookahead.to_string(), "must be in [1, min(8, horizon)] steps");
+        }
+        if self.entropy_samples == 0 || self.entropy_samples > 1 << 19 {
+            return e("entropy_samples", self.entropy_samples.to_string(), "must be in [1, 524288]");
+        }
+        if self.process_noise.iter().any(|x| !(x.is_finite() && *x >= 0.0)) {
+            return e("process_noise", format!("{:?}", self.process_noise), "must be finite standard deviations >= 0");
+        }
+        self.cost.validate()
+    }
+}
+
+/// `m = max(1, ceil(alpha S))`, with products that are integral up to rounding treated as
+/// integral (0.07 * 100 is 7.000000000000001 in binary floating point; m is 7).
+pub fn tail_size(alpha: f64, samples: usize) -> usize {
+    let x = alpha * samples as f64;
+    ((x - 1e-9).ceil() as usize).clamp(1, samples.max(1))
+}
+
+/// Which random stream a draw belongs to (part of the counter).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum RiskStream {
+    Rollout = 1,
+    Entropy = 2,
+}
+
+/// The counter-based key of a request's random numbers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct RequestKey {
+    pub seed: u64,
+    pub trial: u32,
+    pub step: u32,
+    /// The request's index within its episode's step (mode index, or any caller-chosen id).
+    pub request: u32,
+}
+
+/// One evaluation request.
+#[derive(Debug, Clone, Copy)]
+pub struct Request<'a> {
+    pub snapshot: &'a Snapshot,
+    /// Mode index in the library (intent-major).
+    pub mode: usize,
+    /// `u_0..u_{N-1}`.
+    pub controls: &'a [PathControl],
+    pub key: RequestKey,
+    /// Estimate CVaR, VaR, the mean and the CVaR gradient (NaN and empty otherwise).
+    pub cvar: bool,
+    /// Estimate `E[H]` and its gradient (NaN and empty otherwise).
+    pub entropy: bool,
+}
+
+/// What the evaluator returns for a request.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Evaluation {
+    pub mean: f64,
+    pub var: f64,
+    pub cvar: f64,
+    /// dCVaR/du_t, t = 0..N-1.
+    pub cvar_grad: Vec<PathControl>,
+    /// `E[H]` after the lookahead (NaN when not requested).
+    pub expected_entropy: f64,
+    /// `dE[H]/du_t` for t < L (zero beyond; empty when not requested).
+    pub entropy_grad: Vec<PathControl>,
+}
+
+/// An evaluator backend.
+pub trait Evaluator: Send + Sync {
+    /// A short name (`cpu`, `wgpu`).
+    fn name(&self) -> &str;
+    /// Evaluates every request; `out` gets one evaluation per request, in order.
+    fn evaluate(&self, requests: &[Request<'_>], out: &mut Vec<Evaluation>);
+}
+
+/// The CPU reference evaluator (rayon over requests).
+#[derive(Debug, Clone)]
+pub struct CpuEvaluator {
+    pub params: RiskParams,
+    pub library: ModeLibrary,
+    pub interaction: Interaction,
+    pub dt: f64,
+    pub footprint: crate::sim::vehicle::Footprint,
+    pub sensor_velocity_sd: f64,
+    pub gamma: f64,
+}
+
+impl CpuEvaluator {
+    /// Evaluates one request (the unit of work; results do not depend on batching).
+    pub fn evaluate_one(&self, r: &Request<'_>) -> Evaluation {
+        let mut ev = if r.cvar {
+            rollout::evaluate_cvar(self, r)
+        } else {
+            Evaluation { mean: f64::NAN, var: f64::NAN, cvar: f64::NAN, ..Evaluation::default() }
+        };
+        if r.entropy {
+            let (h, g) = entropy::expected_entropy(self, r);
+            ev.expected_entropy = h;
+            ev.entropy_grad = g;
+        } else {
+            ev.expected_entropy = f64::NAN;
+        }
+        ev
+    }
+}
+
+impl Evaluator for CpuEvaluator {
+    fn name(&self) -> &str {
+        "cpu"
+    }
+
+    fn evaluate(&self, requests: &[Request<'_>], out: &mut Vec<Evaluation>) {
+        out.clear();
+        requests.par_iter().map(|r| self.evaluate_one(r)).collect_into_vec(out);
+    }
+}

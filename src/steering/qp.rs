@@ -1,0 +1,415 @@
+//! The per-mode steering QP of Eqs. 7-12, solved with clarabel.
+//!
+//! For mode (i, k), with the ego's open-loop Gaussian `N(mu_t, Sigma_t)` over the horizon
+//! (Eqs. 9-10: `mu_{t+1} = A mu_t + B u_t`, `Sigma_{t+1} = A Sigma_t A^T + B W B^T`, which does not
+//! depend on u) and the mode's ego target `N(mu*_ik, Sigma*_ik)`, one sequential-convex
+//! iteration around the nominal plan `u_bar` solves
+//!
+//! ```text
+//! min_{u, sigma}  1/2 (mu_N(u) - mu*)^T Sigma*^-1 (mu_N(u) - mu*)          J_influence (Eq. 8), up to constants
+//!               + rho_u/2 |u|^2 + rho_du/2 sum_t |u_t - u_{t-1}|^2          regularisation (ours)
+//!               + lambda_H grad E[H](u_bar)^T (u - u_bar)                   J_probe (Eq. 5), linearised
+//!               + beta sigma
+//! s.t.  CVaR(u_bar) + grad CVaR(u_bar)^T (u - u_bar) <= J_bar + sigma,  sigma >= 0      Eq. 11, linearised, with slack
+//!       u_min <= u_t <= u_max,  |u - u_bar|_inf <= Delta                  bounds and the trust region
+//! ```
+//!
+//! with `mu_N(u) = A^N xi_0 + sum_t A^{N-1-t} B u_t`. The KL divergence of Eq. 8 between the
+//! terminal Gaussians is `1/2 [tr(Sigma*^-1 Sigma_N) + (mu* - mu_N)^T Sigma*^-1 (mu* - mu_N) - n
+//! + ln(det Sigma* / det Sigma_N)]`; with the open-loop covariance only the quadratic term depends
+//! on u, which is why the problem is a QP (DESIGN.md). Our readings: `beta` penalises the
+//! CVaR slack (the paper lists beta = 5 without defining it); the regularisation terms are ours,
+//! small, and keep the plan smooth where the paper's objective does not determine it.
+//!
+//! The QP's structure (P, the sparsity of A, the cones) is built once per mode; each iteration
+//! updates q, the CVaR row of A and b in place (clarabel's data updates; presolve and
+//! zero-dropping are off so the structure stays fixed). A failed or infeasible solve is a
+//! [`QpStatus`], never a panic.
+
+use crate::sim::vehicle::{PathControl, PathState};
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+
+/// Weights of the QP that do not change between steps.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct QpWeights {
+    /// `Sigma*^-1` diagonal over (s, s_dot, d, d_dot).
+    pub target_precision: [f64; 4],
+    pub rho_u: f64,
+    pub rho_du: f64,
+    pub beta: f64,
+}
+
+/// The data of one solve.
+#[derive(Debug, Clone, Copy)]
+pub struct QpData<'a> {
+    pub xi0: PathState,
+    /// `mu*` over (s, s_dot, d, d_dot).
+    pub target: [f64; 4],
+    /// The control applied at the previous step (for the first difference).
+    pub u_prev: PathControl,
+    /// The linearisation point.
+    pub nominal: &'a [PathControl],
+    /// `(CVaR(u_bar), grad)`, or `None` for no CVaR constraint.
+    pub cvar: Option<(f64, &'a [PathControl])>,
+    pub cvar_limit: f64,
+    /// `lambda_H grad E[H]`, or `None` for no probing.
+    pub probe_grad: Option<&'a [PathControl]>,
+    /// `(a_s min, a_s max, a_d max)`.
+    pub bounds: (f64, f64, f64),
+    pub trust_region: f64,
+}
+
+/// How a solve ended.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum QpStatus {
+    Solved,
+    /// Solved to reduced accuracy (accepted).
+    AlmostSolved,
+    /// Anything else clarabel reported (infeasible, iteration limit, numerical error...).
+    Failed(String),
+}
+
+impl QpStatus {
+    pub fn is_ok(&self) -> bool {
+        matches!(self, Self::Solved | Self::AlmostSolved)
+    }
+}
+
+/// A solve's result.
+#[derive(Debug, Clone, PartialEq)]
+pub struct QpSolution {
+    pub status: QpStatus,
+    pub u: Vec<PathControl>,
+    /// The CVaR slack sigma.
+    pub slack: f64,
+    pub iterations: u32,
+}
+
+/// A mode's QP, structure built once.
+///
+/// The plan is parametrised by move blocking: the controls are held over blocks of `block`
+/// steps (the last block may be shorter), so the QP has `2 ceil(N / block) + 1` variables
+/// while the model, the targets and the gradients stay per step.
+pub struct SteeringQp {
+    n: usize,
+    block: usize,
+    nb: usize,
+    dt: f64,
+    weights: QpWeights,
+    p: CscMatrix<f64>,
+    a: CscMatrix<f64>,
+    cones: Vec<SupportedConeT<f64>>,
+    settings: DefaultSettings<f64>,
+    solver: Option<DefaultSolver<f64>>,
+    q: Vec<f64>,
+    b: Vec<f64>,
+}
+
+impl std::fmt::Debug for SteeringQp {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SteeringQp").field("n", &self.n).field("weights", &self.weights).finish()
+    }
+}
+
+impl SteeringQp {
+    /// The QP for a horizon of `n` steps of `dt`, controls held over blocks of `block` steps.
+    pub fn new(n: usize, dt: f64, weights: QpWeights, block: usize) -> Self {
+        let block = block.clamp(1, n.max(1));
+        let nb = n.div_ceil(block);
+        let nu = 2 * n;
+        // P (upper triangle, column-major): Gamma^T Q Gamma + rho_u I + rho_du D^T D over u.
+        let gamma_pos = |t: usize| dt * dt * ((n - 1 - t) as f64 + 0.5);
+        let gamma_vel = dt;
+        let mut dense = vec![0.0; nu * nu];
+        let [qs, qv, qd, qdd] = weights.target_precision;
+        for axis in 0..2 {
+            let (qp, qvv) = if axis == 0 { (qs, qv) } else { (qd, qdd) };
+            for t1 in 0..n {
+                for t2 in 0..n {
+                    let v = qp * gamma_pos(t1) * gamma_pos(t2) + qvv * gamma_vel * gamma_vel;
+                    dense[(2 * t1 + axis) * nu + 2 * t2 + axis] += v;
+                }
+                let diag = weights.rho_u + weights.rho_du * if t1 + 1 < n { 2.0 } else { 1.0 };
+                dense[(2 * t1 + axis) * nu + 2 * t1 + axis] += diag;
+                if t1 + 1 < n {
+                    dense[(2 * t1 + axis) * nu + 2 * (t1 + 1) + axis] -= weights.rho_du;
+                    dense[(2 * (t1 + 1) + axis) * nu + 2 * t1 + axis] -= weights.rho_du;
+                }
+            }
+        }
+        // Reduce to the blocked variables: P_v = M^T P_u M.
+        let nv = 2 * nb + 1;
+        let mut pv = vec![0.0; nv * nv];
+        for r in 0..nu {
+            for c in 0..nu {
+                let (br, bc) = (2 * ((r / 2) / block) + r % 2, 2 * ((c / 2) / block) + c % 2);
+                pv[br * nv + bc] += dense[r * nu + c];
+            }
+        }
+        let (mut colptr, mut rowval, mut nzval) = (vec![0], Vec::new(), Vec::new());
+        for c in 0..nv {
+            if c < 2 * nb {
+                for r in 0..=c {
+                    if r % 2 == c % 2 {
+                        rowval.push(r);
+                        nzval.push(pv[r * nv + c]);
+                    }
+                }
+            }
+            colptr.push(rowval.len());
+        }
+        let p = CscMatrix::new(nv, nv, colptr, rowval, nzval);
+        // A: row 0 the CVaR row, row 1 -sigma <= 0, then +u_j <= hi_j and -u_j <= -lo_j.
+        let m = 2 + 4 * nb;
+        let (mut colptr, mut rowval, mut nzval) = (vec![0], Vec::new(), Vec::new());
+        for j in 0..2 * nb {
+            rowval.extend([0, 2 + 2 * j, 3 + 2 * j]);
+            nzval.extend([0.0, 1.0, -1.0]);
+            colptr.push(rowval.len());
+        }
+        rowval.extend([0, 1]);
+        nzval.extend([-1.0, -1.0]);
+        colptr.push(rowval.len());
+        let a = CscMatrix::new(m, nv, colptr, rowval, nzval);
+        let settings = DefaultSettingsBuilder::default()
+            .verbose(false)
+            .presolve_enable(false)
+            .input_sparse_dropzeros(false)
+            .max_iter(100)
+            .build()
+            .expect("valid clarabel settings");
+        Self {
+            n,
+            block,
+            nb,
+            dt,
+            weights,
+            p,
+            a,
+            cones: vec![SupportedConeT::NonnegativeConeT(m)],
+            settings,
+            solver: None,
+            q: vec![0.0; nv],
+            b: vec![0.0; m],
+        }
+    }
+
+    /// The terminal mean `mu_N(u)` of the linear model from `xi0`.
+    pub fn terminal_mean(&self, xi0: &PathState, u: &[PathControl]) -> [f64; 4] {
+        let (n, dt) = (self.n, self.dt);
+        let mut m = [xi0.s + n as f64 * dt * xi0.s_dot, xi0.s_dot, xi0.d + n as f64 * dt * xi0.d_dot, xi0.d_dot];
+        for (t, c) in u.iter().enumerate() {
+            let g = dt * dt * ((n - 1 - t) as f64 + 0.5);
+            m[0] += g * c.a_s;
+            m[1] += dt * c.a_s;
+            m[2] += g * c.a_d;
+            m[3] += dt * c.a_d;
+        }
+        m
+    }
+
+    /// The quadratic part of J_influence plus the regularisation at `u` (the QP's objective
+    /// without the linearised terms).
+    pub fn influence_cost(&self, xi0: &PathState, target: &[f64; 4], u_prev: &PathControl, u: &[PathControl]) -> f64 {
+        let m = self.terminal_mean(xi0, u);
+        let w = &self.weights;
+        let mut j = 0.0;
+        for k in 0..4 {
+            j += 0.5 * w.target_precision[k] * (m[k] - target[k]).powi(2);
+        }
+        let mut prev = *u_prev;
+        for c in u {
+            j += 0.5 * w.rho_u * (c.a_s * c.a_s + c.a_d * c.a_d);
+            j += 0.5 * w.rho_du * ((c.a_s - prev.a_s).powi(2) + (c.a_d - prev.a_d).powi(2));
+            prev = *c;
+        }
+        j
+    }
+
+    /// Solves one iteration (module docs).
+    pub fn solve(&mut self, d: &QpData<'_>) -> QpSolution {
+        let (n, nb, block) = (self.n, self.nb, self.block);
+        let dt = self.dt;
+        let w = self.weights;
+        let blk = |t: usize| t / block;
+        // q_u = Gamma^T Q (c - mu*) - rho_du [u_prev, 0...] + lambda_H g, reduced to blocks;
+        // q_sigma = beta.
+        let c = self.terminal_mean(&d.xi0, &[]);
+        let r = [c[0] - d.target[0], c[1] - d.target[1], c[2] - d.target[2], c[3] - d.target[3]];
+        self.q.fill(0.0);
+        for t in 0..n {
+            let g = dt * dt * ((n - 1 - t) as f64 + 0.5);
+            let mut qs = w.target_precision[0] * r[0] * g + w.target_precision[1] * r[1] * dt;
+            let mut qd = w.target_precision[2] * r[2] * g + w.target_precision[3] * r[3] * dt;
+            if let Some(pg) = d.probe_grad {
+                qs += pg[t].a_s;
+                qd += pg[t].a_d;
+            }
+            if t == 0 {
+                qs -= w.rho_du * d.u_prev.a_s;
+                qd -= w.rho_du * d.u_prev.a_d;
+            }
+            self.q[2 * blk(t)] += qs;
+            self.q[2 * blk(t) + 1] += qd;
+        }
+        self.q[2 * nb] = w.beta;
+        // The CVaR row (block sums of the per-step gradient) and the bounds around the block
+        // means of the nominal plan.
+        let (lo_s, hi_s, ad_max) = d.bounds;
+        let mut grad_dot_nominal = 0.0;
+        let mut gb = vec![(0.0, 0.0); nb];
+        let mut mean = vec![(0.0, 0.0, 0usize); nb];
+        for t in 0..n {
+            if let Some((_, g)) = d.cvar {
+                gb[blk(t)].0 += g[t].a_s;
+                gb[blk(t)].1 += g[t].a_d;
+                grad_dot_nominal += g[t].a_s * d.nominal[t].a_s + g[t].a_d * d.nominal[t].a_d;
+            }
+            let e = &mut mean[blk(t)];
+            e.0 += d.nominal[t].a_s;
+            e.1 += d.nominal[t].a_d;
+            e.2 += 1;
+        }
+        for b in 0..nb {
+            self.a.nzval[3 * (2 * b)] = gb[b].0;
+            self.a.nzval[3 * (2 * b + 1)] = gb[b].1;
+            let (u0s, u0d) = (mean[b].0 / mean[b].2 as f64, mean[b].1 / mean[b].2 as f64);
+            let tr = d.trust_region;
+            let (s_hi, d_hi) = (hi_s.min(u0s + tr), ad_max.min(u0d + tr));
+            self.b[2 + 4 * b] = s_hi;
+            self.b[3 + 4 * b] = -(lo_s.max(u0s - tr)).min(s_hi);
+            self.b[4 + 4 * b] = d_hi;
+            self.b[5 + 4 * b] = -((-ad_max).max(u0d - tr)).min(d_hi);
+        }
+        self.b[0] = match d.cvar {
+            Some((v, _)) => d.cvar_limit - v + grad_dot_nominal,
+            None => 1.0,
+        };
+        self.b[1] = 0.0;
+        let solver = match &mut self.solver {
+            Some(s) => {
+                let ok = s.update_q(&self.q).is_ok() && s.update_b(&self.b).is_ok() && s.update_A(&self.a.nzval).is_ok();
+                if !ok {
+                    self.solver = None;
+                    return self.solve(d);
+                }
+                s
+            }
+            None => match DefaultSolver::new(&self.p, &self.q, &self.a, &self.b, &self.cones, self.settings.clone()) {
+                Ok(s) => self.solver.insert(s),
+                Err(e) => {
+                    return QpSolution {
+                        status: QpStatus::Failed(format!("setup: {e}")),
+                        u: d.nominal.to_vec(),
+                        slack: 0.0,
+                        iterations: 0,
+                    };
+                }
+            },
+        };
+        solver.solve();
+        let sol = &solver.solution;
+        let status = match sol.status {
+            SolverStatus::Solved => QpStatus::Solved,
+            SolverStatus::AlmostSolved => QpStatus::AlmostSolved,
+            other => QpStatus::Failed(format!("{other:?}")),
+        };
+        let ok = status.is_ok() && sol.x.iter().all(|x| x.is_finite());
+        let u = if ok {
+            (0..n).map(|t| PathControl { a_s: sol.x[2 * blk(t)], a_d: sol.x[2 * blk(t) + 1] }).collect()
+        } else {
+            d.nominal.to_vec()
+        };
+        QpSolution {
+            status: if ok || !status.is_ok() { status } else { QpStatus::Failed("non-finite solution".into()) },
+            u,
+            slack: if ok { sol.x[2 * nb].max(0.0) } else { 0.0 },
+            iterations: sol.iterations,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn weights() -> QpWeights {
+        QpWeights { target_precision: [1.0 / 9.0, 1.0 / 2.25, 1.0 / 0.09, 4.0], rho_u: 0.01, rho_du: 0.1, beta: 5.0 }
+    }
+
+    fn data<'a>(nominal: &'a [PathControl], cvar: Option<(f64, &'a [PathControl])>) -> QpData<'a> {
+        QpData {
+            xi0: PathState { s: 0.0, s_dot: 8.0, d: 0.0, d_dot: 0.0 },
+            target: [30.0, 10.0, 3.5, 0.0],
+            u_prev: PathControl::default(),
+            nominal,
+            cvar,
+            cvar_limit: 10.0,
+            probe_grad: None,
+            bounds: (-6.0, 3.0, 3.0),
+            trust_region: 10.0,
+        }
+    }
+
+    /// Without constraints binding, the QP's solution is the stationary point of its objective:
+    /// compare with the objective evaluated directly (no better point nearby).
+    #[test]
+    fn unconstrained_solution_is_the_minimiser() {
+        let n = 30;
+        let mut qp = SteeringQp::new(n, 0.1, weights(), 1);
+        let nominal = vec![PathControl::default(); n];
+        let sol = qp.solve(&data(&nominal, None));
+        assert_eq!(sol.status, QpStatus::Solved);
+        let d = data(&nominal, None);
+        let j0 = qp.influence_cost(&d.xi0, &d.target, &d.u_prev, &sol.u);
+        for t in [0, 7, 29] {
+            for dir in [(1.0, 0.0), (0.0, 1.0)] {
+                for h in [1e-3, -1e-3] {
+                    let mut v = sol.u.clone();
+                    v[t].a_s += h * dir.0;
+                    v[t].a_d += h * dir.1;
+                    assert!(qp.influence_cost(&d.xi0, &d.target, &d.u_prev, &v) >= j0 - 1e-9);
+                }
+            }
+        }
+        // It heads for the target: terminal mean closer than doing nothing.
+        let m = qp.terminal_mean(&d.xi0, &sol.u);
+        assert!((m[2] - 3.5).abs() < 0.5, "{m:?}");
+        assert!((m[1] - 10.0).abs() < 1.0, "{m:?}");
+    }
+
+    /// A binding linearised CVaR constraint: with gradient g = 1 on the first 15 a_d and
+    /// CVaR(0) = 9, J_bar = 10, the plan must keep sum_{t<15} a_d <= 1 + sigma; with beta = 5 it
+    /// pays some slack only if that is cheaper. Re-solving with the same data gives the same answer (in-place updates).
+    #[test]
+    fn cvar_constraint_binds_and_updates_in_place() {
+        let n = 30;
+        let mut qp = SteeringQp::new(n, 0.1, weights(), 1);
+        let nominal = vec![PathControl::default(); n];
+        let grad: Vec<PathControl> = (0..n).map(|t| PathControl { a_s: 0.0, a_d: if t < 15 { 1.0 } else { 0.0 } }).collect();
+        let free = qp.solve(&data(&nominal, None));
+        let sum_free: f64 = free.u[..15].iter().map(|c| c.a_d).sum();
+        let bound = qp.solve(&data(&nominal, Some((9.0, &grad))));
+        assert_eq!(bound.status, QpStatus::Solved);
+        let sum: f64 = bound.u[..15].iter().map(|c| c.a_d).sum();
+        assert!(sum_free > 1.5, "{sum_free}");
+        assert!(sum <= 1.0 + bound.slack + 1e-6, "{sum} vs 1 + {}", bound.slack);
+        let again = qp.solve(&data(&nominal, Some((9.0, &grad))));
+        assert_eq!(again.u, bound.u);
+        // Bounds hold.
+        assert!(bound.u.iter().all(|c| c.a_s >= -6.0 - 1e-7 && c.a_s <= 3.0 + 1e-7 && c.a_d.abs() <= 3.0 + 1e-7));
+    }
+
+    #[test]
+    fn trust_region_limits_the_step() {
+        let n = 10;
+        let mut qp = SteeringQp::new(n, 0.1, weights(), 1);
+        let nominal = vec![PathControl::default(); n];
+        let mut d = data(&nominal, None);
+        d.trust_region = 0.25;
+        let sol = qp.solve(&d);
+        assert!(sol.status.is_ok());
+        assert!(sol.u.iter().all(|c| c.a_s.abs() <= 0.25 + 1e-7 && c.a_d.abs() <= 0.25 + 1e-7));
+    }
+}
