@@ -18,6 +18,7 @@
 pub mod belief;
 pub mod autodiff;
 pub mod bench;
+pub mod experiment;
 pub mod geometry;
 pub mod human;
 pub mod math;

@@ -64,6 +64,7 @@ fn costs_match_the_cvxpy_reference() {
     let (mut worst, mut worst_name) = (0.0f64, String::new());
     let mut worst_terminal = 0.0f64;
     let mut compared = 0;
+    let mut infeasible = Vec::new();
     for rec in records {
         let name = rec["name"].as_str().unwrap();
         let sol = solve(&problem_of(rec)).unwrap();
@@ -73,6 +74,7 @@ fn costs_match_the_cvxpy_reference() {
                 "{name}: cvxpy says {} / {}, we say Solved",
                 rec["status_mean"], rec["status_covariance"]
             );
+            infeasible.push(format!("{name}: {}", sol.status));
             continue;
         }
         assert_eq!(sol.status, "Solved", "{name}");
@@ -113,6 +115,8 @@ fn costs_match_the_cvxpy_reference() {
         compared += 1;
     }
     assert!(compared >= 20, "only {compared} feasible problems compared");
+    assert!(infeasible.len() >= 2, "{infeasible:?}");
+    println!("not solvable per cvxpy, and not solved here: {infeasible:?}");
     println!(
         "{compared} problems: max relative cost error vs cvxpy {worst:.2e} ({worst_name}), max relative terminal covariance difference {worst_terminal:.2e}"
     );

@@ -269,9 +269,11 @@ def main():
         clarabel_options=CLARABEL_OPTS,
         clarabel_fallback_options=CLARABEL_FALLBACK_OPTS,
         scs_options=SCS_OPTS,
-        problems=records,
     )
-    OUT.write_text(json.dumps(doc, indent=1) + "\n")
+    # Readable and diffable: the header indented, then one problem record per line.
+    head = json.dumps(doc, indent=1)[:-2]
+    body = ",\n  ".join(json.dumps(r) for r in records)
+    OUT.write_text(f'{head},\n "problems": [\n  {body}\n ]\n}}\n')
     print(f"wrote {OUT.relative_to(ROOT)} ({len(records)} problems)", file=sys.stderr)
 
 

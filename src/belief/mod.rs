@@ -86,9 +86,11 @@
 
 mod error;
 mod hierarchical;
+mod tracker;
 
 pub use error::{BeliefError, Distribution};
 pub use hierarchical::{HierarchicalBelief, NORMALISATION_TOLERANCE, UpdateInfo};
+pub use tracker::BeliefTracker;
 
 #[cfg(test)]
 mod tests;

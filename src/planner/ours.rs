@@ -32,7 +32,7 @@
 //! K_i = 1).
 
 use super::{Observation, Plan, PlanStatus, Planner, PlannerContext};
-use crate::belief::HierarchicalBelief;
+use crate::belief::{BeliefTracker, HierarchicalBelief};
 use crate::human::modes::{Interaction, ModeLibrary, Place};
 use crate::risk::{CostParams, CpuEvaluator, Evaluation, Evaluator, Request, RequestKey, RiskParams, Snapshot};
 use crate::scenario::Geometry;
@@ -156,14 +156,12 @@ pub struct OursPlanner {
     library: ModeLibrary,
     evaluator: Option<CpuEvaluator>,
     geometry: Option<Geometry>,
-    belief: HierarchicalBelief,
+    tracker: BeliefTracker,
     qps: Vec<SteeringQp>,
     plans: Vec<Vec<PathControl>>,
     trust: Vec<f64>,
     mixed: Vec<PathControl>,
     last_control: PathControl,
-    prev: Option<([f64; 4], f64, f64)>,
-    v_ref: f64,
     cruise_speed: f64,
     limits: crate::sim::vehicle::EgoLimits,
     length: f64,
@@ -177,21 +175,19 @@ impl OursPlanner {
     /// `name` is what records call it (`ours`, `ours-noprobe`, ...).
     pub fn new(name: &str, params: OursParams, library: ModeLibrary) -> Self {
         let library = if params.flat { library.flattened() } else { library };
-        let belief = HierarchicalBelief::uniform(&library.shape()).expect("a validated library has a valid shape");
+        let tracker = BeliefTracker::new(&library);
         Self {
             name: name.to_string(),
             params,
             library,
             evaluator: None,
             geometry: None,
-            belief,
+            tracker,
             qps: Vec::new(),
             plans: Vec::new(),
             trust: Vec::new(),
             mixed: Vec::new(),
             last_control: PathControl::default(),
-            prev: None,
-            v_ref: 0.0,
             cruise_speed: 0.0,
             limits: crate::sim::vehicle::EgoLimits { accel_min: -6.0, accel_max: 3.0, yaw_rate_max: 0.6, speed_max: 20.0 },
             length: 4.5,
@@ -203,7 +199,7 @@ impl OursPlanner {
 
     /// The current belief.
     pub fn belief(&self) -> &HierarchicalBelief {
-        &self.belief
+        &self.tracker.belief
     }
 
     fn fallback(&self, xi: &PathState, lane_d: f64, why: String) -> Plan {
@@ -222,7 +218,7 @@ impl OursPlanner {
         // The human's mean response along the ego's plan.
         let mut x = [xi.s, xi.s_dot, xi.d, xi.d_dot];
         let (mut sh, mut vh) = (hs, hv);
-        let v_target = self.v_ref + m.target_mean();
+        let v_target = self.tracker.v_ref + m.target_mean();
         for u in plan {
             let phi = self.library.features.pressure(&ev.interaction, &x, sh, vh);
             let a = m.accel(v_target, vh, phi);
@@ -304,7 +300,7 @@ impl Planner for OursPlanner {
             sensor_velocity_sd: sc.config.sensor().velocity_std.max(1e-3),
             gamma: p.gamma,
         });
-        self.belief = HierarchicalBelief::uniform(&self.library.shape()).expect("valid shape");
+        self.tracker = BeliefTracker::new(&self.library);
         let nm = self.library.num_modes();
         if self.qps.len() != nm {
             self.qps = self
@@ -330,7 +326,6 @@ impl Planner for OursPlanner {
         self.trust = vec![p.trust_region; nm];
         self.mixed = vec![PathControl::default(); p.horizon];
         self.last_control = PathControl::default();
-        self.prev = None;
     }
 
     fn plan(&mut self, obs: &Observation<'_>, diag: &mut [f64]) -> Plan {
@@ -347,24 +342,17 @@ impl Planner for OursPlanner {
         let Some(h) = obs.others.first() else {
             return self.fallback(&xi, lane_d, "no interacting vehicle observed".into());
         };
-        let x_now = [xi.s, xi.s_dot, xi.d, xi.d_dot];
         // 1-2. Belief update from the observed speed change.
         if obs.step == 0 {
-            self.v_ref = h.v;
             self.cruise_speed = (xi.s_dot + p.speed_gain).min(self.limits.speed_max);
         }
-        if let Some((x_prev, s_prev, v_prev)) = self.prev {
-            let mut logl = vec![0.0; self.library.num_modes()];
-            self.library.log_likelihoods(&ev.interaction, &x_prev, s_prev, v_prev, self.v_ref, h.v - v_prev, ev.dt, ev.sensor_velocity_sd, &mut logl);
-            // A refused update (non-finite evidence) keeps the prior; nothing else to do.
-            let _ = self.belief.update(&logl, p.gamma);
-        }
-        self.prev = Some((x_now, h.s, h.v));
-        let pi = self.belief.pi();
-        let w: Vec<f64> = (0..self.belief.num_intents()).flat_map(|i| self.belief.w(i)).collect();
-        let omega = self.belief.omega();
+        self.tracker.observe(&self.library, &ev.interaction, &xi, h.s, h.v, ev.dt, ev.sensor_velocity_sd, p.gamma);
+        let belief = &self.tracker.belief;
+        let pi = belief.pi();
+        let w: Vec<f64> = (0..belief.num_intents()).flat_map(|i| belief.w(i)).collect();
+        let omega = belief.omega();
         let active: Vec<usize> = (0..omega.len()).filter(|&m| omega[m] > p.epsilon).collect();
-        let snapshot = Snapshot { ego: xi, human_s: h.s, human_v: h.v, human_v_ref: self.v_ref, pi: pi.clone(), w: w.clone() };
+        let snapshot = Snapshot { ego: xi, human_s: h.s, human_v: h.v, human_v_ref: self.tracker.v_ref, pi: pi.clone(), w: w.clone() };
         let key = |request: u32| RequestKey { seed: self.seed, trial: self.trial, step: obs.step, request };
         let nm = omega.len() as u32;
         // Warm starts.
@@ -486,7 +474,7 @@ impl Planner for OursPlanner {
             diag[k] = *v;
             k += 1;
         }
-        diag[k] = self.belief.entropy();
+        diag[k] = self.tracker.belief.entropy();
         diag[k + 1] = probe.as_ref().map_or(f64::NAN, |p| p.0);
         k += 2;
         let base = k;
