@@ -35,6 +35,7 @@ fn snapshot(kind: ScenarioKind) -> Snapshot {
         human_v_ref: hv,
         pi: vec![0.5, 0.3, 0.2],
         w: vec![0.2, 0.5, 0.3, third, third, third, 0.6, 0.3, 0.1],
+        filters: ModeLibrary::builtin().filters_init(hv, hv, 0.01),
     }
 }
 

@@ -1,9 +1,10 @@
 //! Does the mode library explain each human type? The confusion matrix of the belief's most
 //! likely intent against the CEI driver's true type.
 //!
-//! For each true type, `episodes` trials run with that type forced and a passive `idm` ego (so
+//! For each true type, `episodes` trials run with that type forced and a passive `idm` ego, so
 //! the evidence is what the human does on its own and in reaction to ordinary driving, not to
-//! probing). A [`BeliefTracker`] follows the interacting human from the ego's noisy observations,
+//! probing (probing is `ours`'s business, and a fixed scripted probe provokes reactions, such as
+//! emergency braking, that every type shares). A [`BeliefTracker`] follows the interacting human from the ego's noisy observations,
 //! exactly as `ours` does, and after `after` seconds (or at the episode's end if it is shorter)
 //! its most likely intent is counted against the true type. Intent i of the library is matched
 //! with type i (aggressive, neutral, cooperative).

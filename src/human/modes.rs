@@ -16,19 +16,23 @@
 //! * merge: `phi = sigma((d + tau_p d_dot - d_line) / kd) * sigma((s_e - s_h) / ks)`: the ego's
 //!   predicted lateral progress over the lane line times its longitudinal advantage;
 //! * crossing: `phi = sigma((t_h - t_e) / kt) * sigma((T_near - t_e) / kn) * sigma((e_1 - s_e) / 1 m)
-//!   * sigma((h_1 - s_h) / 1 m)`, with arrival times at the zone entries
+//!   * sigma((h_1 - s_h) / 1 m) * c_x`, with arrival times at the zone entries
 //!   `t = (entry - s) / sqrt(v^2 + c^2)`: the ego's time advantage while it is near the zone and
-//!   neither car has left it.
+//!   neither car has left it, scaled by `crossing_scale` c_x so that one set of gains fits both
+//!   scenarios.
 //!
 //! Every function of the state is written over [`Real`], so the evaluator gets exact pathwise
 //! derivatives from dual numbers.
 //!
-//! **Likelihood** (the `l_ik = p(z | i, k)` of Algorithm 1). The observation is the human's
-//! observed speed; between consecutive observations the speed change under mode (i, k) is
-//! Gaussian with mean `a_ik dt` (at the target mean) and variance
-//! `(sa_ik dt)^2 + (kv_ik dt)^2 Sigma_ik + 2 sv^2` (sv the sensor's speed noise). Consecutive
-//! differences share an observation, so treating them as independent slightly overcounts the
-//! evidence; the intent-persistence factor gamma keeps the belief from locking in.
+//! **Likelihood** (the `l_ik = p(z(t) | i, k)` of Algorithm 1). The observation is the human's
+//! observed speed `z = v + n`, `n ~ N(0, sv^2)`. Under mode (i, k) the pair `(v, v*)` is a
+//! linear-Gaussian state (`v* ` constant, `v' = v + dt (kv (v* - v) + kp phi) + e dt` with `phi`
+//! computed from the states the ego observed at the previous step), so each mode runs a
+//! two-state Kalman filter ([`ModeFilter`]) started at the first observation with
+//! `(v, v*) ~ N((z_0, v_ref + mu_ik), diag(sv^2, Sigma_ik))`, and `l_ik` is its one-step predictive
+//! density of the new observation, `N(z; v^-, P^-_vv + sv^2)`. These are the exact sequential
+//! likelihoods `p(z(t) | z(<t), i, k)` of the mode's model (no double counting of the sensor
+//! noise, which consecutive speed differences would do).
 //!
 //! Each mode also names the ego's target distribution under it (`ego_target`): where the ego
 //! should end up relative to the human (ahead or behind, with a gap) and with what spread. That is
@@ -121,6 +125,51 @@ impl Mode {
     }
 }
 
+/// A mode's Kalman filter over the human's speed `v` and the mode's target speed `v*`: the mean
+/// and the covariance `[[p00, p01], [p01, p11]]` (module docs).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ModeFilter<T> {
+    pub v: T,
+    pub vt: T,
+    pub p00: T,
+    pub p01: T,
+    pub p11: T,
+}
+
+impl ModeFilter<f64> {
+    /// Lifts the filter into another number type (for derivatives through a lookahead).
+    pub fn lift<T: Real>(&self) -> ModeFilter<T> {
+        ModeFilter { v: T::cst(self.v), vt: T::cst(self.vt), p00: T::cst(self.p00), p01: T::cst(self.p01), p11: T::cst(self.p11) }
+    }
+}
+
+impl Mode {
+    /// The filter at the first observation `z0` (with `v_ref` the speed targets are relative
+    /// to and `r = sv^2`).
+    pub fn filter_init(&self, z0: f64, v_ref: f64, r: f64) -> ModeFilter<f64> {
+        ModeFilter { v: z0, vt: v_ref + self.target_mean(), p00: r, p01: 0.0, p11: self.target_var() }
+    }
+
+    /// One predict-update step of the filter with pressure `phi` and the new observation `z`;
+    /// returns the log predictive density of `z`.
+    #[inline]
+    pub fn filter_step<T: Real>(&self, f: &mut ModeFilter<T>, phi: T, z: T, dt: f64, r: f64) -> T {
+        let f00 = 1.0 - self.speed_gain * dt;
+        let f01 = self.speed_gain * dt;
+        let q = (self.accel_sd * dt).powi(2);
+        let v = f.v * f00 + f.vt * f01 + phi * (self.pressure_gain * dt);
+        let p00 = f.p00 * (f00 * f00) + f.p01 * (2.0 * f00 * f01) + f.p11 * (f01 * f01) + q;
+        let p01 = f.p01 * f00 + f.p11 * f01;
+        let p11 = f.p11 + 1e-10;
+        let s = p00 + r;
+        let y = z - v;
+        let ll = -(y * y) / (s * 2.0) - (s * std::f64::consts::TAU).ln() * 0.5;
+        let (k0, k1) = (p00 / s, p01 / s);
+        *f = ModeFilter { v: v + k0 * y, vt: f.vt + k1 * y, p00: p00 - k0 * p00, p01: p01 - k0 * p01, p11: p11 - k1 * p01 };
+        ll
+    }
+}
+
 /// An intent and its modes.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -142,6 +191,8 @@ pub struct FeatureParams {
     pub near_time: f64,
     pub near_scale: f64,
     pub speed_floor: f64,
+    /// Scale of the crossing pressure relative to the merge's (both lie in [0, 1] before it).
+    pub crossing_scale: f64,
 }
 
 /// The validated library.
@@ -206,7 +257,7 @@ impl FeatureParams {
                 let near = ((-te + self.near_time) / self.near_scale).sigmoid();
                 let ego_in = (-ego[0] + ego_zone.1).sigmoid();
                 let human_in = (-sh + human_zone.1).sigmoid();
-                adv * near * ego_in * human_in
+                adv * near * ego_in * human_in * self.crossing_scale
             }
         }
     }
@@ -258,6 +309,7 @@ impl ModeLibrary {
             ("time_scale", f.time_scale),
             ("near_scale", f.near_scale),
             ("speed_floor", f.speed_floor),
+            ("crossing_scale", f.crossing_scale),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return bad(format!("features.{k}"), v, "must be a finite number > 0");
@@ -374,26 +426,30 @@ impl ModeLibrary {
         }
     }
 
-    /// Log-likelihood of each mode (intent-major) for an observed speed change `dv_obs` over one
-    /// step of `dt` from the interaction state `(ego, s_h, v_h)` with reference speed `v_ref`.
-    pub fn log_likelihoods<T: Real>(
+    /// Filters of every mode (intent-major) at the first observation.
+    pub fn filters_init(&self, z0: f64, v_ref: f64, r: f64) -> Vec<ModeFilter<f64>> {
+        self.modes().map(|m| m.filter_init(z0, v_ref, r)).collect()
+    }
+
+    /// One step of every mode's filter: the pressure from the interaction state the ego saw at
+    /// the previous step `(ego, s_h, v_h)`, the new observed speed `z`; writes each mode's log
+    /// predictive density into `out`.
+    pub fn filter_log_likelihoods<T: Real>(
         &self,
         g: &Interaction,
+        filters: &mut [ModeFilter<T>],
         ego: &[T; 4],
         sh: T,
         vh: T,
-        v_ref: f64,
-        dv_obs: T,
+        z: T,
         dt: f64,
         sensor_velocity_sd: f64,
         out: &mut [T],
     ) {
         let phi = self.features.pressure(g, ego, sh, vh);
-        for (m, o) in self.modes().zip(out.iter_mut()) {
-            let mean = m.accel(v_ref + m.target_mean(), vh, phi) * dt;
-            let var = m.step_variance(dt, sensor_velocity_sd);
-            let r = dv_obs - mean;
-            *o = -(r * r) / (2.0 * var) - 0.5 * (std::f64::consts::TAU * var).ln();
+        let r = sensor_velocity_sd * sensor_velocity_sd;
+        for ((m, f), o) in self.modes().zip(filters.iter_mut()).zip(out.iter_mut()) {
+            *o = m.filter_step(f, phi, z, dt, r);
         }
     }
 }
@@ -475,22 +531,42 @@ mod tests {
         assert!(f.pressure(&g, &[-20.0, 10.0, 0.0, 0.0], 0.0, 10.0) < 0.01);
     }
 
+    /// The first filter step's predictive density in closed form: from (z0, v_ref + mu) with
+    /// covariance diag(r, Sigma), the prediction is v^- = (1 - kv dt) z0 + kv dt (v_ref + mu)
+    /// + kp phi dt with variance (1 - kv dt)^2 r + (kv dt)^2 Sigma + (sa dt)^2.
     #[test]
-    fn likelihoods_are_gaussian_in_the_speed_change() {
+    fn filter_likelihoods_in_closed_form_and_braking_reads_cooperative() {
         let lib = ModeLibrary::builtin();
         let g = Interaction::Merge { line_d: 1.75 };
         let ego = [0.0, 10.0, 3.5, 0.0];
+        let (dt, sv) = (0.1, 0.1);
+        let r = sv * sv;
+        let mut filters = lib.filters_init(10.0, 10.0, r);
         let mut out = [0.0; 9];
-        lib.log_likelihoods(&g, &ego, -10.0, 10.0, 10.0, -0.2, 0.1, 0.1, &mut out);
+        lib.filter_log_likelihoods(&g, &mut filters, &ego, -10.0, 10.0, 9.9, dt, sv, &mut out);
         let phi: f64 = lib.features.pressure(&g, &ego, -10.0, 10.0);
         for (m, l) in lib.modes().zip(out) {
-            let mean = (m.speed_gain * m.target_mean() + m.pressure_gain * phi) * 0.1;
-            let var = (m.accel_sd * 0.1).powi(2) + (m.speed_gain * 0.1).powi(2) * m.target_var() + 2.0 * 0.01;
-            let want = -(-0.2 - mean).powi(2) / (2.0 * var) - 0.5 * (std::f64::consts::TAU * var).ln();
-            assert!((l - want).abs() < 1e-12);
+            let (kv, kp) = (m.speed_gain, m.pressure_gain);
+            let mean = (1.0 - kv * dt) * 10.0 + kv * dt * (10.0 + m.target_mean()) + kp * phi * dt;
+            let var = (1.0 - kv * dt).powi(2) * r + (kv * dt).powi(2) * m.target_var() + (m.accel_sd * dt).powi(2) + r;
+            let want = -(9.9 - mean).powi(2) / (2.0 * var) - 0.5 * (std::f64::consts::TAU * var).ln();
+            assert!((l - want).abs() < 1e-12, "{} vs {want}", l);
         }
-        // Braking under pressure is best explained by a cooperative mode.
-        let best = out.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).unwrap().0;
-        assert!(best >= 6, "{out:?}");
+        // Ten steps of braking at 2 m/s^2 under full pressure: a cooperative mode explains it best.
+        let mut filters = lib.filters_init(10.0, 10.0, r);
+        let mut total = [0.0; 9];
+        for k in 1..=10 {
+            let z = 10.0 - 0.2 * k as f64;
+            lib.filter_log_likelihoods(&g, &mut filters, &ego, -10.0, z + 0.2, z, dt, sv, &mut out);
+            for (t, o) in total.iter_mut().zip(out) {
+                *t += o;
+            }
+        }
+        let best = total.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).unwrap().0;
+        assert!(best >= 6, "{total:?}");
+        // The filter's variance stays positive and below the prior.
+        for f in &filters {
+            assert!(f.p00 > 0.0 && f.p00 < r && f.p11 > 0.0 && f.p11 <= 0.5 + 1e-9);
+        }
     }
 }

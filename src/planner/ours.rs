@@ -6,7 +6,7 @@
 //! 2. **Update the belief** by Algorithm 1 ([`HierarchicalBelief::update`], with the
 //!    persistence factor gamma = 0.95) from the log-likelihood of the observed speed change under
 //!    every mode of the library, evaluated at the state the ego saw at the previous step
-//!    ([`ModeLibrary::log_likelihoods`]).
+//!    ([`ModeLibrary::filter_log_likelihoods`], through [`BeliefTracker`]).
 //! 3. **Weight modes** `omega_ik = pi_i w_ik`; the active ones have `omega_ik > epsilon`
 //!    (1e-5).
 //! 4. **Evaluate and solve**: each active mode has its own plan, warm-started from its previous
@@ -352,7 +352,7 @@ impl Planner for OursPlanner {
         let w: Vec<f64> = (0..belief.num_intents()).flat_map(|i| belief.w(i)).collect();
         let omega = belief.omega();
         let active: Vec<usize> = (0..omega.len()).filter(|&m| omega[m] > p.epsilon).collect();
-        let snapshot = Snapshot { ego: xi, human_s: h.s, human_v: h.v, human_v_ref: self.tracker.v_ref, pi: pi.clone(), w: w.clone() };
+        let snapshot = Snapshot { ego: xi, human_s: h.s, human_v: h.v, human_v_ref: self.tracker.v_ref, pi: pi.clone(), w: w.clone(), filters: self.tracker.filters.clone() };
         let key = |request: u32| RequestKey { seed: self.seed, trial: self.trial, step: obs.step, request };
         let nm = omega.len() as u32;
         // Warm starts.

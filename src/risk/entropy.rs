@@ -107,6 +107,7 @@ pub(crate) fn expected_entropy(ev: &CpuEvaluator, r: &Request<'_>) -> (f64, Vec<
         let mut x = [snap.ego.s, snap.ego.s_dot, snap.ego.d, snap.ego.d_dot].map(D::cst);
         let (mut sh, mut vh) = (D::cst(snap.human_s), D::cst(snap.human_v));
         let mut v_obs_prev = D::cst(snap.human_v);
+        let mut filters: Vec<_> = snap.filters.iter().map(|f| f.lift::<D>()).collect();
         let mut v_target = 0.0;
         for t in 0..lookahead {
             let z = super::rollout::normals(key, &r.key, RiskStream::Entropy, j, t, 0);
@@ -125,17 +126,7 @@ pub(crate) fn expected_entropy(ev: &CpuEvaluator, r: &Request<'_>) -> (f64, Vec<
             let s1 = sh + (vh + v1) * (0.5 * dt);
             // The ego observes the new speed and updates its belief from the state it saw.
             let v_obs = v1 + z[1] * ev.sensor_velocity_sd;
-            ev.library.log_likelihoods(
-                &ev.interaction,
-                &x,
-                sh,
-                v_obs_prev,
-                snap.human_v_ref,
-                v_obs - v_obs_prev,
-                dt,
-                ev.sensor_velocity_sd,
-                &mut logl,
-            );
+            ev.library.filter_log_likelihoods(&ev.interaction, &mut filters, &x, sh, v_obs_prev, v_obs, dt, ev.sensor_velocity_sd, &mut logl);
             update_log(&mut log_pi, &mut log_w, &shape, &logl, ev.gamma);
             v_obs_prev = v_obs;
             (x, sh, vh) = (xn, s1, v1);

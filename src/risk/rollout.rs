@@ -83,6 +83,8 @@ pub struct Snapshot {
     /// The belief: pi (one per intent) and w (flattened, intent-major), for the entropy.
     pub pi: Vec<f64>,
     pub w: Vec<f64>,
+    /// Every mode's likelihood filter (intent-major), for the entropy lookahead.
+    pub filters: Vec<crate::human::modes::ModeFilter<f64>>,
 }
 
 /// Four standard normals for (sample, t, block) of a request's rollout stream.
