@@ -150,7 +150,10 @@ impl<const N: usize> Add<f64> for Dual<N> {
     type Output = Self;
     #[inline]
     fn add(self, c: f64) -> Self {
-        Self { v: self.v + c, d: self.d }
+        Self {
+            v: self.v + c,
+            d: self.d,
+        }
     }
 }
 
@@ -158,7 +161,10 @@ impl<const N: usize> Sub<f64> for Dual<N> {
     type Output = Self;
     #[inline]
     fn sub(self, c: f64) -> Self {
-        Self { v: self.v - c, d: self.d }
+        Self {
+            v: self.v - c,
+            d: self.d,
+        }
     }
 }
 
@@ -207,7 +213,8 @@ mod tests {
     use super::*;
 
     fn f<T: Real>(x: T, y: T) -> T {
-        (x * y + x.exp() / (y + 2.0)).sqrt() + (x - y * 0.5).sigmoid() * (y * y + 1.0).ln() - x / 3.0
+        (x * y + x.exp() / (y + 2.0)).sqrt() + (x - y * 0.5).sigmoid() * (y * y + 1.0).ln()
+            - x / 3.0
     }
 
     #[test]

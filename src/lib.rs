@@ -15,8 +15,8 @@
 
 #![allow(clippy::too_many_arguments)]
 
-pub mod belief;
 pub mod autodiff;
+pub mod belief;
 pub mod bench;
 pub mod experiment;
 pub mod geometry;

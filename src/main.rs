@@ -95,6 +95,28 @@ enum BenchCommand {
     /// Episodes per second of the world on one core (no planner cost worth speaking of with idm),
     /// and the peak memory.
     World(BenchWorldArgs),
+    /// Planner time per MPC step on one core (median, 95th percentile, and for `ours` the split
+    /// between evaluation and QP solving), and the CPU evaluator's throughput.
+    Planner(BenchPlannerArgs),
+}
+
+#[derive(Args)]
+struct BenchPlannerArgs {
+    /// Episodes to time.
+    #[arg(long, default_value_t = 5)]
+    episodes: u32,
+    /// Scenario.
+    #[arg(long, value_enum, default_value_t = ScenarioKind::Merge)]
+    scenario: ScenarioKind,
+    /// Planner.
+    #[arg(long, value_enum, default_value_t = PlannerKind::Ours)]
+    planner: PlannerKind,
+    /// Experiment seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Evaluator batches to time (median reported).
+    #[arg(long, default_value_t = 20)]
+    repeats: u32,
 }
 
 #[derive(Args)]
@@ -183,6 +205,7 @@ fn main() -> ExitCode {
         }),
         Some(Command::Run(args)) => run(args),
         Some(Command::Bench(BenchCommand::World(args))) => bench_world(args),
+        Some(Command::Bench(BenchCommand::Planner(args))) => bench_planner(args),
         Some(Command::Covsteer(args)) => covsteer(args), // covsteer subcommand
     };
     match result {
@@ -320,6 +343,43 @@ fn bench_world(args: BenchWorldArgs) -> anyhow::Result<()> {
     if let Some(path) = args.json {
         let doc = serde_json::json!({ "rows": rows, "peak_memory_mib": peak });
         output::write_atomic(&path, format!("{doc:#}\n").as_bytes())?;
+    }
+    Ok(())
+}
+
+fn bench_planner(args: BenchPlannerArgs) -> anyhow::Result<()> {
+    if args.episodes == 0 {
+        return Err(UsageError("--episodes 0: must be at least 1".into()).into());
+    }
+    let b = beliefsteer::bench::planner(args.scenario, args.planner, args.episodes, args.seed);
+    println!(
+        "| scenario | planner | episodes | steps | median ms | p95 ms | max ms | median eval ms | median QP ms | success |"
+    );
+    println!("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|");
+    println!(
+        "| {} | {} | {} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.0}% |",
+        b.scenario,
+        b.planner,
+        b.episodes,
+        b.steps,
+        b.median_ms,
+        b.p95_ms,
+        b.max_ms,
+        b.median_eval_ms,
+        b.median_qp_ms,
+        100.0 * b.success_rate
+    );
+    for threads in [1, 0] {
+        let (rate, secs) = beliefsteer::bench::evaluator(args.scenario, threads, args.repeats);
+        let label = if threads == 1 {
+            "1 thread".to_string()
+        } else {
+            format!("{} threads", rayon::current_num_threads())
+        };
+        println!(
+            "CPU evaluator ({label}): {rate:.3e} sample-steps/s (median batch of 9 modes x 100 samples x 30 steps: {:.2} ms)",
+            1e3 * secs
+        );
     }
     Ok(())
 }

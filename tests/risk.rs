@@ -3,7 +3,9 @@
 
 use beliefsteer::human::modes::{Interaction, ModeLibrary};
 use beliefsteer::risk::rollout::worst_indices;
-use beliefsteer::risk::{CpuEvaluator, Evaluation, Evaluator, Request, RequestKey, RiskParams, Snapshot, tail_size};
+use beliefsteer::risk::{
+    CpuEvaluator, Evaluation, Evaluator, Request, RequestKey, RiskParams, Snapshot, tail_size,
+};
 use beliefsteer::scenario::{Scenario, ScenarioKind};
 use beliefsteer::sim::vehicle::{PathControl, PathState};
 
@@ -23,9 +25,27 @@ fn evaluator(kind: ScenarioKind, params: RiskParams) -> CpuEvaluator {
 fn snapshot(kind: ScenarioKind) -> Snapshot {
     let (ego, hs, hv) = match kind {
         // Ego on the ramp beside and slightly ahead of the human, drifting toward the lane.
-        ScenarioKind::Merge => (PathState { s: -10.0, s_dot: 9.0, d: 0.8, d_dot: 0.6 }, -15.0, 10.0),
+        ScenarioKind::Merge => (
+            PathState {
+                s: -10.0,
+                s_dot: 9.0,
+                d: 0.8,
+                d_dot: 0.6,
+            },
+            -15.0,
+            10.0,
+        ),
         // Both about 1.5 s from the conflict zone.
-        ScenarioKind::Intersection => (PathState { s: -13.0, s_dot: 5.0, d: 0.0, d_dot: 0.0 }, -11.0, 6.0),
+        ScenarioKind::Intersection => (
+            PathState {
+                s: -13.0,
+                s_dot: 5.0,
+                d: 0.0,
+                d_dot: 0.0,
+            },
+            -11.0,
+            6.0,
+        ),
     };
     let third = 1.0 / 3.0;
     Snapshot {
@@ -40,15 +60,38 @@ fn snapshot(kind: ScenarioKind) -> Snapshot {
 }
 
 fn plan(n: usize, a_s: f64, a_d: f64) -> Vec<PathControl> {
-    (0..n).map(|t| PathControl { a_s: a_s * (1.0 - t as f64 / n as f64), a_d: if t < 12 { a_d } else { -a_d } }).collect()
+    (0..n)
+        .map(|t| PathControl {
+            a_s: a_s * (1.0 - t as f64 / n as f64),
+            a_d: if t < 12 { a_d } else { -a_d },
+        })
+        .collect()
 }
 
 fn key(request: u32) -> RequestKey {
-    RequestKey { seed: 5, trial: 2, step: 7, request }
+    RequestKey {
+        seed: 5,
+        trial: 2,
+        step: 7,
+        request,
+    }
 }
 
-fn eval(ev: &CpuEvaluator, snap: &Snapshot, mode: usize, u: &[PathControl], entropy: bool) -> Evaluation {
-    ev.evaluate_one(&Request { snapshot: snap, mode, controls: u, key: key(mode as u32), cvar: true, entropy })
+fn eval(
+    ev: &CpuEvaluator,
+    snap: &Snapshot,
+    mode: usize,
+    u: &[PathControl],
+    entropy: bool,
+) -> Evaluation {
+    ev.evaluate_one(&Request {
+        snapshot: snap,
+        mode,
+        controls: u,
+        key: key(mode as u32),
+        cvar: true,
+        entropy,
+    })
 }
 
 #[test]
@@ -76,19 +119,37 @@ fn worst_indices_match_a_brute_force_sort_including_ties() {
 fn cvar_var_and_mean_against_brute_force() {
     for kind in ScenarioKind::ALL {
         for (alpha, samples) in [(0.05, 100), (0.07, 100), (0.2, 37), (0.5, 1), (0.05, 1000)] {
-            let params = RiskParams { alpha, samples, ..RiskParams::default() };
+            let params = RiskParams {
+                alpha,
+                samples,
+                ..RiskParams::default()
+            };
             let ev = evaluator(kind, params);
             let snap = snapshot(kind);
             let u = plan(30, 0.8, 0.5);
             for mode in [0, 4, 8] {
                 let got = eval(&ev, &snap, mode, &u, false);
                 // Brute force: every sample's cost, sorted descending.
-                let costs = beliefsteer::risk::rollout::sample_costs(&ev, &Request { snapshot: &snap, mode, controls: &u, key: key(mode as u32), cvar: true, entropy: false });
+                let costs = beliefsteer::risk::rollout::sample_costs(
+                    &ev,
+                    &Request {
+                        snapshot: &snap,
+                        mode,
+                        controls: &u,
+                        key: key(mode as u32),
+                        cvar: true,
+                        entropy: false,
+                    },
+                );
                 let mut sorted = costs.clone();
                 sorted.sort_by(|a, b| b.total_cmp(a));
                 let m = tail_size(alpha, samples);
                 let cvar = sorted[..m].iter().sum::<f64>() / m as f64;
-                assert!((got.cvar - cvar).abs() <= 1e-12 * cvar.abs().max(1.0), "{kind} {alpha} {samples}: {} vs {cvar}", got.cvar);
+                assert!(
+                    (got.cvar - cvar).abs() <= 1e-12 * cvar.abs().max(1.0),
+                    "{kind} {alpha} {samples}: {} vs {cvar}",
+                    got.cvar
+                );
                 assert_eq!(got.var, sorted[m - 1]);
                 let mean = costs.iter().sum::<f64>() / samples as f64;
                 assert!((got.mean - mean).abs() <= 1e-12 * mean.abs().max(1.0));
@@ -112,19 +173,34 @@ fn cvar_gradient_matches_central_differences() {
         let u = plan(30, 0.8, 0.5);
         for mode in [0, 5, 8] {
             let got = eval(&ev, &snap, mode, &u, false);
-            let scale = got.cvar_grad.iter().map(|g| g.a_s.abs().max(g.a_d.abs())).fold(0.0, f64::max);
+            let scale = got
+                .cvar_grad
+                .iter()
+                .map(|g| g.a_s.abs().max(g.a_d.abs()))
+                .fold(0.0, f64::max);
             assert!(scale > 0.0, "{kind} mode {mode}: zero gradient");
             for t in [0, 3, 10, 29] {
                 for lateral in [false, true] {
                     let h = 1e-5;
                     let at = |dx: f64| {
                         let mut v = u.clone();
-                        if lateral { v[t].a_d += dx } else { v[t].a_s += dx }
+                        if lateral {
+                            v[t].a_d += dx
+                        } else {
+                            v[t].a_s += dx
+                        }
                         eval(&ev, &snap, mode, &v, false).cvar
                     };
                     let fd = (at(h) - at(-h)) / (2.0 * h);
-                    let g = if lateral { got.cvar_grad[t].a_d } else { got.cvar_grad[t].a_s };
-                    assert!((g - fd).abs() <= 1e-5 * scale + 1e-6 * fd.abs(), "{kind} mode {mode} t {t} lateral {lateral}: {g} vs {fd} (scale {scale})");
+                    let g = if lateral {
+                        got.cvar_grad[t].a_d
+                    } else {
+                        got.cvar_grad[t].a_s
+                    };
+                    assert!(
+                        (g - fd).abs() <= 1e-5 * scale + 1e-6 * fd.abs(),
+                        "{kind} mode {mode} t {t} lateral {lateral}: {g} vs {fd} (scale {scale})"
+                    );
                 }
             }
         }
@@ -139,28 +215,59 @@ fn expected_entropy_and_its_gradient() {
         let u = plan(30, 0.8, 0.5);
         let got = eval(&ev, &snap, 0, &u, true);
         let prior_h = {
-            let h = |p: &[f64]| -p.iter().filter(|x| **x > 0.0).map(|x| x * x.ln()).sum::<f64>();
+            let h = |p: &[f64]| {
+                -p.iter()
+                    .filter(|x| **x > 0.0)
+                    .map(|x| x * x.ln())
+                    .sum::<f64>()
+            };
             h(&snap.pi) + h(&snap.w[0..3]) + h(&snap.w[3..6]) + h(&snap.w[6..9])
         };
         assert!(got.expected_entropy.is_finite() && got.expected_entropy > 0.0);
         // Bounded by the maximum entropy log 3 + 3 log 3.
-        assert!(got.expected_entropy <= 4.0 * 3f64.ln() + 1e-9, "{}", got.expected_entropy);
-        println!("{kind}: prior H {prior_h:.4}, E[H] after 5 steps {:.4}", got.expected_entropy);
+        assert!(
+            got.expected_entropy <= 4.0 * 3f64.ln() + 1e-9,
+            "{}",
+            got.expected_entropy
+        );
+        println!(
+            "{kind}: prior H {prior_h:.4}, E[H] after 5 steps {:.4}",
+            got.expected_entropy
+        );
         assert_eq!(got.entropy_grad.len(), 30);
-        assert!(got.entropy_grad[5..].iter().all(|g| g.a_s == 0.0 && g.a_d == 0.0));
-        let scale = got.entropy_grad.iter().map(|g| g.a_s.abs().max(g.a_d.abs())).fold(0.0, f64::max);
+        assert!(
+            got.entropy_grad[5..]
+                .iter()
+                .all(|g| g.a_s == 0.0 && g.a_d == 0.0)
+        );
+        let scale = got
+            .entropy_grad
+            .iter()
+            .map(|g| g.a_s.abs().max(g.a_d.abs()))
+            .fold(0.0, f64::max);
         assert!(scale > 0.0);
         for t in 0..5 {
             for lateral in [false, true] {
                 let h = 1e-5;
                 let at = |dx: f64| {
                     let mut v = u.clone();
-                    if lateral { v[t].a_d += dx } else { v[t].a_s += dx }
+                    if lateral {
+                        v[t].a_d += dx
+                    } else {
+                        v[t].a_s += dx
+                    }
                     eval(&ev, &snap, 0, &v, true).expected_entropy
                 };
                 let fd = (at(h) - at(-h)) / (2.0 * h);
-                let g = if lateral { got.entropy_grad[t].a_d } else { got.entropy_grad[t].a_s };
-                assert!((g - fd).abs() <= 1e-6 * scale.max(1e-3) + 1e-6 * fd.abs(), "{kind} t {t} lateral {lateral}: {g} vs {fd}");
+                let g = if lateral {
+                    got.entropy_grad[t].a_d
+                } else {
+                    got.entropy_grad[t].a_s
+                };
+                assert!(
+                    (g - fd).abs() <= 1e-6 * scale.max(1e-3) + 1e-6 * fd.abs(),
+                    "{kind} t {t} lateral {lateral}: {g} vs {fd}"
+                );
             }
         }
     }
@@ -169,10 +276,28 @@ fn expected_entropy_and_its_gradient() {
 #[test]
 fn results_do_not_depend_on_batching_or_threads() {
     let ev = evaluator(ScenarioKind::Merge, RiskParams::default());
-    let snaps: Vec<Snapshot> = (0..6).map(|k| { let mut s = snapshot(ScenarioKind::Merge); s.ego.s += k as f64; s }).collect();
+    let snaps: Vec<Snapshot> = (0..6)
+        .map(|k| {
+            let mut s = snapshot(ScenarioKind::Merge);
+            s.ego.s += k as f64;
+            s
+        })
+        .collect();
     let plans: Vec<Vec<PathControl>> = (0..6).map(|k| plan(30, 0.2 * k as f64, 0.3)).collect();
     let requests: Vec<Request<'_>> = (0..54)
-        .map(|i| Request { snapshot: &snaps[i % 6], mode: i % 9, controls: &plans[i / 9], key: RequestKey { seed: 1, trial: (i % 6) as u32, step: 3, request: (i % 9) as u32 }, cvar: i % 5 != 1, entropy: i % 4 == 0 })
+        .map(|i| Request {
+            snapshot: &snaps[i % 6],
+            mode: i % 9,
+            controls: &plans[i / 9],
+            key: RequestKey {
+                seed: 1,
+                trial: (i % 6) as u32,
+                step: 3,
+                request: (i % 9) as u32,
+            },
+            cvar: i % 5 != 1,
+            entropy: i % 4 == 0,
+        })
         .collect();
     let mut whole = Vec::new();
     ev.evaluate(&requests, &mut whole);
@@ -184,7 +309,10 @@ fn results_do_not_depend_on_batching_or_threads() {
         split.extend(part);
     }
     let single: Vec<Evaluation> = requests.iter().map(|r| ev.evaluate_one(r)).collect();
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
     let mut one_thread = Vec::new();
     pool.install(|| ev.evaluate(&requests, &mut one_thread));
     // Bit-for-bit (compared through Debug, since NaN != NaN for the requests without entropy).

@@ -28,7 +28,8 @@ impl BeliefTracker {
     /// A uniform belief over the library's intents and modes.
     pub fn new(library: &ModeLibrary) -> Self {
         Self {
-            belief: HierarchicalBelief::uniform(&library.shape()).expect("a validated library has a valid shape"),
+            belief: HierarchicalBelief::uniform(&library.shape())
+                .expect("a validated library has a valid shape"),
             v_ref: f64::NAN,
             filters: Vec::new(),
             prev: None,
@@ -51,10 +52,21 @@ impl BeliefTracker {
     ) {
         if self.prev.is_none() {
             self.v_ref = human_v;
-            self.filters = library.filters_init(human_v, human_v, sensor_velocity_sd * sensor_velocity_sd);
+            self.filters =
+                library.filters_init(human_v, human_v, sensor_velocity_sd * sensor_velocity_sd);
         }
         if let Some((x, s, v)) = self.prev {
-            library.filter_log_likelihoods(interaction, &mut self.filters, &x, s, v, human_v, dt, sensor_velocity_sd, &mut self.logl);
+            library.filter_log_likelihoods(
+                interaction,
+                &mut self.filters,
+                &x,
+                s,
+                v,
+                human_v,
+                dt,
+                sensor_velocity_sd,
+                &mut self.logl,
+            );
             if self.belief.update(&self.logl, gamma).is_err() {
                 self.refused += 1;
             }

@@ -29,7 +29,9 @@ pub struct ConfusionMatrix {
 impl ConfusionMatrix {
     /// The fraction of each true type identified correctly.
     pub fn recall(&self) -> [f64; 3] {
-        std::array::from_fn(|i| f64::from(self.counts[i][i]) / f64::from(self.counts[i].iter().sum::<u32>().max(1)))
+        std::array::from_fn(|i| {
+            f64::from(self.counts[i][i]) / f64::from(self.counts[i].iter().sum::<u32>().max(1))
+        })
     }
 
     /// A Markdown table.
@@ -40,7 +42,14 @@ impl ConfusionMatrix {
         );
         for (i, t) in HumanType::ALL.iter().enumerate() {
             let c = self.counts[i];
-            s.push_str(&format!("| {} | {} | {} | {} | {:.0}% |\n", t.name(), c[0], c[1], c[2], 100.0 * self.recall()[i]));
+            s.push_str(&format!(
+                "| {} | {} | {} | {} | {:.0}% |\n",
+                t.name(),
+                c[0],
+                c[1],
+                c[2],
+                100.0 * self.recall()[i]
+            ));
         }
         s
     }
@@ -63,7 +72,16 @@ impl Recorder for Probe<'_> {
             return;
         }
         let h = s.observed[0];
-        self.tracker.observe(self.library, &self.interaction, &s.ego_path, h.s, h.v, self.dt, self.sensor_sd, self.gamma);
+        self.tracker.observe(
+            self.library,
+            &self.interaction,
+            &s.ego_path,
+            h.s,
+            h.v,
+            self.dt,
+            self.sensor_sd,
+            self.gamma,
+        );
         if s.t + 1e-9 >= self.after {
             self.verdict = Some(self.tracker.belief.most_likely_intent());
         }
@@ -83,7 +101,14 @@ pub fn with_type(config: &ScenarioConfig, ty: HumanType) -> Scenario {
 }
 
 /// The confusion matrix (module docs).
-pub fn confusion_matrix(kind: ScenarioKind, library: &ModeLibrary, episodes: u32, after: f64, seed: u64, gamma: f64) -> ConfusionMatrix {
+pub fn confusion_matrix(
+    kind: ScenarioKind,
+    library: &ModeLibrary,
+    episodes: u32,
+    after: f64,
+    seed: u64,
+    gamma: f64,
+) -> ConfusionMatrix {
     let base = ScenarioConfig::builtin(kind);
     let mut counts = [[0u32; 3]; 3];
     for ty in HumanType::ALL {
@@ -101,7 +126,9 @@ pub fn confusion_matrix(kind: ScenarioKind, library: &ModeLibrary, episodes: u32
                 verdict: None,
             };
             run_episode(&sc, planner.as_mut(), seed, trial, &mut [&mut probe]);
-            let predicted = probe.verdict.unwrap_or_else(|| probe.tracker.belief.most_likely_intent());
+            let predicted = probe
+                .verdict
+                .unwrap_or_else(|| probe.tracker.belief.most_likely_intent());
             counts[ty.index()][predicted.min(2)] += 1;
         }
     }

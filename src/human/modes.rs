@@ -15,8 +15,8 @@
 //!
 //! * merge: `phi = sigma((d + tau_p d_dot - d_line) / kd) * sigma((s_e - s_h) / ks)`: the ego's
 //!   predicted lateral progress over the lane line times its longitudinal advantage;
-//! * crossing: `phi = sigma((t_h - t_e) / kt) * sigma((T_near - t_e) / kn) * sigma((e_1 - s_e) / 1 m)
-//!   * sigma((h_1 - s_h) / 1 m) * c_x`, with arrival times at the zone entries
+//! * crossing: `phi = c_x sigma((t_h - t_e) / kt) sigma((T_near - t_e) / kn) sigma((e_1 - s_e) / 1 m)
+//!   sigma((h_1 - s_h) / 1 m)`, with arrival times at the zone entries
 //!   `t = (entry - s) / sqrt(v^2 + c^2)`: the ego's time advantage while it is near the zone and
 //!   neither car has left it, scaled by `crossing_scale` c_x so that one set of gains fits both
 //!   scenarios.
@@ -45,9 +45,15 @@ use serde::Deserialize;
 #[derive(Debug, thiserror::Error)]
 pub enum ModeLibraryError {
     #[error("{source_name}: cannot read: {message}")]
-    Io { source_name: String, message: String },
+    Io {
+        source_name: String,
+        message: String,
+    },
     #[error("{source_name}: {message}")]
-    Parse { source_name: String, message: String },
+    Parse {
+        source_name: String,
+        message: String,
+    },
     #[error("{source_name}: field `{field}` = {value}: {allowed}")]
     Invalid {
         source_name: String,
@@ -139,7 +145,13 @@ pub struct ModeFilter<T> {
 impl ModeFilter<f64> {
     /// Lifts the filter into another number type (for derivatives through a lookahead).
     pub fn lift<T: Real>(&self) -> ModeFilter<T> {
-        ModeFilter { v: T::cst(self.v), vt: T::cst(self.vt), p00: T::cst(self.p00), p01: T::cst(self.p01), p11: T::cst(self.p11) }
+        ModeFilter {
+            v: T::cst(self.v),
+            vt: T::cst(self.vt),
+            p00: T::cst(self.p00),
+            p01: T::cst(self.p01),
+            p11: T::cst(self.p11),
+        }
     }
 }
 
@@ -147,7 +159,13 @@ impl Mode {
     /// The filter at the first observation `z0` (with `v_ref` the speed targets are relative
     /// to and `r = sv^2`).
     pub fn filter_init(&self, z0: f64, v_ref: f64, r: f64) -> ModeFilter<f64> {
-        ModeFilter { v: z0, vt: v_ref + self.target_mean(), p00: r, p01: 0.0, p11: self.target_var() }
+        ModeFilter {
+            v: z0,
+            vt: v_ref + self.target_mean(),
+            p00: r,
+            p01: 0.0,
+            p11: self.target_var(),
+        }
     }
 
     /// One predict-update step of the filter with pressure `phi` and the new observation `z`;
@@ -165,7 +183,13 @@ impl Mode {
         let y = z - v;
         let ll = -(y * y) / (s * 2.0) - (s * std::f64::consts::TAU).ln() * 0.5;
         let (k0, k1) = (p00 / s, p01 / s);
-        *f = ModeFilter { v: v + k0 * y, vt: f.vt + k1 * y, p00: p00 - k0 * p00, p01: p01 - k0 * p01, p11: p11 - k1 * p01 };
+        *f = ModeFilter {
+            v: v + k0 * y,
+            vt: f.vt + k1 * y,
+            p00: p00 - k0 * p00,
+            p01: p01 - k0 * p01,
+            p11: p11 - k1 * p01,
+        };
         ll
     }
 }
@@ -242,7 +266,9 @@ impl FeatureParams {
     pub fn pressure<T: Real>(&self, g: &Interaction, ego: &[T; 4], sh: T, vh: T) -> T {
         match *g {
             Interaction::Merge { line_d } => {
-                let lat = ((ego[2] + ego[3] * self.lateral_lookahead - line_d) / self.lateral_scale).sigmoid();
+                let lat = ((ego[2] + ego[3] * self.lateral_lookahead - line_d)
+                    / self.lateral_scale)
+                    .sigmoid();
                 let adv = ((ego[0] - sh) / self.longitudinal_scale).sigmoid();
                 lat * adv
             }
@@ -266,7 +292,8 @@ impl FeatureParams {
 impl ModeLibrary {
     /// The shipped `experiments/modes.toml`.
     pub fn builtin() -> Self {
-        Self::from_toml_str(MODES_TOML, "experiments/modes.toml").expect("the shipped mode library is valid (tested)")
+        Self::from_toml_str(MODES_TOML, "experiments/modes.toml")
+            .expect("the shipped mode library is valid (tested)")
     }
 
     /// Reads and validates a library file.
@@ -285,10 +312,15 @@ impl ModeLibrary {
             source_name: source_name.into(),
             message: e.message().replace('\n', " "),
         })?;
-        let lib: ModeLibrary = serde_path_to_error::deserialize(de).map_err(|e| ModeLibraryError::Parse {
-            source_name: source_name.into(),
-            message: format!("field `{}`: {}", e.path(), e.inner().message().replace('\n', " ")),
-        })?;
+        let lib: ModeLibrary =
+            serde_path_to_error::deserialize(de).map_err(|e| ModeLibraryError::Parse {
+                source_name: source_name.into(),
+                message: format!(
+                    "field `{}`: {}",
+                    e.path(),
+                    e.inner().message().replace('\n', " ")
+                ),
+            })?;
         lib.validate(source_name)?;
         Ok(lib)
     }
@@ -315,7 +347,10 @@ impl ModeLibrary {
                 return bad(format!("features.{k}"), v, "must be a finite number > 0");
             }
         }
-        for (k, v) in [("lateral_lookahead", f.lateral_lookahead), ("near_time", f.near_time)] {
+        for (k, v) in [
+            ("lateral_lookahead", f.lateral_lookahead),
+            ("near_time", f.near_time),
+        ] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(format!("features.{k}"), v, "must be a finite number >= 0");
             }
@@ -325,7 +360,11 @@ impl ModeLibrary {
         }
         let total: f64 = self.intents.iter().map(|i| i.prior).sum();
         if (total - 1.0).abs() > 1e-6 {
-            return bad("intent.prior (sum)".into(), total, "intent priors must sum to 1 (within 1e-6)");
+            return bad(
+                "intent.prior (sum)".into(),
+                total,
+                "intent priors must sum to 1 (within 1e-6)",
+            );
         }
         for (i, intent) in self.intents.iter().enumerate() {
             let at = |k: &str| format!("intent[{i}] ({}).{k}", intent.name);
@@ -333,31 +372,53 @@ impl ModeLibrary {
                 return bad(at("prior"), intent.prior, "must be a probability >= 0");
             }
             if intent.modes.is_empty() {
-                return bad(at("mode"), 0.0, "an intent needs at least one [[intent.mode]]");
+                return bad(
+                    at("mode"),
+                    0.0,
+                    "an intent needs at least one [[intent.mode]]",
+                );
             }
             let wsum: f64 = intent.modes.iter().map(|m| m.weight).sum();
             if (wsum - 1.0).abs() > 1e-6 {
-                return bad(at("mode.weight (sum)"), wsum, "mode weights within an intent must sum to 1 (within 1e-6)");
+                return bad(
+                    at("mode.weight (sum)"),
+                    wsum,
+                    "mode weights within an intent must sum to 1 (within 1e-6)",
+                );
             }
             for (k, m) in intent.modes.iter().enumerate() {
-                let at = |key: &str| format!("intent[{i}] ({}).mode[{k}] ({}).{key}", intent.name, m.name);
+                let at = |key: &str| {
+                    format!("intent[{i}] ({}).mode[{k}] ({}).{key}", intent.name, m.name)
+                };
                 if !(m.weight.is_finite() && m.weight >= 0.0) {
                     return bad(at("weight"), m.weight, "must be a probability >= 0");
                 }
                 if !m.target_speed[0].is_finite() {
-                    return bad(at("target_speed[0]"), m.target_speed[0], "the mean must be finite");
+                    return bad(
+                        at("target_speed[0]"),
+                        m.target_speed[0],
+                        "the mean must be finite",
+                    );
                 }
                 // A 1x1 covariance is symmetric positive definite exactly when it is > 0.
                 if !(m.target_speed[1].is_finite() && m.target_speed[1] > 0.0) {
-                    return bad(at("target_speed[1]"), m.target_speed[1], "the covariance Sigma must be positive definite (> 0)");
+                    return bad(
+                        at("target_speed[1]"),
+                        m.target_speed[1],
+                        "the covariance Sigma must be positive definite (> 0)",
+                    );
                 }
                 for (key, v) in [("speed_gain", m.speed_gain), ("accel_sd", m.accel_sd)] {
                     if !(v.is_finite() && v >= 0.0) {
                         return bad(at(key), v, "must be a finite number >= 0");
                     }
                 }
-                if !(m.accel_sd > 0.0) {
-                    return bad(at("accel_sd"), m.accel_sd, "must be > 0 (the response noise makes the likelihood proper)");
+                if m.accel_sd <= 0.0 {
+                    return bad(
+                        at("accel_sd"),
+                        m.accel_sd,
+                        "must be > 0 (the response noise makes the likelihood proper)",
+                    );
                 }
                 if !m.pressure_gain.is_finite() {
                     return bad(at("pressure_gain"), m.pressure_gain, "must be finite");
@@ -365,12 +426,24 @@ impl ModeLibrary {
                 let t = &m.ego_target;
                 for (key, v) in [("gap", t.gap)] {
                     if !(v.is_finite() && v >= 0.0) {
-                        return bad(at(&format!("ego_target.{key}")), v, "must be a finite number >= 0");
+                        return bad(
+                            at(&format!("ego_target.{key}")),
+                            v,
+                            "must be a finite number >= 0",
+                        );
                     }
                 }
-                for (key, v) in [("gap_sd", t.gap_sd), ("speed_sd", t.speed_sd), ("lateral_sd", t.lateral_sd)] {
+                for (key, v) in [
+                    ("gap_sd", t.gap_sd),
+                    ("speed_sd", t.speed_sd),
+                    ("lateral_sd", t.lateral_sd),
+                ] {
                     if !(v.is_finite() && v > 0.0) {
-                        return bad(at(&format!("ego_target.{key}")), v, "a standard deviation must be > 0");
+                        return bad(
+                            at(&format!("ego_target.{key}")),
+                            v,
+                            "a standard deviation must be > 0",
+                        );
                     }
                 }
             }
@@ -481,17 +554,39 @@ mod tests {
 
     #[test]
     fn invalid_libraries_are_rejected_naming_the_field() {
-        let e = edited("target_speed = [2.0, 0.25]", "target_speed = [2.0, -0.25]").unwrap_err().to_string();
-        assert!(e.contains("intent[0] (aggressive).mode[0] (press-on).target_speed[1]") && e.contains("positive definite"), "{e}");
-        let e = edited("weight = 0.3333333333333334", "weight = 0.5").unwrap_err().to_string();
-        assert!(e.contains("mode.weight (sum)") && e.contains("sum to 1"), "{e}");
-        let e = edited("prior = 0.3333333333333334", "prior = 0.9").unwrap_err().to_string();
+        let e = edited("target_speed = [2.0, 0.25]", "target_speed = [2.0, -0.25]")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("intent[0] (aggressive).mode[0] (press-on).target_speed[1]")
+                && e.contains("positive definite"),
+            "{e}"
+        );
+        let e = edited("weight = 0.3333333333333334", "weight = 0.5")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("mode.weight (sum)") && e.contains("sum to 1"),
+            "{e}"
+        );
+        let e = edited("prior = 0.3333333333333334", "prior = 0.9")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("intent.prior (sum)"), "{e}");
-        let e = edited("speed_gain = 0.5", "speed_gain = 0.5\nspeed_gainn = 1").unwrap_err().to_string();
-        assert!(e.contains("speed_gainn") && e.contains("unknown field"), "{e}");
-        let e = edited("place = \"behind\"", "place = \"beside\"").unwrap_err().to_string();
+        let e = edited("speed_gain = 0.5", "speed_gain = 0.5\nspeed_gainn = 1")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("speed_gainn") && e.contains("unknown field"),
+            "{e}"
+        );
+        let e = edited("place = \"behind\"", "place = \"beside\"")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("beside"), "{e}");
-        let e = edited("lateral_scale = 0.5", "lateral_scale = 0.0").unwrap_err().to_string();
+        let e = edited("lateral_scale = 0.5", "lateral_scale = 0.0")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("features.lateral_scale"), "{e}");
     }
 
@@ -501,9 +596,16 @@ mod tests {
         let f = lib.features;
         let geoms = [
             Interaction::Merge { line_d: 1.75 },
-            Interaction::Crossing { ego_zone: (-5.75, 2.25), human_zone: (-2.25, 5.75) },
+            Interaction::Crossing {
+                ego_zone: (-5.75, 2.25),
+                human_zone: (-2.25, 5.75),
+            },
         ];
-        let states = [([-10.0, 8.0, 0.5, 0.8], -14.0, 10.0), ([-9.0, 5.0, 0.0, 0.0], -12.0, 6.0), ([0.0, 2.0, 2.5, 0.1], 1.0, 0.3)];
+        let states = [
+            ([-10.0, 8.0, 0.5, 0.8], -14.0, 10.0),
+            ([-9.0, 5.0, 0.0, 0.0], -12.0, 6.0),
+            ([0.0, 2.0, 2.5, 0.1], 1.0, 0.3),
+        ];
         for g in &geoms {
             for (ego, sh, vh) in states {
                 let p: f64 = f.pressure(g, &ego, sh, vh);
@@ -520,7 +622,11 @@ mod tests {
                         f.pressure(g, &[x[0], x[1], x[2], x[3]], x[4], x[5])
                     };
                     let fd = (at(h) - at(-h)) / (2.0 * h);
-                    assert!((d.d[k] - fd).abs() < 1e-7, "{g:?} d/dx{k}: {} vs {fd}", d.d[k]);
+                    assert!(
+                        (d.d[k] - fd).abs() < 1e-7,
+                        "{g:?} d/dx{k}: {} vs {fd}",
+                        d.d[k]
+                    );
                 }
             }
         }
@@ -548,8 +654,12 @@ mod tests {
         for (m, l) in lib.modes().zip(out) {
             let (kv, kp) = (m.speed_gain, m.pressure_gain);
             let mean = (1.0 - kv * dt) * 10.0 + kv * dt * (10.0 + m.target_mean()) + kp * phi * dt;
-            let var = (1.0 - kv * dt).powi(2) * r + (kv * dt).powi(2) * m.target_var() + (m.accel_sd * dt).powi(2) + r;
-            let want = -(9.9 - mean).powi(2) / (2.0 * var) - 0.5 * (std::f64::consts::TAU * var).ln();
+            let var = (1.0 - kv * dt).powi(2) * r
+                + (kv * dt).powi(2) * m.target_var()
+                + (m.accel_sd * dt).powi(2)
+                + r;
+            let want =
+                -(9.9 - mean).powi(2) / (2.0 * var) - 0.5 * (std::f64::consts::TAU * var).ln();
             assert!((l - want).abs() < 1e-12, "{} vs {want}", l);
         }
         // Ten steps of braking at 2 m/s^2 under full pressure: a cooperative mode explains it best.
@@ -562,7 +672,12 @@ mod tests {
                 *t += o;
             }
         }
-        let best = total.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).unwrap().0;
+        let best = total
+            .iter()
+            .enumerate()
+            .max_by(|a, b| a.1.total_cmp(b.1))
+            .unwrap()
+            .0;
         assert!(best >= 6, "{total:?}");
         // The filter's variance stays positive and below the prior.
         for f in &filters {

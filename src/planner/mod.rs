@@ -129,10 +129,26 @@ impl PlannerKind {
     pub fn build(self) -> Box<dyn Planner> {
         match self {
             Self::Idm => Box::new(IdmPlanner::new(IdmPlannerParams::default())),
-            Self::Ours => Box::new(OursPlanner::new("ours", OursParams::default(), crate::human::ModeLibrary::builtin())),
-            Self::OursNoprobe => Box::new(OursPlanner::new("ours-noprobe", OursParams::no_probe(), crate::human::ModeLibrary::builtin())),
-            Self::OursNocvar => Box::new(OursPlanner::new("ours-nocvar", OursParams::no_cvar(), crate::human::ModeLibrary::builtin())),
-            Self::OursFlat => Box::new(OursPlanner::new("ours-flat", OursParams::flat(), crate::human::ModeLibrary::builtin())),
+            Self::Ours => Box::new(OursPlanner::new(
+                "ours",
+                OursParams::default(),
+                crate::human::ModeLibrary::builtin(),
+            )),
+            Self::OursNoprobe => Box::new(OursPlanner::new(
+                "ours-noprobe",
+                OursParams::no_probe(),
+                crate::human::ModeLibrary::builtin(),
+            )),
+            Self::OursNocvar => Box::new(OursPlanner::new(
+                "ours-nocvar",
+                OursParams::no_cvar(),
+                crate::human::ModeLibrary::builtin(),
+            )),
+            Self::OursFlat => Box::new(OursPlanner::new(
+                "ours-flat",
+                OursParams::flat(),
+                crate::human::ModeLibrary::builtin(),
+            )),
         }
     }
 }

@@ -23,7 +23,8 @@
 //!
 //! Mode targets (`J_influence`): the human's mean response under the mode along the ego's warm
 //!    start gives its predicted position and speed at the horizon; the mode's `ego_target` puts
-//!    the ego `gap` ahead of or behind it in the main lane at its speed (merge), or past the
+//!    the ego `gap` ahead of or behind it in the main lane at its speed (merge; "ahead" only if
+//!    the ego can reach that point at 60% of its acceleration, else behind), or past the
 //!    conflict zone at the ego's cruising speed / stopped before it until the human has cleared
 //!    (intersection). The target covariance is `diag(gap_sd, speed_sd, lateral_sd, 0.5)^2`.
 //!
@@ -34,7 +35,9 @@
 use super::{Observation, Plan, PlanStatus, Planner, PlannerContext};
 use crate::belief::{BeliefTracker, HierarchicalBelief};
 use crate::human::modes::{Interaction, ModeLibrary, Place};
-use crate::risk::{CostParams, CpuEvaluator, Evaluation, Evaluator, Request, RequestKey, RiskParams, Snapshot};
+use crate::risk::{
+    CostParams, CpuEvaluator, Evaluation, Evaluator, Request, RequestKey, RiskParams, Snapshot,
+};
 use crate::scenario::Geometry;
 use crate::sim::vehicle::{PathControl, PathState};
 use crate::steering::qp::{QpData, QpWeights, SteeringQp};
@@ -117,15 +120,24 @@ impl Default for OursParams {
 impl OursParams {
     /// The `ours-noprobe` ablation.
     pub fn no_probe() -> Self {
-        Self { lambda_h: 0.0, ..Self::default() }
+        Self {
+            lambda_h: 0.0,
+            ..Self::default()
+        }
     }
     /// The `ours-nocvar` ablation.
     pub fn no_cvar() -> Self {
-        Self { use_cvar: false, ..Self::default() }
+        Self {
+            use_cvar: false,
+            ..Self::default()
+        }
     }
     /// The `ours-flat` ablation.
     pub fn flat() -> Self {
-        Self { flat: true, ..Self::default() }
+        Self {
+            flat: true,
+            ..Self::default()
+        }
     }
 
     fn risk(&self) -> RiskParams {
@@ -174,7 +186,11 @@ pub struct OursPlanner {
 impl OursPlanner {
     /// `name` is what records call it (`ours`, `ours-noprobe`, ...).
     pub fn new(name: &str, params: OursParams, library: ModeLibrary) -> Self {
-        let library = if params.flat { library.flattened() } else { library };
+        let library = if params.flat {
+            library.flattened()
+        } else {
+            library
+        };
         let tracker = BeliefTracker::new(&library);
         Self {
             name: name.to_string(),
@@ -189,7 +205,12 @@ impl OursPlanner {
             mixed: Vec::new(),
             last_control: PathControl::default(),
             cruise_speed: 0.0,
-            limits: crate::sim::vehicle::EgoLimits { accel_min: -6.0, accel_max: 3.0, yaw_rate_max: 0.6, speed_max: 20.0 },
+            limits: crate::sim::vehicle::EgoLimits {
+                accel_min: -6.0,
+                accel_max: 3.0,
+                yaw_rate_max: 0.6,
+                speed_max: 20.0,
+            },
             length: 4.5,
             seed: 0,
             trial: 0,
@@ -203,15 +224,28 @@ impl OursPlanner {
     }
 
     fn fallback(&self, xi: &PathState, lane_d: f64, why: String) -> Plan {
-        let a_d = (2.0 * (lane_d - xi.d) - 2.6 * xi.d_dot).clamp(-self.params.lateral_accel_max, self.params.lateral_accel_max);
+        let a_d = (2.0 * (lane_d - xi.d) - 2.6 * xi.d_dot).clamp(
+            -self.params.lateral_accel_max,
+            self.params.lateral_accel_max,
+        );
         Plan {
-            control: PathControl { a_s: -3.0f64.max(self.limits.accel_min), a_d },
+            control: PathControl {
+                a_s: -3.0f64.max(self.limits.accel_min),
+                a_d,
+            },
             status: PlanStatus::Fallback(why),
         }
     }
 
     /// The mode's target `mu*` and precision `Sigma*^-1` (module docs).
-    fn target(&self, mode: usize, xi: &PathState, hs: f64, hv: f64, plan: &[PathControl]) -> ([f64; 4], [f64; 4]) {
+    fn target(
+        &self,
+        mode: usize,
+        xi: &PathState,
+        hs: f64,
+        hv: f64,
+        plan: &[PathControl],
+    ) -> ([f64; 4], [f64; 4]) {
         let m = self.library.modes().nth(mode).expect("mode index");
         let ev = self.evaluator.as_ref().expect("reset before plan");
         let dt = ev.dt;
@@ -225,25 +259,53 @@ impl OursPlanner {
             let v1 = (vh + a * dt).max(0.0);
             sh += 0.5 * (vh + v1) * dt;
             vh = v1;
-            x = [x[0] + x[1] * dt + 0.5 * u.a_s * dt * dt, x[1] + u.a_s * dt, x[2] + x[3] * dt + 0.5 * u.a_d * dt * dt, x[3] + u.a_d * dt];
+            x = [
+                x[0] + x[1] * dt + 0.5 * u.a_s * dt * dt,
+                x[1] + u.a_s * dt,
+                x[2] + x[3] * dt + 0.5 * u.a_d * dt * dt,
+                x[3] + u.a_d * dt,
+            ];
         }
         let t = m.ego_target;
         let horizon = plan.len() as f64 * dt;
-        let precision = [1.0 / (t.gap_sd * t.gap_sd), 1.0 / (t.speed_sd * t.speed_sd), 1.0 / (t.lateral_sd * t.lateral_sd), 4.0];
+        let precision = [
+            1.0 / (t.gap_sd * t.gap_sd),
+            1.0 / (t.speed_sd * t.speed_sd),
+            1.0 / (t.lateral_sd * t.lateral_sd),
+            4.0,
+        ];
         let target = match ev.interaction {
             Interaction::Merge { line_d } => {
+                // Ahead only where the ego can still get there at a comfortable fraction (60%)
+                // of its acceleration; otherwise the mode's target is the gap behind.
+                let reachable =
+                    xi.s + xi.s_dot * horizon + 0.3 * self.limits.accel_max * horizon * horizon;
+                let ahead = sh + self.length + t.gap;
                 let s = match t.place {
-                    Place::Ahead => sh + self.length + t.gap,
-                    Place::Behind => sh - self.length - t.gap,
+                    Place::Ahead if ahead <= reachable => ahead,
+                    _ => sh - self.length - t.gap,
                 };
                 [s, vh.max(0.0), 2.0 * line_d, 0.0]
             }
-            Interaction::Crossing { ego_zone, human_zone } => {
-                let go = [(ego_zone.1 + t.gap).max(xi.s + self.cruise_speed * horizon), self.cruise_speed, 0.0, 0.0];
+            Interaction::Crossing {
+                ego_zone,
+                human_zone,
+            } => {
+                let go = [
+                    (ego_zone.1 + t.gap).max(xi.s + self.cruise_speed * horizon),
+                    self.cruise_speed,
+                    0.0,
+                    0.0,
+                ];
                 match t.place {
                     Place::Ahead => go,
                     // Wait before the zone until the human has cleared it.
-                    Place::Behind if sh < human_zone.1 => [(ego_zone.0 - t.gap).min(xi.s + self.cruise_speed * horizon), 0.0, 0.0, 0.0],
+                    Place::Behind if sh < human_zone.1 => [
+                        (ego_zone.0 - t.gap).min(xi.s + self.cruise_speed * horizon),
+                        0.0,
+                        0.0,
+                        0.0,
+                    ],
                     Place::Behind => go,
                 }
             }
@@ -264,7 +326,12 @@ impl Planner for OursPlanner {
     }
 
     fn diagnostic_names(&self) -> Vec<String> {
-        let mut names: Vec<String> = self.library.intents.iter().map(|i| format!("pi_{}", i.name)).collect();
+        let mut names: Vec<String> = self
+            .library
+            .intents
+            .iter()
+            .map(|i| format!("pi_{}", i.name))
+            .collect();
         for i in &self.library.intents {
             for m in &i.modes {
                 names.push(format!("w_{}_{}", i.name, m.name));
@@ -277,7 +344,16 @@ impl Planner for OursPlanner {
                 names.push(format!("cvar_{}_{}", i.name, m.name));
             }
         }
-        for k in ["cvar_mixed_max", "slack_max", "active_modes", "qp_failures", "effort", "eval_ms", "qp_ms"] {
+        for k in [
+            "cvar_mixed_max",
+            "slack_max",
+            "active_modes",
+            "qp_failures",
+            "effort",
+            "eval_ms",
+            "qp_ms",
+            "cvar_excess_max",
+        ] {
             names.push(k.into());
         }
         names
@@ -312,7 +388,12 @@ impl Planner for OursPlanner {
                         p.horizon,
                         sc.dt,
                         QpWeights {
-                            target_precision: [1.0 / (t.gap_sd * t.gap_sd), 1.0 / (t.speed_sd * t.speed_sd), 1.0 / (t.lateral_sd * t.lateral_sd), 4.0],
+                            target_precision: [
+                                1.0 / (t.gap_sd * t.gap_sd),
+                                1.0 / (t.speed_sd * t.speed_sd),
+                                1.0 / (t.lateral_sd * t.lateral_sd),
+                                4.0,
+                            ],
                             rho_u: p.rho_u,
                             rho_du: p.rho_du,
                             beta: p.beta,
@@ -346,14 +427,38 @@ impl Planner for OursPlanner {
         if obs.step == 0 {
             self.cruise_speed = (xi.s_dot + p.speed_gain).min(self.limits.speed_max);
         }
-        self.tracker.observe(&self.library, &ev.interaction, &xi, h.s, h.v, ev.dt, ev.sensor_velocity_sd, p.gamma);
+        self.tracker.observe(
+            &self.library,
+            &ev.interaction,
+            &xi,
+            h.s,
+            h.v,
+            ev.dt,
+            ev.sensor_velocity_sd,
+            p.gamma,
+        );
         let belief = &self.tracker.belief;
         let pi = belief.pi();
-        let w: Vec<f64> = (0..belief.num_intents()).flat_map(|i| belief.w(i)).collect();
+        let w: Vec<f64> = (0..belief.num_intents())
+            .flat_map(|i| belief.w(i))
+            .collect();
         let omega = belief.omega();
         let active: Vec<usize> = (0..omega.len()).filter(|&m| omega[m] > p.epsilon).collect();
-        let snapshot = Snapshot { ego: xi, human_s: h.s, human_v: h.v, human_v_ref: self.tracker.v_ref, pi: pi.clone(), w: w.clone(), filters: self.tracker.filters.clone() };
-        let key = |request: u32| RequestKey { seed: self.seed, trial: self.trial, step: obs.step, request };
+        let snapshot = Snapshot {
+            ego: xi,
+            human_s: h.s,
+            human_v: h.v,
+            human_v_ref: self.tracker.v_ref,
+            pi: pi.clone(),
+            w: w.clone(),
+            filters: self.tracker.filters.clone(),
+        };
+        let key = |request: u32| RequestKey {
+            seed: self.seed,
+            trial: self.trial,
+            step: obs.step,
+            request,
+        };
         let nm = omega.len() as u32;
         // Warm starts.
         for m in &active {
@@ -365,23 +470,65 @@ impl Planner for OursPlanner {
         // The probing gradient, once per step at the warm-start mixed plan.
         let probe: Option<(f64, Vec<PathControl>)> = if p.lambda_h > 0.0 {
             let t0 = std::time::Instant::now();
-            let r = Request { snapshot: &snapshot, mode: 0, controls: &self.mixed, key: key(nm), cvar: false, entropy: true };
+            let r = Request {
+                snapshot: &snapshot,
+                mode: 0,
+                controls: &self.mixed,
+                key: key(nm),
+                cvar: false,
+                entropy: true,
+            };
             let e = ev.evaluate_one(&r);
             eval_time += t0.elapsed().as_secs_f64();
-            Some((e.expected_entropy, e.entropy_grad.iter().map(|g| PathControl { a_s: p.lambda_h * g.a_s, a_d: p.lambda_h * g.a_d }).collect()))
+            Some((
+                e.expected_entropy,
+                e.entropy_grad
+                    .iter()
+                    .map(|g| PathControl {
+                        a_s: p.lambda_h * g.a_s,
+                        a_d: p.lambda_h * g.a_d,
+                    })
+                    .collect(),
+            ))
         } else {
             None
         };
-        let targets: Vec<([f64; 4], [f64; 4])> = (0..omega.len()).map(|m| if active.contains(&m) { self.target(m, &xi, h.s, h.v, &self.plans[m]) } else { ([0.0; 4], [0.0; 4]) }).collect();
+        let targets: Vec<([f64; 4], [f64; 4])> = (0..omega.len())
+            .map(|m| {
+                if active.contains(&m) {
+                    self.target(m, &xi, h.s, h.v, &self.plans[m])
+                } else {
+                    ([0.0; 4], [0.0; 4])
+                }
+            })
+            .collect();
         let evaluate = |plans: &[Vec<PathControl>], out: &mut Vec<Evaluation>| {
-            let reqs: Vec<Request<'_>> = active.iter().map(|&m| Request { snapshot: &snapshot, mode: m, controls: &plans[m], key: key(m as u32), cvar: true, entropy: false }).collect();
+            let reqs: Vec<Request<'_>> = active
+                .iter()
+                .map(|&m| Request {
+                    snapshot: &snapshot,
+                    mode: m,
+                    controls: &plans[m],
+                    key: key(m as u32),
+                    cvar: true,
+                    entropy: false,
+                })
+                .collect();
             ev.evaluate(&reqs, out);
         };
         let merit = |qp: &SteeringQp, m: usize, u: &[PathControl], cvar: f64| {
-            let c = if p.use_cvar { p.beta * (cvar - p.cvar_limit).max(0.0) } else { 0.0 };
+            let c = if p.use_cvar {
+                p.beta * (cvar - p.cvar_limit).max(0.0)
+            } else {
+                0.0
+            };
             qp.influence_cost(&xi, &targets[m].0, &self.last_control, u) + c
         };
-        let bounds = (self.limits.accel_min, self.limits.accel_max, p.lateral_accel_max);
+        let bounds = (
+            self.limits.accel_min,
+            self.limits.accel_max,
+            p.lateral_accel_max,
+        );
         let mut evals: Vec<Evaluation> = Vec::new();
         let t0 = std::time::Instant::now();
         evaluate(&self.plans, &mut evals);
@@ -389,10 +536,15 @@ impl Planner for OursPlanner {
         let mut ok = vec![false; omega.len()];
         let mut failures = 0u32;
         let mut slack_max: f64 = 0.0;
-        let iterations = if p.use_cvar { p.sqp_iterations.max(1) } else { 1 };
+        let iterations = if p.use_cvar {
+            p.sqp_iterations.max(1)
+        } else {
+            1
+        };
         for _ in 0..iterations {
             let t1 = std::time::Instant::now();
-            let mut candidates: Vec<Option<(Vec<PathControl>, f64)>> = Vec::with_capacity(active.len());
+            let mut candidates: Vec<Option<(Vec<PathControl>, f64)>> =
+                Vec::with_capacity(active.len());
             for (j, &m) in active.iter().enumerate() {
                 let e = &evals[j];
                 let sol = self.qps[m].solve(&QpData {
@@ -400,7 +552,11 @@ impl Planner for OursPlanner {
                     target: targets[m].0,
                     u_prev: self.last_control,
                     nominal: &self.plans[m],
-                    cvar: if p.use_cvar { Some((e.cvar, &e.cvar_grad)) } else { None },
+                    cvar: if p.use_cvar {
+                        Some((e.cvar, &e.cvar_grad))
+                    } else {
+                        None
+                    },
                     cvar_limit: p.cvar_limit,
                     probe_grad: probe.as_ref().map(|(_, g)| g.as_slice()),
                     bounds,
@@ -428,9 +584,16 @@ impl Planner for OursPlanner {
             }
             eval_time += t2.elapsed().as_secs_f64();
             for (j, &m) in active.iter().enumerate() {
-                let Some((u, slack)) = &candidates[j] else { continue };
-                let (new_cvar, old_cvar) = if p.use_cvar { (cand_evals[j].cvar, evals[j].cvar) } else { (0.0, 0.0) };
-                let better = merit(&self.qps[m], m, u, new_cvar) <= merit(&self.qps[m], m, &self.plans[m], old_cvar) + 1e-9;
+                let Some((u, slack)) = &candidates[j] else {
+                    continue;
+                };
+                let (new_cvar, old_cvar) = if p.use_cvar {
+                    (cand_evals[j].cvar, evals[j].cvar)
+                } else {
+                    (0.0, 0.0)
+                };
+                let better = merit(&self.qps[m], m, u, new_cvar)
+                    <= merit(&self.qps[m], m, &self.plans[m], old_cvar) + 1e-9;
                 if better || !ok[m] && !p.use_cvar {
                     self.plans[m] = u.clone();
                     if p.use_cvar {
@@ -479,12 +642,24 @@ impl Planner for OursPlanner {
         k += 2;
         let base = k;
         let mut cvar_max: f64 = f64::NAN;
+        let mut excess: f64 = 0.0;
         for (j, &m) in active.iter().enumerate() {
             diag[base + m] = evals[j].cvar;
             if ok[m] {
-                cvar_max = if cvar_max.is_nan() { evals[j].cvar } else { cvar_max.max(evals[j].cvar) };
+                cvar_max = if cvar_max.is_nan() {
+                    evals[j].cvar
+                } else {
+                    cvar_max.max(evals[j].cvar)
+                };
+                if p.use_cvar {
+                    excess = excess.max(evals[j].cvar - p.cvar_limit);
+                }
             }
         }
+        // The realised violation of Eq. 11 by the plans that are mixed (the linearised
+        // constraint can be met by a plan whose true CVaR is above the limit): recorded, not
+        // hidden.
+        diag[base + omega.len() + 7] = excess;
         k = base + omega.len();
         let _ = ni;
         diag[k] = cvar_max;
@@ -494,7 +669,11 @@ impl Planner for OursPlanner {
         if total <= 0.0 {
             diag[k + 5] = 1e3 * eval_time;
             diag[k + 6] = 1e3 * qp_time;
-            let plan = self.fallback(&xi, lane_d, format!("no mode's steering QP succeeded ({failures} failures)"));
+            let plan = self.fallback(
+                &xi,
+                lane_d,
+                format!("no mode's steering QP succeeded ({failures} failures)"),
+            );
             diag[k + 4] = plan.control.a_s.hypot(plan.control.a_d);
             self.last_control = plan.control;
             return plan;
@@ -509,7 +688,14 @@ impl Planner for OursPlanner {
         diag[k + 4] = u0.a_s.hypot(u0.a_d);
         diag[k + 5] = 1e3 * eval_time;
         diag[k + 6] = 1e3 * qp_time;
-        self.timing = StepTiming { evaluation: eval_time, qp: qp_time, total: started.elapsed().as_secs_f64() };
-        Plan { control: u0, status: PlanStatus::Nominal }
+        self.timing = StepTiming {
+            evaluation: eval_time,
+            qp: qp_time,
+            total: started.elapsed().as_secs_f64(),
+        };
+        Plan {
+            control: u0,
+            status: PlanStatus::Nominal,
+        }
     }
 }

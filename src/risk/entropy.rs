@@ -12,11 +12,20 @@ pub(crate) type D = Dual<{ 2 * MAX_LOOKAHEAD }>;
 
 /// `log sum exp` of the values.
 fn log_sum_exp<T: Real>(xs: impl Iterator<Item = T> + Clone) -> T {
-    let m = xs.clone().map(|x| x.val()).fold(f64::NEG_INFINITY, f64::max);
+    let m = xs
+        .clone()
+        .map(|x| x.val())
+        .fold(f64::NEG_INFINITY, f64::max);
     if m == f64::NEG_INFINITY {
         return T::cst(f64::NEG_INFINITY);
     }
-    let s = xs.fold(T::cst(0.0), |acc, x| if x.val() == f64::NEG_INFINITY { acc } else { acc + (x - m).exp() });
+    let s = xs.fold(T::cst(0.0), |acc, x| {
+        if x.val() == f64::NEG_INFINITY {
+            acc
+        } else {
+            acc + (x - m).exp()
+        }
+    });
     s.ln() + m
 }
 
@@ -34,14 +43,20 @@ fn forget<T: Real>(x: T, gamma: f64, c: f64) -> T {
 /// One step of Algorithm 1 in log space, after the persistence factor gamma:
 /// `L_i = sum_k w_ik l_ik`, `pi_i <- pi_i L_i / sum_j pi_j L_j`, `w_ik <- w_ik l_ik / L_i`.
 /// An intent whose every mode has zero likelihood keeps its w (and gets pi = 0).
-pub fn update_log<T: Real>(log_pi: &mut [T], log_w: &mut [T], shape: &[usize], logl: &[T], gamma: f64) {
+pub fn update_log<T: Real>(
+    log_pi: &mut [T],
+    log_w: &mut [T],
+    shape: &[usize],
+    logl: &[T],
+    gamma: f64,
+) {
     let ni = shape.len() as f64;
     let mut off = 0;
     let mut log_l = [T::cst(0.0); 64];
     for (i, &k) in shape.iter().enumerate() {
         log_pi[i] = forget(log_pi[i], gamma, 1.0 / ni);
-        for j in off..off + k {
-            log_w[j] = forget(log_w[j], gamma, 1.0 / k as f64);
+        for lw in &mut log_w[off..off + k] {
+            *lw = forget(*lw, gamma, 1.0 / k as f64);
         }
         let li = log_sum_exp((off..off + k).map(|j| log_w[j] + logl[j]));
         if li.val() > f64::NEG_INFINITY {
@@ -120,13 +135,28 @@ pub(crate) fn expected_entropy(ev: &CpuEvaluator, r: &Request<'_>) -> (f64, Vec<
             // The true human responds to the ego's current state.
             let phi = ev.library.features.pressure(&ev.interaction, &x, sh, vh);
             let a = mode.accel(v_target, vh, phi) + z[0] * mode.accel_sd;
-            let xn = [x[0] + x[1] * dt + a_s * h, x[1] + a_s * dt, x[2] + x[3] * dt + a_d * h, x[3] + a_d * dt];
+            let xn = [
+                x[0] + x[1] * dt + a_s * h,
+                x[1] + a_s * dt,
+                x[2] + x[3] * dt + a_d * h,
+                x[3] + a_d * dt,
+            ];
             let v1 = vh + a * dt;
             let v1 = if v1.val() < 0.0 { D::cst(0.0) } else { v1 };
             let s1 = sh + (vh + v1) * (0.5 * dt);
             // The ego observes the new speed and updates its belief from the state it saw.
             let v_obs = v1 + z[1] * ev.sensor_velocity_sd;
-            ev.library.filter_log_likelihoods(&ev.interaction, &mut filters, &x, sh, v_obs_prev, v_obs, dt, ev.sensor_velocity_sd, &mut logl);
+            ev.library.filter_log_likelihoods(
+                &ev.interaction,
+                &mut filters,
+                &x,
+                sh,
+                v_obs_prev,
+                v_obs,
+                dt,
+                ev.sensor_velocity_sd,
+                &mut logl,
+            );
             update_log(&mut log_pi, &mut log_w, &shape, &logl, ev.gamma);
             v_obs_prev = v_obs;
             (x, sh, vh) = (xn, s1, v1);

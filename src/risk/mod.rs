@@ -97,22 +97,46 @@ impl RiskParams {
     pub fn validate(&self) -> Result<(), String> {
         let e = |f: &str, v: String, a: &str| Err(format!("field `{f}` = {v}: {a}"));
         if self.samples == 0 || self.samples > 1 << 19 {
-            return e("samples", self.samples.to_string(), "must be in [1, 524288]");
+            return e(
+                "samples",
+                self.samples.to_string(),
+                "must be in [1, 524288]",
+            );
         }
         if !(self.alpha > 0.0 && self.alpha < 1.0) {
             return e("alpha", self.alpha.to_string(), "must be in (0, 1)");
         }
         if self.horizon == 0 || self.horizon > 255 {
-            return e("horizon", self.horizon.to_string(), "must be in [1, 255] steps");
+            return e(
+                "horizon",
+                self.horizon.to_string(),
+                "must be in [1, 255] steps",
+            );
         }
         if self.entropy_lookahead == 0 || self.entropy_lookahead > MAX_LOOKAHEAD.min(self.horizon) {
-            return e("entropy_lookahead", self.entropy_lookahead.to_string(), "must be in [1, min(8, horizon)] steps");
+            return e(
+                "entropy_lookahead",
+                self.entropy_lookahead.to_string(),
+                "must be in [1, min(8, horizon)] steps",
+            );
         }
         if self.entropy_samples == 0 || self.entropy_samples > 1 << 19 {
-            return e("entropy_samples", self.entropy_samples.to_string(), "must be in [1, 524288]");
+            return e(
+                "entropy_samples",
+                self.entropy_samples.to_string(),
+                "must be in [1, 524288]",
+            );
         }
-        if self.process_noise.iter().any(|x| !(x.is_finite() && *x >= 0.0)) {
-            return e("process_noise", format!("{:?}", self.process_noise), "must be finite standard deviations >= 0");
+        if self
+            .process_noise
+            .iter()
+            .any(|x| !(x.is_finite() && *x >= 0.0))
+        {
+            return e(
+                "process_noise",
+                format!("{:?}", self.process_noise),
+                "must be finite standard deviations >= 0",
+            );
         }
         self.cost.validate()
     }
@@ -198,7 +222,12 @@ impl CpuEvaluator {
         let mut ev = if r.cvar {
             rollout::evaluate_cvar(self, r)
         } else {
-            Evaluation { mean: f64::NAN, var: f64::NAN, cvar: f64::NAN, ..Evaluation::default() }
+            Evaluation {
+                mean: f64::NAN,
+                var: f64::NAN,
+                cvar: f64::NAN,
+                ..Evaluation::default()
+            }
         };
         if r.entropy {
             let (h, g) = entropy::expected_entropy(self, r);
@@ -218,6 +247,9 @@ impl Evaluator for CpuEvaluator {
 
     fn evaluate(&self, requests: &[Request<'_>], out: &mut Vec<Evaluation>) {
         out.clear();
-        requests.par_iter().map(|r| self.evaluate_one(r)).collect_into_vec(out);
+        requests
+            .par_iter()
+            .map(|r| self.evaluate_one(r))
+            .collect_into_vec(out);
     }
 }

@@ -43,14 +43,24 @@ impl CostParams {
             }
         }
         if !self.safe_gap.is_finite() {
-            return Err(format!("field `cost.safe_gap` = {}: must be finite", self.safe_gap));
+            return Err(format!(
+                "field `cost.safe_gap` = {}: must be finite",
+                self.safe_gap
+            ));
         }
         Ok(())
     }
 
     /// One step's cost at the state after it.
     #[inline]
-    pub fn step_cost<T: Real>(&self, g: &Interaction, length: f64, width: f64, ego: &[T; 4], sh: T) -> T {
+    pub fn step_cost<T: Real>(
+        &self,
+        g: &Interaction,
+        length: f64,
+        width: f64,
+        ego: &[T; 4],
+        sh: T,
+    ) -> T {
         let eps2 = self.smoothing * self.smoothing;
         let (gap, weight) = match *g {
             Interaction::Merge { line_d } => {
@@ -60,10 +70,16 @@ impl CostParams {
                 let w = ((ego[2] - (lane_center - width)) / self.lateral_scale).sigmoid();
                 (gap, w)
             }
-            Interaction::Crossing { ego_zone, human_zone } => {
+            Interaction::Crossing {
+                ego_zone,
+                human_zone,
+            } => {
                 let de = ego[0] - 0.5 * (ego_zone.0 + ego_zone.1);
                 let dh = sh - 0.5 * (human_zone.0 + human_zone.1);
-                ((de * de + dh * dh + eps2).sqrt() - 0.5 * (length + width), T::cst(1.0))
+                (
+                    (de * de + dh * dh + eps2).sqrt() - 0.5 * (length + width),
+                    T::cst(1.0),
+                )
             }
         };
         weight * ((-gap + self.safe_gap) / self.scale).exp()
@@ -89,7 +105,14 @@ pub struct Snapshot {
 
 /// Four standard normals for (sample, t, block) of a request's rollout stream.
 #[inline]
-pub(crate) fn normals(key: [u32; 2], r: &super::RequestKey, stream: RiskStream, sample: usize, t: usize, block: u32) -> [f64; 4] {
+pub(crate) fn normals(
+    key: [u32; 2],
+    r: &super::RequestKey,
+    stream: RiskStream,
+    sample: usize,
+    t: usize,
+    block: u32,
+) -> [f64; 4] {
     let ctr = [
         r.trial,
         r.step,
@@ -142,7 +165,12 @@ impl SampleNoise {
         // One disturbance per axis, like an unmodelled acceleration: it moves the position and
         // the velocity of that axis together, with the configured standard deviations.
         StepNoise {
-            w: [z[0] * self.pn[0], z[0] * self.pn[1], z[1] * self.pn[2], z[1] * self.pn[3]],
+            w: [
+                z[0] * self.pn[0],
+                z[0] * self.pn[1],
+                z[1] * self.pn[2],
+                z[1] * self.pn[3],
+            ],
             e: z[2] * self.accel_sd,
         }
     }
@@ -180,7 +208,12 @@ pub(crate) fn step<T: Real>(
 }
 
 /// The cost of one sample (forward pass only).
-pub(crate) fn sample_cost(ev: &CpuEvaluator, r: &Request<'_>, mode: &Mode, noise: &SampleNoise) -> f64 {
+pub(crate) fn sample_cost(
+    ev: &CpuEvaluator,
+    r: &Request<'_>,
+    mode: &Mode,
+    noise: &SampleNoise,
+) -> f64 {
     let s = r.snapshot;
     let mut x = [s.ego.s, s.ego.s_dot, s.ego.d, s.ego.d_dot];
     let (mut sh, mut vh) = (s.human_s, s.human_v);
@@ -189,13 +222,25 @@ pub(crate) fn sample_cost(ev: &CpuEvaluator, r: &Request<'_>, mode: &Mode, noise
         let nz = noise.at(t);
         let (xn, s1, v1, _) = step(ev, mode, &x, sh, vh, u, &nz.w, nz.e, noise.v_target);
         (x, sh, vh) = (xn, s1, v1);
-        j += ev.params.cost.step_cost(&ev.interaction, ev.footprint.length, ev.footprint.width, &x, sh);
+        j += ev.params.cost.step_cost(
+            &ev.interaction,
+            ev.footprint.length,
+            ev.footprint.width,
+            &x,
+            sh,
+        );
     }
     j
 }
 
 /// `dJ/du_t` for one sample by the adjoint recursion.
-pub(crate) fn sample_gradient(ev: &CpuEvaluator, r: &Request<'_>, mode: &Mode, noise: &SampleNoise, grad: &mut [PathControl]) {
+pub(crate) fn sample_gradient(
+    ev: &CpuEvaluator,
+    r: &Request<'_>,
+    mode: &Mode,
+    noise: &SampleNoise,
+    grad: &mut [PathControl],
+) {
     let s = r.snapshot;
     let n = r.controls.len();
     let dt = ev.dt;
@@ -219,7 +264,13 @@ pub(crate) fn sample_gradient(ev: &CpuEvaluator, r: &Request<'_>, mode: &Mode, n
         // The cost at the state after step t.
         let (xa, sha, _) = xs[t + 1];
         let dx: [Dual<6>; 4] = std::array::from_fn(|i| Dual::var(xa[i], i));
-        let c = cost.step_cost(&ev.interaction, ev.footprint.length, ev.footprint.width, &dx, Dual::var(sha, 4));
+        let c = cost.step_cost(
+            &ev.interaction,
+            ev.footprint.length,
+            ev.footprint.width,
+            &dx,
+            Dual::var(sha, 4),
+        );
         for (l, d) in lam.iter_mut().zip(c.d) {
             *l += d;
         }
@@ -232,7 +283,12 @@ pub(crate) fn sample_gradient(ev: &CpuEvaluator, r: &Request<'_>, mode: &Mode, n
         // Back through the step from the state before it.
         let (xb, shb, vhb) = xs[t];
         let dxb: [Dual<6>; 4] = std::array::from_fn(|i| Dual::var(xb[i], i));
-        let phi = ev.library.features.pressure(&ev.interaction, &dxb, Dual::var(shb, 4), Dual::var(vhb, 5));
+        let phi = ev.library.features.pressure(
+            &ev.interaction,
+            &dxb,
+            Dual::var(shb, 4),
+            Dual::var(vhb, 5),
+        );
         // a = kv (v* - vh) + kp phi + e: da/dz = kp dphi/dz, plus -kv for vh.
         let mut da = phi.d.map(|p| p * mode.pressure_gain);
         da[5] -= mode.speed_gain;
@@ -258,11 +314,20 @@ pub(crate) fn sample_gradient(ev: &CpuEvaluator, r: &Request<'_>, mode: &Mode, n
 
 /// CVaR, VaR, mean and the CVaR gradient of a request.
 pub(crate) fn evaluate_cvar(ev: &CpuEvaluator, r: &Request<'_>) -> Evaluation {
-    let mode = ev.library.modes().nth(r.mode).expect("request mode index within the library");
+    let mode = ev
+        .library
+        .modes()
+        .nth(r.mode)
+        .expect("request mode index within the library");
     let s_count = ev.params.samples;
-    let noises: Vec<SampleNoise> = (0..s_count).map(|k| SampleNoise::draw(ev, r, mode, k)).collect();
+    let noises: Vec<SampleNoise> = (0..s_count)
+        .map(|k| SampleNoise::draw(ev, r, mode, k))
+        .collect();
     // (The draws are regenerated from their counters in the gradient pass: no storage.)
-    let costs: Vec<f64> = noises.iter().map(|nz| sample_cost(ev, r, mode, nz)).collect();
+    let costs: Vec<f64> = noises
+        .iter()
+        .map(|nz| sample_cost(ev, r, mode, nz))
+        .collect();
     let m = super::tail_size(ev.params.alpha, s_count);
     let worst = worst_indices(&costs, m);
     let mean = costs.iter().sum::<f64>() / s_count as f64;
@@ -290,7 +355,11 @@ pub(crate) fn evaluate_cvar(ev: &CpuEvaluator, r: &Request<'_>) -> Evaluation {
 
 /// Every sample's cost of a request, in sample order (for tests and diagnostics).
 pub fn sample_costs(ev: &CpuEvaluator, r: &Request<'_>) -> Vec<f64> {
-    let mode = ev.library.modes().nth(r.mode).expect("request mode index within the library");
+    let mode = ev
+        .library
+        .modes()
+        .nth(r.mode)
+        .expect("request mode index within the library");
     (0..ev.params.samples)
         .map(|k| sample_cost(ev, r, mode, &SampleNoise::draw(ev, r, mode, k)))
         .collect()

@@ -15,8 +15,9 @@
 //! ```
 //!
 //! with `mu_N(u) = A^N xi_0 + sum_t A^{N-1-t} B u_t`. The KL divergence of Eq. 8 between the
-//! terminal Gaussians is `1/2 [tr(Sigma*^-1 Sigma_N) + (mu* - mu_N)^T Sigma*^-1 (mu* - mu_N) - n
-//! + ln(det Sigma* / det Sigma_N)]`; with the open-loop covariance only the quadratic term depends
+//! terminal Gaussians is
+//! `1/2 [tr(Sigma*^-1 Sigma_N) + (mu* - mu_N)^T Sigma*^-1 (mu* - mu_N) - n + ln(det Sigma* / det Sigma_N)]`;
+//! with the open-loop covariance only the quadratic term depends
 //! on u, which is why the problem is a QP (DESIGN.md). Our readings: `beta` penalises the
 //! CVaR slack (the paper lists beta = 5 without defining it); the regularisation terms are ours,
 //! small, and keep the plan smooth where the paper's objective does not determine it.
@@ -28,7 +29,9 @@
 
 use crate::sim::vehicle::{PathControl, PathState};
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+use clarabel::solver::{
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
 
 /// Weights of the QP that do not change between steps.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -108,7 +111,10 @@ pub struct SteeringQp {
 
 impl std::fmt::Debug for SteeringQp {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("SteeringQp").field("n", &self.n).field("weights", &self.weights).finish()
+        f.debug_struct("SteeringQp")
+            .field("n", &self.n)
+            .field("weights", &self.weights)
+            .finish()
     }
 }
 
@@ -198,7 +204,12 @@ impl SteeringQp {
     /// The terminal mean `mu_N(u)` of the linear model from `xi0`.
     pub fn terminal_mean(&self, xi0: &PathState, u: &[PathControl]) -> [f64; 4] {
         let (n, dt) = (self.n, self.dt);
-        let mut m = [xi0.s + n as f64 * dt * xi0.s_dot, xi0.s_dot, xi0.d + n as f64 * dt * xi0.d_dot, xi0.d_dot];
+        let mut m = [
+            xi0.s + n as f64 * dt * xi0.s_dot,
+            xi0.s_dot,
+            xi0.d + n as f64 * dt * xi0.d_dot,
+            xi0.d_dot,
+        ];
         for (t, c) in u.iter().enumerate() {
             let g = dt * dt * ((n - 1 - t) as f64 + 0.5);
             m[0] += g * c.a_s;
@@ -211,7 +222,13 @@ impl SteeringQp {
 
     /// The quadratic part of J_influence plus the regularisation at `u` (the QP's objective
     /// without the linearised terms).
-    pub fn influence_cost(&self, xi0: &PathState, target: &[f64; 4], u_prev: &PathControl, u: &[PathControl]) -> f64 {
+    pub fn influence_cost(
+        &self,
+        xi0: &PathState,
+        target: &[f64; 4],
+        u_prev: &PathControl,
+        u: &[PathControl],
+    ) -> f64 {
         let m = self.terminal_mean(xi0, u);
         let w = &self.weights;
         let mut j = 0.0;
@@ -236,7 +253,12 @@ impl SteeringQp {
         // q_u = Gamma^T Q (c - mu*) - rho_du [u_prev, 0...] + lambda_H g, reduced to blocks;
         // q_sigma = beta.
         let c = self.terminal_mean(&d.xi0, &[]);
-        let r = [c[0] - d.target[0], c[1] - d.target[1], c[2] - d.target[2], c[3] - d.target[3]];
+        let r = [
+            c[0] - d.target[0],
+            c[1] - d.target[1],
+            c[2] - d.target[2],
+            c[3] - d.target[3],
+        ];
         self.q.fill(0.0);
         for t in 0..n {
             let g = dt * dt * ((n - 1 - t) as f64 + 0.5);
@@ -289,14 +311,23 @@ impl SteeringQp {
         self.b[1] = 0.0;
         let solver = match &mut self.solver {
             Some(s) => {
-                let ok = s.update_q(&self.q).is_ok() && s.update_b(&self.b).is_ok() && s.update_A(&self.a.nzval).is_ok();
+                let ok = s.update_q(&self.q).is_ok()
+                    && s.update_b(&self.b).is_ok()
+                    && s.update_A(&self.a.nzval).is_ok();
                 if !ok {
                     self.solver = None;
                     return self.solve(d);
                 }
                 s
             }
-            None => match DefaultSolver::new(&self.p, &self.q, &self.a, &self.b, &self.cones, self.settings.clone()) {
+            None => match DefaultSolver::new(
+                &self.p,
+                &self.q,
+                &self.a,
+                &self.b,
+                &self.cones,
+                self.settings.clone(),
+            ) {
                 Ok(s) => self.solver.insert(s),
                 Err(e) => {
                     return QpSolution {
@@ -317,12 +348,21 @@ impl SteeringQp {
         };
         let ok = status.is_ok() && sol.x.iter().all(|x| x.is_finite());
         let u = if ok {
-            (0..n).map(|t| PathControl { a_s: sol.x[2 * blk(t)], a_d: sol.x[2 * blk(t) + 1] }).collect()
+            (0..n)
+                .map(|t| PathControl {
+                    a_s: sol.x[2 * blk(t)],
+                    a_d: sol.x[2 * blk(t) + 1],
+                })
+                .collect()
         } else {
             d.nominal.to_vec()
         };
         QpSolution {
-            status: if ok || !status.is_ok() { status } else { QpStatus::Failed("non-finite solution".into()) },
+            status: if ok || !status.is_ok() {
+                status
+            } else {
+                QpStatus::Failed("non-finite solution".into())
+            },
             u,
             slack: if ok { sol.x[2 * nb].max(0.0) } else { 0.0 },
             iterations: sol.iterations,
@@ -335,12 +375,22 @@ mod tests {
     use super::*;
 
     fn weights() -> QpWeights {
-        QpWeights { target_precision: [1.0 / 9.0, 1.0 / 2.25, 1.0 / 0.09, 4.0], rho_u: 0.01, rho_du: 0.1, beta: 5.0 }
+        QpWeights {
+            target_precision: [1.0 / 9.0, 1.0 / 2.25, 1.0 / 0.09, 4.0],
+            rho_u: 0.01,
+            rho_du: 0.1,
+            beta: 5.0,
+        }
     }
 
     fn data<'a>(nominal: &'a [PathControl], cvar: Option<(f64, &'a [PathControl])>) -> QpData<'a> {
         QpData {
-            xi0: PathState { s: 0.0, s_dot: 8.0, d: 0.0, d_dot: 0.0 },
+            xi0: PathState {
+                s: 0.0,
+                s_dot: 8.0,
+                d: 0.0,
+                d_dot: 0.0,
+            },
             target: [30.0, 10.0, 3.5, 0.0],
             u_prev: PathControl::default(),
             nominal,
@@ -387,18 +437,32 @@ mod tests {
         let n = 30;
         let mut qp = SteeringQp::new(n, 0.1, weights(), 1);
         let nominal = vec![PathControl::default(); n];
-        let grad: Vec<PathControl> = (0..n).map(|t| PathControl { a_s: 0.0, a_d: if t < 15 { 1.0 } else { 0.0 } }).collect();
+        let grad: Vec<PathControl> = (0..n)
+            .map(|t| PathControl {
+                a_s: 0.0,
+                a_d: if t < 15 { 1.0 } else { 0.0 },
+            })
+            .collect();
         let free = qp.solve(&data(&nominal, None));
         let sum_free: f64 = free.u[..15].iter().map(|c| c.a_d).sum();
         let bound = qp.solve(&data(&nominal, Some((9.0, &grad))));
         assert_eq!(bound.status, QpStatus::Solved);
         let sum: f64 = bound.u[..15].iter().map(|c| c.a_d).sum();
         assert!(sum_free > 1.5, "{sum_free}");
-        assert!(sum <= 1.0 + bound.slack + 1e-6, "{sum} vs 1 + {}", bound.slack);
+        assert!(
+            sum <= 1.0 + bound.slack + 1e-6,
+            "{sum} vs 1 + {}",
+            bound.slack
+        );
         let again = qp.solve(&data(&nominal, Some((9.0, &grad))));
         assert_eq!(again.u, bound.u);
         // Bounds hold.
-        assert!(bound.u.iter().all(|c| c.a_s >= -6.0 - 1e-7 && c.a_s <= 3.0 + 1e-7 && c.a_d.abs() <= 3.0 + 1e-7));
+        assert!(
+            bound
+                .u
+                .iter()
+                .all(|c| c.a_s >= -6.0 - 1e-7 && c.a_s <= 3.0 + 1e-7 && c.a_d.abs() <= 3.0 + 1e-7)
+        );
     }
 
     #[test]
@@ -410,6 +474,10 @@ mod tests {
         d.trust_region = 0.25;
         let sol = qp.solve(&d);
         assert!(sol.status.is_ok());
-        assert!(sol.u.iter().all(|c| c.a_s.abs() <= 0.25 + 1e-7 && c.a_d.abs() <= 0.25 + 1e-7));
+        assert!(
+            sol.u
+                .iter()
+                .all(|c| c.a_s.abs() <= 0.25 + 1e-7 && c.a_d.abs() <= 0.25 + 1e-7)
+        );
     }
 }

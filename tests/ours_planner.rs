@@ -1,0 +1,123 @@
+//! `ours` on 30 paired merge seeds: what probing and the CVaR constraint do, with numbers.
+//!
+//! Every planner sees the same 30 initial conditions (seed 0, trials 0..30). The tests print the
+//! success rates of `ours`, `ours-noprobe` and `idm` side by side.
+
+use beliefsteer::planner::PlannerKind;
+use beliefsteer::scenario::{Scenario, ScenarioKind};
+use beliefsteer::sim::{Outcome, TraceRecorder, run_episode};
+
+const TRIALS: u32 = 30;
+
+struct Run {
+    outcome: Outcome,
+    /// The belief's entropy at each step.
+    entropy: Vec<f64>,
+    /// (CVaR of the mixed plans' worst mode, its recorded excess over J_bar) per step.
+    cvar: Vec<(f64, f64)>,
+}
+
+fn run(kind: PlannerKind, trial: u32) -> Run {
+    let sc = Scenario::builtin(ScenarioKind::Merge);
+    let mut p = kind.build();
+    let mut rec = TraceRecorder::default();
+    let s = run_episode(&sc, p.as_mut(), 0, trial, &mut [&mut rec]);
+    let col = |name: &str| rec.trace.diagnostic_names.iter().position(|n| n == name);
+    let (h, cv, ex) = (
+        col("entropy"),
+        col("cvar_mixed_max"),
+        col("cvar_excess_max"),
+    );
+    let mut entropy = Vec::new();
+    let mut cvar = Vec::new();
+    for r in &rec.trace.rows {
+        if let Some(a) = &r.action {
+            if let Some(h) = h {
+                entropy.push(a.diagnostics[h]);
+            }
+            if let (Some(c), Some(e)) = (cv, ex) {
+                cvar.push((a.diagnostics[c], a.diagnostics[e]));
+            }
+        }
+    }
+    Run {
+        outcome: s.metrics.outcome,
+        entropy,
+        cvar,
+    }
+}
+
+#[test]
+fn probing_cvar_and_success_on_30_paired_seeds() {
+    let ours: Vec<Run> = (0..TRIALS).map(|t| run(PlannerKind::Ours, t)).collect();
+    let noprobe: Vec<Run> = (0..TRIALS)
+        .map(|t| run(PlannerKind::OursNoprobe, t))
+        .collect();
+    let idm: Vec<Run> = (0..TRIALS).map(|t| run(PlannerKind::Idm, t)).collect();
+    let rate = |v: &[Run]| v.iter().filter(|r| r.outcome == Outcome::Success).count();
+    let (so, sn, si) = (rate(&ours), rate(&noprobe), rate(&idm));
+    println!(
+        "merge, seed 0, trials 0..{TRIALS}: success ours {so}/{TRIALS}, ours-noprobe {sn}/{TRIALS}, idm {si}/{TRIALS}"
+    );
+    for (t, (o, i)) in ours.iter().zip(&idm).enumerate() {
+        if o.outcome != Outcome::Success || i.outcome != Outcome::Success {
+            println!("  trial {t}: ours {:?}, idm {:?}", o.outcome, i.outcome);
+        }
+    }
+    // Neither variant of ours ever collides on these seeds.
+    for (name, runs) in [("ours", &ours), ("ours-noprobe", &noprobe)] {
+        let collisions = runs
+            .iter()
+            .filter(|r| r.outcome == Outcome::Collision)
+            .count();
+        assert_eq!(collisions, 0, "{name} collided");
+    }
+
+    // Probing: the belief's entropy falls faster. Compare the mean entropy over the first
+    // 2 s (20 steps) of each paired episode.
+    let early = |r: &Run| r.entropy.iter().take(20).sum::<f64>() / r.entropy.len().min(20) as f64;
+    let (mut faster, mut sum_o, mut sum_n) = (0, 0.0, 0.0);
+    for (o, n) in ours.iter().zip(&noprobe) {
+        let (eo, en) = (early(o), early(n));
+        sum_o += eo;
+        sum_n += en;
+        if eo < en {
+            faster += 1;
+        }
+    }
+    let (mo, mn) = (sum_o / f64::from(TRIALS), sum_n / f64::from(TRIALS));
+    println!(
+        "mean entropy over the first 2 s: ours {mo:.4}, ours-noprobe {mn:.4}; lower with probing in {faster} of {TRIALS} paired episodes"
+    );
+    assert!(mo < mn, "probing did not lower the entropy: {mo} vs {mn}");
+
+    // CVaR: at every step, either the mixed plans meet J_bar or the excess is recorded.
+    let j_bar = beliefsteer::planner::OursParams::default().cvar_limit;
+    let (mut active, mut over) = (0, 0);
+    for r in &ours {
+        for &(cvar, excess) in &r.cvar {
+            if cvar.is_nan() {
+                continue;
+            }
+            if cvar >= j_bar - 1e-9 {
+                active += 1;
+            }
+            if cvar > j_bar {
+                over += 1;
+                assert!(
+                    (excess - (cvar - j_bar)).abs() < 1e-9,
+                    "excess {excess} for CVaR {cvar}"
+                );
+            } else {
+                assert!(
+                    excess <= 0.0,
+                    "excess {excess} recorded for CVaR {cvar} <= {j_bar}"
+                );
+            }
+        }
+    }
+    let steps: usize = ours.iter().map(|r| r.cvar.len()).sum();
+    println!(
+        "CVaR at or above J_bar = {j_bar} in {active} of {steps} steps; above it (excess recorded) in {over}"
+    );
+}
