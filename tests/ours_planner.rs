@@ -1,7 +1,9 @@
 //! `ours` on 30 paired merge seeds: what probing and the CVaR constraint do, with numbers.
 //!
-//! Every planner sees the same 30 initial conditions (seed 0, trials 0..30). The tests print the
-//! success rates of `ours`, `ours-noprobe` and `idm` side by side.
+//! Every planner sees the same 30 initial conditions (seed 0, trials 0..30). The test prints the
+//! success rates of `ours`, `ours-noprobe` and `idm` side by side and checks that `ours`
+//! succeeds at least as often as `idm`, that probing lowers the belief's entropy, and that every
+//! step where the CVaR of the mixed plans exceeds J_bar records the excess.
 
 use beliefsteer::planner::PlannerKind;
 use beliefsteer::scenario::{Scenario, ScenarioKind};
@@ -64,6 +66,7 @@ fn probing_cvar_and_success_on_30_paired_seeds() {
             println!("  trial {t}: ours {:?}, idm {:?}", o.outcome, i.outcome);
         }
     }
+    assert!(so >= si, "ours succeeded in {so} of {TRIALS}, idm in {si}");
     // Neither variant of ours ever collides on these seeds.
     for (name, runs) in [("ours", &ours), ("ours-noprobe", &noprobe)] {
         let collisions = runs

@@ -21,6 +21,14 @@
 //!    successful solves; apply its first control. If no mode's solve succeeded the planner falls
 //!    back to braking while keeping its lane, and says so.
 //!
+//!    **Departure from Algorithm 2 (default, `commit = true`).** Averaging the plans of modes
+//!    that want the ego ahead of the human with those that want it behind gives a plan that
+//!    does neither: with the belief split, the ego rides alongside the human until the ramp
+//!    ends (the deadlock the paper's failure cases describe). By default we therefore mix only
+//!    the modes whose (feasible) target lies on the *committed* side, ahead or behind, and
+//!    switch sides only when the other side's total weight exceeds the committed side's by
+//!    `commit_margin` (0.15). `commit = false` mixes every mode exactly as Algorithm 2 does.
+//!
 //! Mode targets (`J_influence`): the human's mean response under the mode along the ego's warm
 //!    start gives its predicted position and speed at the horizon; the mode's `ego_target` puts
 //!    the ego `gap` ahead of or behind it in the main lane at its speed (merge; "ahead" only if
@@ -84,6 +92,12 @@ pub struct OursParams {
     pub use_cvar: bool,
     /// Merge each intent's modes into one (K_i = 1). Default false.
     pub flat: bool,
+    /// Mix only the modes whose targets lie on the committed side (ahead of or behind the
+    /// human), switching sides when the other side's weight exceeds it by `commit_margin`.
+    /// `false` mixes every mode as Algorithm 2 does. Default true (see the module docs).
+    pub commit: bool,
+    /// Default 0.15.
+    pub commit_margin: f64,
     pub process_noise: [f64; 4],
     pub cost: CostParams,
 }
@@ -111,6 +125,8 @@ impl Default for OursParams {
             speed_gain: 1.0,
             use_cvar: true,
             flat: false,
+            commit: true,
+            commit_margin: 0.15,
             process_noise: r.process_noise,
             cost: r.cost,
         }
@@ -174,6 +190,8 @@ pub struct OursPlanner {
     trust: Vec<f64>,
     mixed: Vec<PathControl>,
     last_control: PathControl,
+    side: Option<Place>,
+    places: Vec<Option<Place>>,
     cruise_speed: f64,
     limits: crate::sim::vehicle::EgoLimits,
     length: f64,
@@ -204,6 +222,8 @@ impl OursPlanner {
             trust: Vec::new(),
             mixed: Vec::new(),
             last_control: PathControl::default(),
+            side: None,
+            places: Vec::new(),
             cruise_speed: 0.0,
             limits: crate::sim::vehicle::EgoLimits {
                 accel_min: -6.0,
@@ -245,7 +265,7 @@ impl OursPlanner {
         hs: f64,
         hv: f64,
         plan: &[PathControl],
-    ) -> ([f64; 4], [f64; 4]) {
+    ) -> ([f64; 4], [f64; 4], Place) {
         let m = self.library.modes().nth(mode).expect("mode index");
         let ev = self.evaluator.as_ref().expect("reset before plan");
         let dt = ev.dt;
@@ -274,18 +294,18 @@ impl OursPlanner {
             1.0 / (t.lateral_sd * t.lateral_sd),
             4.0,
         ];
-        let target = match ev.interaction {
+        let (target, place) = match ev.interaction {
             Interaction::Merge { line_d } => {
                 // Ahead only where the ego can still get there at a comfortable fraction (60%)
                 // of its acceleration; otherwise the mode's target is the gap behind.
                 let reachable =
                     xi.s + xi.s_dot * horizon + 0.3 * self.limits.accel_max * horizon * horizon;
                 let ahead = sh + self.length + t.gap;
-                let s = match t.place {
-                    Place::Ahead if ahead <= reachable => ahead,
-                    _ => sh - self.length - t.gap,
+                let (s, place) = match t.place {
+                    Place::Ahead if ahead <= reachable => (ahead, Place::Ahead),
+                    _ => (sh - self.length - t.gap, Place::Behind),
                 };
-                [s, vh.max(0.0), 2.0 * line_d, 0.0]
+                ([s, vh.max(0.0), 2.0 * line_d, 0.0], place)
             }
             Interaction::Crossing {
                 ego_zone,
@@ -298,19 +318,22 @@ impl OursPlanner {
                     0.0,
                 ];
                 match t.place {
-                    Place::Ahead => go,
+                    Place::Ahead => (go, Place::Ahead),
                     // Wait before the zone until the human has cleared it.
-                    Place::Behind if sh < human_zone.1 => [
-                        (ego_zone.0 - t.gap).min(xi.s + self.cruise_speed * horizon),
-                        0.0,
-                        0.0,
-                        0.0,
-                    ],
-                    Place::Behind => go,
+                    Place::Behind if sh < human_zone.1 => (
+                        [
+                            (ego_zone.0 - t.gap).min(xi.s + self.cruise_speed * horizon),
+                            0.0,
+                            0.0,
+                            0.0,
+                        ],
+                        Place::Behind,
+                    ),
+                    Place::Behind => (go, Place::Ahead),
                 }
             }
         };
-        (target, precision)
+        (target, precision, place)
     }
 }
 
@@ -407,6 +430,8 @@ impl Planner for OursPlanner {
         self.trust = vec![p.trust_region; nm];
         self.mixed = vec![PathControl::default(); p.horizon];
         self.last_control = PathControl::default();
+        self.side = None;
+        self.places = vec![None; nm];
     }
 
     fn plan(&mut self, obs: &Observation<'_>, diag: &mut [f64]) -> Plan {
@@ -493,15 +518,26 @@ impl Planner for OursPlanner {
         } else {
             None
         };
-        let targets: Vec<([f64; 4], [f64; 4])> = (0..omega.len())
+        let targets: Vec<([f64; 4], [f64; 4], Place)> = (0..omega.len())
             .map(|m| {
                 if active.contains(&m) {
                     self.target(m, &xi, h.s, h.v, &self.plans[m])
                 } else {
-                    ([0.0; 4], [0.0; 4])
+                    ([0.0; 4], [0.0; 4], Place::Behind)
                 }
             })
             .collect();
+        // A mode whose target changed sides since the last step starts again from the
+        // warm-start mixed plan: its own plan went the other way.
+        let mut changed = vec![false; omega.len()];
+        for &m in &active {
+            if self.places[m].is_some_and(|p| p != targets[m].2) {
+                changed[m] = true;
+                self.plans[m] = self.mixed.clone();
+                self.trust[m] = p.trust_region;
+            }
+            self.places[m] = Some(targets[m].2);
+        }
         let evaluate = |plans: &[Vec<PathControl>], out: &mut Vec<Evaluation>| {
             let reqs: Vec<Request<'_>> = active
                 .iter()
@@ -603,8 +639,8 @@ impl Planner for OursPlanner {
                     slack_max = slack_max.max(*slack);
                 } else {
                     self.trust[m] = (self.trust[m] * 0.5).max(0.05);
-                    // The warm start itself was a solved plan at the last step.
-                    ok[m] = ok[m] || obs.step > 0;
+                    // The warm start itself was a solved plan at the last step (for this side).
+                    ok[m] = ok[m] || (obs.step > 0 && !changed[m]);
                 }
             }
         }
@@ -617,11 +653,32 @@ impl Planner for OursPlanner {
         for m in &active {
             self.trust[*m] = (self.trust[*m] * 1.5).min(p.trust_region);
         }
-        // 5. Mix.
+        // 5. Mix (over the committed side's modes unless mixing as the paper does).
+        if p.commit {
+            let mass = |place: Place| -> f64 {
+                active
+                    .iter()
+                    .filter(|&&m| ok[m] && targets[m].2 == place)
+                    .map(|&m| omega[m])
+                    .sum()
+            };
+            let (ahead, behind) = (mass(Place::Ahead), mass(Place::Behind));
+            self.side = match self.side {
+                Some(Place::Ahead) if behind > ahead + p.commit_margin || ahead == 0.0 => {
+                    Some(Place::Behind)
+                }
+                Some(Place::Behind) if ahead > behind + p.commit_margin || behind == 0.0 => {
+                    Some(Place::Ahead)
+                }
+                Some(side) => Some(side),
+                None if ahead >= behind => Some(Place::Ahead),
+                None => Some(Place::Behind),
+            };
+        }
         let mut total = 0.0;
         let mut mixed = vec![PathControl::default(); p.horizon];
         for &m in &active {
-            if !ok[m] {
+            if !ok[m] || (p.commit && Some(targets[m].2) != self.side) {
                 continue;
             }
             total += omega[m];
