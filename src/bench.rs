@@ -129,14 +129,20 @@ fn quantile(v: &mut [f64], q: f64) -> f64 {
 }
 
 /// Runs `episodes` episodes on a one-thread pool and reports the per-step figures.
-pub fn planner(kind: ScenarioKind, planner: PlannerKind, episodes: u32, seed: u64) -> PlannerBench {
+pub fn planner(
+    kind: ScenarioKind,
+    planner: PlannerKind,
+    config: &crate::planner::PlannerConfig,
+    episodes: u32,
+    seed: u64,
+) -> PlannerBench {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(1)
         .build()
         .expect("a one-thread pool");
     pool.install(|| {
         let scenario = Scenario::builtin(kind);
-        let mut p = planner.build();
+        let mut p = planner.build_with(config);
         let mut times = StepTimes {
             total: Vec::new(),
             eval: Vec::new(),

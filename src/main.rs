@@ -75,6 +75,10 @@ struct RunArgs {
     /// Planner driving the ego.
     #[arg(long, value_enum, default_value_t = PlannerKind::Idm)]
     planner: PlannerKind,
+    /// A planner parameter file of the form of experiments/planner.toml (an `[ours]` table,
+    /// every key optional, the paper's defaults otherwise).
+    #[arg(long, value_name = "FILE")]
+    planner_config: Option<PathBuf>,
     /// Experiment seed; with --trial it fixes the initial condition and the sensor noise.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -111,6 +115,9 @@ struct BenchPlannerArgs {
     /// Planner.
     #[arg(long, value_enum, default_value_t = PlannerKind::Ours)]
     planner: PlannerKind,
+    /// A planner parameter file (see `run --help`).
+    #[arg(long, value_name = "FILE")]
+    planner_config: Option<PathBuf>,
     /// Experiment seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -198,6 +205,7 @@ fn main() -> ExitCode {
             scenario: None,
             config: None,
             planner: PlannerKind::Idm,
+            planner_config: None,
             seed: 0,
             trial: 0,
             out: PathBuf::from("results/run"),
@@ -251,10 +259,20 @@ fn load_scenario(
     Ok(Scenario::new(cfg))
 }
 
+fn load_planner_config(
+    path: Option<&PathBuf>,
+) -> anyhow::Result<beliefsteer::planner::PlannerConfig> {
+    match path {
+        None => Ok(beliefsteer::planner::PlannerConfig::default()),
+        Some(p) => Ok(beliefsteer::planner::PlannerConfig::from_path(p).map_err(UsageError)?),
+    }
+}
+
 fn run(args: RunArgs) -> anyhow::Result<()> {
     let scenario = load_scenario(args.scenario, args.config.as_ref())?;
     output::prepare_dir(&args.out)?;
-    let mut planner = args.planner.build();
+    let planner_config = load_planner_config(args.planner_config.as_ref())?;
+    let mut planner = args.planner.build_with(&planner_config);
     let mut recorder = TraceRecorder::default();
     let summary = run_episode(
         &scenario,
@@ -351,7 +369,14 @@ fn bench_planner(args: BenchPlannerArgs) -> anyhow::Result<()> {
     if args.episodes == 0 {
         return Err(UsageError("--episodes 0: must be at least 1".into()).into());
     }
-    let b = beliefsteer::bench::planner(args.scenario, args.planner, args.episodes, args.seed);
+    let config = load_planner_config(args.planner_config.as_ref())?;
+    let b = beliefsteer::bench::planner(
+        args.scenario,
+        args.planner,
+        &config,
+        args.episodes,
+        args.seed,
+    );
     println!(
         "| scenario | planner | episodes | steps | median ms | p95 ms | max ms | median eval ms | median QP ms | success |"
     );

@@ -298,3 +298,54 @@ fn every_subcommand_explains_its_options() {
         assert!(text.contains(opt), "{opt} missing from run --help");
     }
 }
+
+#[test]
+fn a_planner_config_file_is_read_and_checked() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("p.toml"),
+        "[ours]\nsamples = 20\nsqp_iterations = 1\n",
+    )
+    .unwrap();
+    let out = beliefsteer(
+        &[
+            "run",
+            "--planner",
+            "ours",
+            "--planner-config",
+            "p.toml",
+            "--trial",
+            "2",
+            "--out",
+            "o",
+            "--no-plot",
+        ],
+        dir.path(),
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let csv = std::fs::read_to_string(dir.path().join("o/merge-ours-s0-t2.trace.csv")).unwrap();
+    let header = csv.lines().next().unwrap();
+    for col in [
+        "pi_aggressive",
+        "w_cooperative_firm-yield",
+        "entropy",
+        "expected_entropy",
+        "cvar_neutral_cruise",
+        "slack_max",
+        "qp_failures",
+        "effort",
+    ] {
+        assert!(header.contains(col), "{col} missing from {header}");
+    }
+    std::fs::write(dir.path().join("bad.toml"), "[ours]\nalpha = 1.5\n").unwrap();
+    let out = beliefsteer(
+        &["run", "--planner", "ours", "--planner-config", "bad.toml"],
+        dir.path(),
+    );
+    assert_usage_error(&out, &["bad.toml", "ours.alpha", "1.5", "(0, 1)"]);
+    assert_one_line(&out);
+}

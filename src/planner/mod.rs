@@ -14,7 +14,7 @@ use crate::scenario::Scenario;
 use crate::sim::vehicle::{EgoState, Lane, PathControl, PathState, UnicycleCommand};
 
 pub use idm::{IdmPlanner, IdmPlannerParams};
-pub use ours::{OursParams, OursPlanner};
+pub use ours::{OursParams, OursPlanner, PlannerConfig};
 
 /// What the planner is told once per episode.
 #[derive(Debug, Clone, Copy)]
@@ -127,28 +127,20 @@ impl PlannerKind {
 
     /// A fresh planner of this kind with its default parameters.
     pub fn build(self) -> Box<dyn Planner> {
+        self.build_with(&ours::PlannerConfig::default())
+    }
+
+    /// A fresh planner of this kind with the parameters of a planner file (the ablations apply
+    /// their one change on top of the file's `[ours]` table).
+    pub fn build_with(self, config: &ours::PlannerConfig) -> Box<dyn Planner> {
+        let lib = crate::human::ModeLibrary::builtin;
+        let p = config.ours;
         match self {
             Self::Idm => Box::new(IdmPlanner::new(IdmPlannerParams::default())),
-            Self::Ours => Box::new(OursPlanner::new(
-                "ours",
-                OursParams::default(),
-                crate::human::ModeLibrary::builtin(),
-            )),
-            Self::OursNoprobe => Box::new(OursPlanner::new(
-                "ours-noprobe",
-                OursParams::no_probe(),
-                crate::human::ModeLibrary::builtin(),
-            )),
-            Self::OursNocvar => Box::new(OursPlanner::new(
-                "ours-nocvar",
-                OursParams::no_cvar(),
-                crate::human::ModeLibrary::builtin(),
-            )),
-            Self::OursFlat => Box::new(OursPlanner::new(
-                "ours-flat",
-                OursParams::flat(),
-                crate::human::ModeLibrary::builtin(),
-            )),
+            Self::Ours => Box::new(OursPlanner::new("ours", p, lib())),
+            Self::OursNoprobe => Box::new(OursPlanner::new("ours-noprobe", p.no_probe(), lib())),
+            Self::OursNocvar => Box::new(OursPlanner::new("ours-nocvar", p.no_cvar(), lib())),
+            Self::OursFlat => Box::new(OursPlanner::new("ours-flat", p.flat(), lib())),
         }
     }
 }

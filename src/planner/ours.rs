@@ -134,26 +134,83 @@ impl Default for OursParams {
 }
 
 impl OursParams {
-    /// The `ours-noprobe` ablation.
-    pub fn no_probe() -> Self {
+    /// The `ours-noprobe` ablation of these parameters.
+    pub fn no_probe(self) -> Self {
         Self {
             lambda_h: 0.0,
-            ..Self::default()
+            ..self
         }
     }
-    /// The `ours-nocvar` ablation.
-    pub fn no_cvar() -> Self {
+    /// The `ours-nocvar` ablation of these parameters.
+    pub fn no_cvar(self) -> Self {
         Self {
             use_cvar: false,
-            ..Self::default()
+            ..self
         }
     }
-    /// The `ours-flat` ablation.
-    pub fn flat() -> Self {
-        Self {
-            flat: true,
-            ..Self::default()
+    /// The `ours-flat` ablation of these parameters.
+    pub fn flat(self) -> Self {
+        Self { flat: true, ..self }
+    }
+
+    /// Checks every field's range; the message names the field, the value and what is allowed.
+    pub fn validate(&self) -> Result<(), String> {
+        let e = |f: &str, v: String, a: &str| Err(format!("field `ours.{f}` = {v}: {a}"));
+        let pos = |f: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                e(f, v.to_string(), "must be a finite number > 0")
+            }
+        };
+        let nonneg = |f: &str, v: f64| {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                e(f, v.to_string(), "must be a finite number >= 0")
+            }
+        };
+        nonneg("beta", self.beta)?;
+        nonneg("lambda_h", self.lambda_h)?;
+        if !(0.0..=1.0).contains(&self.gamma) {
+            return e("gamma", self.gamma.to_string(), "must be in [0, 1]");
         }
+        if !(self.epsilon >= 0.0 && self.epsilon < 1.0) {
+            return e("epsilon", self.epsilon.to_string(), "must be in [0, 1)");
+        }
+        pos("cvar_limit", self.cvar_limit)?;
+        if self.sqp_iterations == 0 || self.sqp_iterations > 20 {
+            return e(
+                "sqp_iterations",
+                self.sqp_iterations.to_string(),
+                "must be in [1, 20]",
+            );
+        }
+        if self.block == 0 || self.block > self.horizon {
+            return e("block", self.block.to_string(), "must be in [1, horizon]");
+        }
+        pos("trust_region", self.trust_region)?;
+        nonneg("rho_u", self.rho_u)?;
+        nonneg("rho_du", self.rho_du)?;
+        if self.rho_u + self.rho_du <= 0.0 {
+            return e(
+                "rho_u",
+                self.rho_u.to_string(),
+                "rho_u and rho_du must not both be 0 (the QP needs a strictly convex objective)",
+            );
+        }
+        pos("lateral_accel_max", self.lateral_accel_max)?;
+        nonneg("speed_gain", self.speed_gain)?;
+        if !(0.0..=1.0).contains(&self.commit_margin) {
+            return e(
+                "commit_margin",
+                self.commit_margin.to_string(),
+                "must be in [0, 1]",
+            );
+        }
+        self.risk()
+            .validate()
+            .map_err(|m| m.replacen("field `", "field `ours.", 1))
     }
 
     fn risk(&self) -> RiskParams {
@@ -166,6 +223,48 @@ impl OursParams {
             entropy_samples: self.entropy_samples,
             cost: self.cost,
         }
+    }
+}
+
+/// A planner parameter file (`experiments/planner.toml`): the `[ours]` table, every key
+/// optional with the paper's defaults; the ablations apply their one change on top.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlannerConfig {
+    #[serde(default)]
+    pub ours: OursParams,
+}
+
+/// The shipped planner file (the defaults, documented).
+pub const PLANNER_TOML: &str = include_str!("../../experiments/planner.toml");
+
+impl PlannerConfig {
+    /// Parses and validates a planner file; errors are one line naming the file and the field.
+    pub fn from_toml_str(text: &str, source_name: &str) -> Result<Self, String> {
+        let de = toml::Deserializer::parse(text).map_err(|e| {
+            format!(
+                "{source_name}: not valid TOML: {}",
+                e.message().replace('\n', " ")
+            )
+        })?;
+        let c: PlannerConfig = serde_path_to_error::deserialize(de).map_err(|e| {
+            format!(
+                "{source_name}: field `{}`: {}",
+                e.path(),
+                e.inner().message().replace('\n', " ")
+            )
+        })?;
+        c.ours
+            .validate()
+            .map_err(|m| format!("{source_name}: {m}"))?;
+        Ok(c)
+    }
+
+    /// Reads and validates a planner file.
+    pub fn from_path(path: &std::path::Path) -> Result<Self, String> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+        Self::from_toml_str(&text, &path.display().to_string())
     }
 }
 
@@ -753,6 +852,52 @@ impl Planner for OursPlanner {
         Plan {
             control: u0,
             status: PlanStatus::Nominal,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_shipped_planner_file_holds_the_defaults() {
+        let c = PlannerConfig::from_toml_str(PLANNER_TOML, "experiments/planner.toml").unwrap();
+        assert_eq!(c.ours, OursParams::default());
+        assert_eq!(OursParams::default().samples, 100);
+        assert_eq!(OursParams::default().alpha, 0.05);
+        assert_eq!(OursParams::default().beta, 5.0);
+        assert_eq!(OursParams::default().lambda_h, 0.5);
+        assert_eq!(OursParams::default().gamma, 0.95);
+        assert_eq!(OursParams::default().epsilon, 1e-5);
+        assert_eq!(OursParams::default().horizon, 30);
+        // Partial files keep the defaults for what they do not set.
+        let c = PlannerConfig::from_toml_str("[ours]\nalpha = 0.2\n", "p.toml").unwrap();
+        assert_eq!(
+            c.ours,
+            OursParams {
+                alpha: 0.2,
+                ..OursParams::default()
+            }
+        );
+    }
+
+    #[test]
+    fn bad_planner_files_are_rejected_naming_the_field() {
+        for (text, needle) in [
+            ("[ours]\nalpha = 1.5\n", "ours.alpha"),
+            ("[ours]\ngamma = -0.1\n", "ours.gamma"),
+            ("[ours]\nsamples = 0\n", "ours.samples"),
+            ("[ours]\nblock = 40\n", "ours.block"),
+            ("[ours]\nalphaa = 0.1\n", "alphaa"),
+            ("[ours]\nalpha = \"high\"\n", "ours.alpha"),
+            ("[ours.cost]\nscale = 0.0\n", "ours.cost.scale"),
+        ] {
+            let e = PlannerConfig::from_toml_str(text, "p.toml").unwrap_err();
+            assert!(
+                e.contains(needle) && e.starts_with("p.toml"),
+                "{text:?}: {e}"
+            );
         }
     }
 }

@@ -52,7 +52,7 @@ use rayon::prelude::*;
 
 /// The evaluator's parameters (paper defaults in [`Default`]).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct RiskParams {
     /// S, rollouts per request. Default 100 (paper).
     pub samples: usize,

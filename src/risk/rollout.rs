@@ -8,7 +8,7 @@ use crate::sim::vehicle::{PathControl, PathState};
 
 /// The cost's shape (defaults in [`Default`]).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct CostParams {
     /// g_safe (m): clearance at which a step costs 1. Default 2.0.
     pub safe_gap: f64,
