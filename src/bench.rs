@@ -190,6 +190,7 @@ pub fn evaluator(kind: ScenarioKind, threads: usize, repeats: u32) -> (f64, f64)
         footprint: sc.footprint,
         sensor_velocity_sd: 0.1,
         gamma: 0.95,
+        feedback: None,
     };
     let nm = library.num_modes();
     let snap = Snapshot {

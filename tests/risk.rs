@@ -19,6 +19,7 @@ fn evaluator(kind: ScenarioKind, params: RiskParams) -> CpuEvaluator {
         footprint: sc.footprint,
         sensor_velocity_sd: sc.config.sensor().velocity_std,
         gamma: 0.95,
+        feedback: None,
     }
 }
 
@@ -320,4 +321,58 @@ fn results_do_not_depend_on_batching_or_threads() {
     assert_eq!(show(&whole), show(&split));
     assert_eq!(show(&whole), show(&single));
     assert_eq!(show(&whole), show(&one_thread));
+}
+
+/// With the covariance-steering SDP's feedback gains, the rollouts' spread is steered: the
+/// gradient stays exact (the deviation from the mean does not depend on the plan), and a plan
+/// that brushes past the human has a lower CVaR than in open loop.
+#[test]
+fn feedback_gains_keep_gradients_exact_and_tighten_the_tail() {
+    let base = evaluator(ScenarioKind::Merge, RiskParams::default());
+    let p = RiskParams::default();
+    let problem = beliefsteer::planner::ours::feedback_problem(
+        base.dt,
+        p.horizon,
+        p.process_noise,
+        [0.3, 0.3, 0.1, 0.1],
+    );
+    let sol = beliefsteer::steering::covsteer::solve(&problem).unwrap();
+    assert!(sol.is_solved(), "{}", sol.status);
+    let gains: Vec<[[f64; 4]; 2]> = sol
+        .gains
+        .iter()
+        .map(|k| std::array::from_fn(|r| std::array::from_fn(|c| k[(r, c)])))
+        .collect();
+    let ev = CpuEvaluator {
+        feedback: Some(gains),
+        ..base.clone()
+    };
+    let snap = snapshot(ScenarioKind::Merge);
+    let u = plan(30, 0.8, 0.5);
+    let closed = eval(&ev, &snap, 4, &u, false);
+    let open = eval(&base, &snap, 4, &u, false);
+    println!(
+        "CVaR open loop {:.3}, with feedback {:.3}",
+        open.cvar, closed.cvar
+    );
+    assert!(closed.cvar < open.cvar);
+    let scale = closed
+        .cvar_grad
+        .iter()
+        .map(|g| g.a_s.abs().max(g.a_d.abs()))
+        .fold(0.0, f64::max);
+    for t in [0, 9, 20] {
+        let h = 1e-5;
+        let at = |dx: f64| {
+            let mut v = u.clone();
+            v[t].a_d += dx;
+            eval(&ev, &snap, 4, &v, false).cvar
+        };
+        let fd = (at(h) - at(-h)) / (2.0 * h);
+        assert!(
+            (closed.cvar_grad[t].a_d - fd).abs() <= 1e-5 * scale + 1e-6 * fd.abs(),
+            "t {t}: {} vs {fd}",
+            closed.cvar_grad[t].a_d
+        );
+    }
 }

@@ -98,6 +98,14 @@ pub struct OursParams {
     pub commit: bool,
     /// Default 0.15.
     pub commit_margin: f64,
+    /// Close the ego's loop with the affine feedback of the covariance-steering SDP
+    /// ([`crate::steering::covsteer`]): the rollouts' deviations from the plan then follow
+    /// `e_{t+1} = (A + B K_t) e_t + w_t`, steered so that the terminal covariance is at most
+    /// `diag(feedback_terminal_sd)^2`. Default false (the paper's open-loop Eq. 10).
+    pub feedback: bool,
+    /// Terminal standard deviations bounding the closed loop's covariance on
+    /// (s, s_dot, d, d_dot). Default (0.3 m, 0.3 m/s, 0.1 m, 0.1 m/s).
+    pub feedback_terminal_sd: [f64; 4],
     pub process_noise: [f64; 4],
     pub cost: CostParams,
 }
@@ -127,6 +135,8 @@ impl Default for OursParams {
             flat: false,
             commit: true,
             commit_margin: 0.15,
+            feedback: false,
+            feedback_terminal_sd: [0.3, 0.3, 0.1, 0.1],
             process_noise: r.process_noise,
             cost: r.cost,
         }
@@ -201,6 +211,17 @@ impl OursParams {
         }
         pos("lateral_accel_max", self.lateral_accel_max)?;
         nonneg("speed_gain", self.speed_gain)?;
+        if self
+            .feedback_terminal_sd
+            .iter()
+            .any(|x| !(x.is_finite() && *x > 0.0))
+        {
+            return e(
+                "feedback_terminal_sd",
+                format!("{:?}", self.feedback_terminal_sd),
+                "must be finite standard deviations > 0",
+            );
+        }
         if !(0.0..=1.0).contains(&self.commit_margin) {
             return e(
                 "commit_margin",
@@ -298,6 +319,52 @@ pub struct OursPlanner {
     trial: u32,
     /// Timing of the last step.
     pub timing: StepTiming,
+    /// The feedback gains and the status of the SDP that gave them, per dt (cached: the
+    /// problem depends only on dt, the horizon and the process noise).
+    feedback: Option<FeedbackCache>,
+}
+
+/// The SDP's feedback gains for one dt (None when the SDP was not solved) and its status.
+#[derive(Debug, Clone)]
+struct FeedbackCache {
+    dt: f64,
+    gains: Option<Vec<[[f64; 4]; 2]>>,
+    /// clarabel's status (or the error).
+    status: String,
+}
+
+/// The covariance-steering problem of the ego's path-frame model: Sigma_0 = 1e-6 I (the state
+/// is known), W from the process noise (one disturbance per axis), terminal covariance bounded
+/// by `diag(terminal_sd)^2`, cost `sum tr(R Y_k)` with R = I (feedback effort), Q = 0; the mean
+/// part is trivial (mu = 0) since the plan is the QP's business.
+pub fn feedback_problem(
+    dt: f64,
+    horizon: usize,
+    process_noise: [f64; 4],
+    terminal_sd: [f64; 4],
+) -> crate::steering::covsteer::CovSteerProblem {
+    use nalgebra::{DMatrix, DVector};
+    let model = crate::sim::vehicle::LinearPathModel::exact(dt);
+    let a = DMatrix::from_fn(4, 4, |r, c| model.a[(r, c)]);
+    let b = DMatrix::from_fn(4, 2, |r, c| model.b[(r, c)]);
+    let pn = process_noise;
+    let d = DMatrix::from_row_slice(4, 2, &[pn[0], 0.0, pn[1], 0.0, 0.0, pn[2], 0.0, pn[3]]);
+    crate::steering::covsteer::CovSteerProblem {
+        a,
+        b,
+        d,
+        sigma0: DMatrix::identity(4, 4) * 1e-6,
+        sigma_n: DMatrix::from_diagonal(&DVector::from_iterator(
+            4,
+            terminal_sd.iter().map(|x| x * x),
+        )),
+        mu0: DVector::zeros(4),
+        mu_n: DVector::zeros(4),
+        q: DMatrix::zeros(4, 4),
+        r: DMatrix::identity(2, 2),
+        horizon,
+        terminal: crate::steering::covsteer::Terminal::Bound,
+    }
 }
 
 impl OursPlanner {
@@ -334,7 +401,13 @@ impl OursPlanner {
             seed: 0,
             trial: 0,
             timing: StepTiming::default(),
+            feedback: None,
         }
+    }
+
+    /// The status of the feedback SDP (`None` unless `feedback` is on and an episode was reset).
+    pub fn feedback_status(&self) -> Option<&str> {
+        self.feedback.as_ref().map(|f| f.status.as_str())
     }
 
     /// The current belief.
@@ -475,6 +548,7 @@ impl Planner for OursPlanner {
             "eval_ms",
             "qp_ms",
             "cvar_excess_max",
+            "feedback_active",
         ] {
             names.push(k.into());
         }
@@ -497,7 +571,43 @@ impl Planner for OursPlanner {
             footprint: sc.footprint,
             sensor_velocity_sd: sc.config.sensor().velocity_std.max(1e-3),
             gamma: p.gamma,
+            feedback: None,
         });
+        if p.feedback {
+            if self.feedback.as_ref().is_none_or(|f| f.dt != sc.dt) {
+                let problem =
+                    feedback_problem(sc.dt, p.horizon, p.process_noise, p.feedback_terminal_sd);
+                self.feedback = Some(match crate::steering::covsteer::solve(&problem) {
+                    Ok(sol) if sol.is_solved() => {
+                        let gains = sol
+                            .gains
+                            .iter()
+                            .map(|k| std::array::from_fn(|r| std::array::from_fn(|c| k[(r, c)])))
+                            .collect();
+                        FeedbackCache {
+                            dt: sc.dt,
+                            gains: Some(gains),
+                            status: sol.status.clone(),
+                        }
+                    }
+                    Ok(sol) => FeedbackCache {
+                        dt: sc.dt,
+                        gains: None,
+                        status: sol.status.clone(),
+                    },
+                    Err(e) => FeedbackCache {
+                        dt: sc.dt,
+                        gains: None,
+                        status: e.to_string(),
+                    },
+                });
+            }
+            if let (Some(ev), Some(FeedbackCache { gains, .. })) =
+                (self.evaluator.as_mut(), self.feedback.as_ref())
+            {
+                ev.feedback = gains.clone();
+            }
+        }
         self.tracker = BeliefTracker::new(&self.library);
         let nm = self.library.num_modes();
         if self.qps.len() != nm {
@@ -816,6 +926,7 @@ impl Planner for OursPlanner {
         // constraint can be met by a plan whose true CVaR is above the limit): recorded, not
         // hidden.
         diag[base + omega.len() + 7] = excess;
+        diag[base + omega.len() + 8] = f64::from(u8::from(ev.feedback.is_some()));
         k = base + omega.len();
         let _ = ni;
         diag[k] = cvar_max;

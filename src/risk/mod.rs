@@ -23,6 +23,12 @@
 //! `s_{t+1} = s_t + (v_t + v_{t+1}) dt / 2`. The ego's controls move the human through the
 //! pressure `phi`: that is the influence channel the gradient sees.
 //!
+//! **Feedback.** With gains `K_t` from the covariance-steering SDP (planner option `feedback`),
+//! the ego's controls are `u_t + K_t (xi_t - mu_t)` with `mu_t` the noise-free mean: the
+//! deviation `e_t = xi_t - mu_t` then evolves as `e_{t+1} = (A + B K_t) e_t + w_t`, independent of
+//! the plan, so the pathwise gradient with respect to the plan keeps the same adjoint; only the
+//! sampled spread changes (tighter, as the SDP steers it).
+//!
 //! **Cost.** `J^(s) = sum_{t=1}^N lambda_t exp(-(g_t - g_safe) / kappa)`, smooth in the controls
 //! and rising steeply as the clearance `g_t` goes to zero: merge, `g = sqrt(ds^2 + eps^2) - L`
 //! (bumper to bumper along the lane) weighted by the ego's lateral overlap with the main lane
@@ -214,6 +220,9 @@ pub struct CpuEvaluator {
     pub footprint: crate::sim::vehicle::Footprint,
     pub sensor_velocity_sd: f64,
     pub gamma: f64,
+    /// Affine feedback gains `K_t` (2 x 4, rows a_s and a_d over (s, s_dot, d, d_dot)) of the
+    /// ego's closed loop, from the covariance-steering SDP; `None` for the open loop of Eq. 10.
+    pub feedback: Option<Vec<[[f64; 4]; 2]>>,
 }
 
 impl CpuEvaluator {

@@ -207,6 +207,35 @@ pub(crate) fn step<T: Real>(
     (xn, s1, v1, clipped)
 }
 
+/// The ego's disturbance at step t: the sampled `w_t`, plus `B K_t e_t` with feedback (the
+/// deviation `e_t = x_t - mu_t` from the noise-free mean `mu_t`, which the caller tracks).
+#[inline]
+fn disturbance(ev: &CpuEvaluator, t: usize, w: [f64; 4], x: &[f64; 4], mu: &[f64; 4]) -> [f64; 4] {
+    match &ev.feedback {
+        None => w,
+        Some(gains) => {
+            let k = &gains[t.min(gains.len() - 1)];
+            let e = [x[0] - mu[0], x[1] - mu[1], x[2] - mu[2], x[3] - mu[3]];
+            let us = k[0][0] * e[0] + k[0][1] * e[1] + k[0][2] * e[2] + k[0][3] * e[3];
+            let ud = k[1][0] * e[0] + k[1][1] * e[1] + k[1][2] * e[2] + k[1][3] * e[3];
+            let (dt, h) = (ev.dt, 0.5 * ev.dt * ev.dt);
+            [w[0] + h * us, w[1] + dt * us, w[2] + h * ud, w[3] + dt * ud]
+        }
+    }
+}
+
+/// The noise-free mean one step on.
+#[inline]
+fn mean_step(dt: f64, mu: &[f64; 4], u: &PathControl) -> [f64; 4] {
+    let h = 0.5 * dt * dt;
+    [
+        mu[0] + mu[1] * dt + u.a_s * h,
+        mu[1] + u.a_s * dt,
+        mu[2] + mu[3] * dt + u.a_d * h,
+        mu[3] + u.a_d * dt,
+    ]
+}
+
 /// The cost of one sample (forward pass only).
 pub(crate) fn sample_cost(
     ev: &CpuEvaluator,
@@ -216,11 +245,14 @@ pub(crate) fn sample_cost(
 ) -> f64 {
     let s = r.snapshot;
     let mut x = [s.ego.s, s.ego.s_dot, s.ego.d, s.ego.d_dot];
+    let mut mu = x;
     let (mut sh, mut vh) = (s.human_s, s.human_v);
     let mut j = 0.0;
     for (t, u) in r.controls.iter().enumerate() {
         let nz = noise.at(t);
-        let (xn, s1, v1, _) = step(ev, mode, &x, sh, vh, u, &nz.w, nz.e, noise.v_target);
+        let w = disturbance(ev, t, nz.w, &x, &mu);
+        mu = mean_step(ev.dt, &mu, u);
+        let (xn, s1, v1, _) = step(ev, mode, &x, sh, vh, u, &w, nz.e, noise.v_target);
         (x, sh, vh) = (xn, s1, v1);
         j += ev.params.cost.step_cost(
             &ev.interaction,
@@ -248,11 +280,16 @@ pub(crate) fn sample_gradient(
     let mut xs = Vec::with_capacity(n + 1);
     let mut clipped = Vec::with_capacity(n);
     let mut x = [s.ego.s, s.ego.s_dot, s.ego.d, s.ego.d_dot];
+    let mut mu = x;
     let (mut sh, mut vh) = (s.human_s, s.human_v);
     xs.push((x, sh, vh));
     for (t, u) in r.controls.iter().enumerate() {
         let nz = noise.at(t);
-        let (xn, s1, v1, c) = step(ev, mode, &x, sh, vh, u, &nz.w, nz.e, noise.v_target);
+        // With feedback the disturbance depends on the deviation from the mean, which does not
+        // depend on the plan: the adjoint below is unchanged.
+        let w = disturbance(ev, t, nz.w, &x, &mu);
+        mu = mean_step(dt, &mu, u);
+        let (xn, s1, v1, c) = step(ev, mode, &x, sh, vh, u, &w, nz.e, noise.v_target);
         (x, sh, vh) = (xn, s1, v1);
         xs.push((x, sh, vh));
         clipped.push(c);

@@ -11,9 +11,9 @@
 //! The ego has merged when `|d - w| <= lateral_tolerance` and its heading is within
 //! `heading_tolerance` of the lane's, before its front reaches `ramp_end`. Time to merge is the
 //! first instant at which that holds. The gap to the interacting vehicle is the bumper-to-bumper
-//! distance along the lane, `max(0, |x_ego - x_human| - L)`, counted while the ego's footprint
-//! reaches into the main lane (`d + W/2 > w/2`): before that the two cars are in different lanes
-//! and have no bumper-to-bumper gap.
+//! distance along the lane, `max(0, |x_ego - x_human| - L)`, counted while the two footprints
+//! overlap laterally (`d > w - W`, the ego's side past the human's): before that the cars pass
+//! side by side and have no bumper-to-bumper gap.
 //!
 //! **Intersection.** The ego drives north (+y) at x = w / 2, the human east (+x) at y = -w / 2.
 //! Their lanes share the conflict square `[0, w] x [-w, 0]`. A vehicle is in the conflict zone
@@ -310,7 +310,7 @@ impl Scenario {
         match &self.geometry {
             Geometry::Merge(g) => {
                 let d = g.ego_path.path_state(ego).d;
-                if d + 0.5 * self.footprint.width <= g.boundary_d() {
+                if d <= g.target_d() - self.footprint.width {
                     return None;
                 }
                 let hp = lane.point(s);
