@@ -73,7 +73,7 @@ struct RunArgs {
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
     /// Planner driving the ego.
-    #[arg(long, value_enum, default_value_t = PlannerKind::Idm)]
+    #[arg(long, value_enum, default_value_t = PlannerKind::Ours)]
     planner: PlannerKind,
     /// A planner parameter file of the form of experiments/planner.toml (an `[ours]` table,
     /// every key optional, the paper's defaults otherwise).
@@ -204,7 +204,7 @@ fn main() -> ExitCode {
         None => run(RunArgs {
             scenario: None,
             config: None,
-            planner: PlannerKind::Idm,
+            planner: PlannerKind::Ours,
             planner_config: None,
             seed: 0,
             trial: 0,

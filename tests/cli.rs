@@ -44,6 +44,8 @@ fn run_writes_trace_metrics_and_figure() {
             "run",
             "--scenario",
             "intersection",
+            "--planner",
+            "idm",
             "--seed",
             "3",
             "--trial",
@@ -90,12 +92,12 @@ fn no_arguments_runs_the_default_merge() {
     );
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(
-        stdout.starts_with("merge · idm · seed 0 trial 0"),
+        stdout.starts_with("merge · ours · seed 0 trial 0"),
         "{stdout}"
     );
     assert!(
         dir.path()
-            .join("results/run/merge-idm-s0-t0.trace.csv")
+            .join("results/run/merge-ours-s0-t0.trace.csv")
             .exists()
     );
 }
@@ -110,7 +112,7 @@ fn a_config_file_replaces_the_builtin_scenario() {
         .replace("count = 2", "count = 0");
     std::fs::write(dir.path().join("m.toml"), text).unwrap();
     let out = beliefsteer(
-        &["run", "--config", "m.toml", "--out", "o", "--no-plot"],
+        &["run", "--config", "m.toml", "--planner", "idm", "--out", "o", "--no-plot"],
         dir.path(),
     );
     assert!(
