@@ -25,6 +25,9 @@ enum Command {
     /// Measure throughput.
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// Check the mode library against the simulated CEI drivers: the confusion matrix of the
+    /// belief's most likely intent against the true type, observed from a passive idm ego.
+    Confusion(ConfusionArgs),
     // ---- covsteer subcommand (begin) ----
     /// Solve a feedback covariance-steering problem (a lossless SDP); print the policy as JSON.
     ///
@@ -92,6 +95,28 @@ struct RunArgs {
     /// Skip the figure.
     #[arg(long)]
     no_plot: bool,
+}
+
+#[derive(Args)]
+struct ConfusionArgs {
+    /// Scenario (both when omitted).
+    #[arg(long, value_enum)]
+    scenario: Option<ScenarioKind>,
+    /// Episodes per true type.
+    #[arg(long, default_value_t = 100)]
+    episodes: u32,
+    /// Seconds of observation before the belief's verdict.
+    #[arg(long, default_value_t = 3.0)]
+    after: f64,
+    /// Experiment seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// A mode library file of the form of experiments/modes.toml (the shipped one by default).
+    #[arg(long, value_name = "FILE")]
+    modes: Option<PathBuf>,
+    /// Intent persistence gamma of the belief update.
+    #[arg(long, default_value_t = 0.95)]
+    gamma: f64,
 }
 
 #[derive(Subcommand)]
@@ -214,6 +239,7 @@ fn main() -> ExitCode {
         Some(Command::Run(args)) => run(args),
         Some(Command::Bench(BenchCommand::World(args))) => bench_world(args),
         Some(Command::Bench(BenchCommand::Planner(args))) => bench_planner(args),
+        Some(Command::Confusion(args)) => confusion(args),
         Some(Command::Covsteer(args)) => covsteer(args), // covsteer subcommand
     };
     match result {
@@ -405,6 +431,44 @@ fn bench_planner(args: BenchPlannerArgs) -> anyhow::Result<()> {
             "CPU evaluator ({label}): {rate:.3e} sample-steps/s (median batch of 9 modes x 100 samples x 30 steps: {:.2} ms)",
             1e3 * secs
         );
+    }
+    Ok(())
+}
+
+fn confusion(args: ConfusionArgs) -> anyhow::Result<()> {
+    if args.episodes == 0 {
+        return Err(UsageError("--episodes 0: must be at least 1".into()).into());
+    }
+    if !(args.after.is_finite() && args.after > 0.0) {
+        return Err(UsageError(format!(
+            "--after {}: must be a number of seconds > 0",
+            args.after
+        ))
+        .into());
+    }
+    if !(0.0..=1.0).contains(&args.gamma) {
+        return Err(UsageError(format!("--gamma {}: must be in [0, 1]", args.gamma)).into());
+    }
+    let library = match &args.modes {
+        Some(p) => {
+            beliefsteer::human::ModeLibrary::from_path(p).map_err(|e| UsageError(e.to_string()))?
+        }
+        None => beliefsteer::human::ModeLibrary::builtin(),
+    };
+    let kinds: Vec<ScenarioKind> = match args.scenario {
+        Some(k) => vec![k],
+        None => ScenarioKind::ALL.to_vec(),
+    };
+    for kind in kinds {
+        let m = beliefsteer::experiment::confusion::confusion_matrix(
+            kind,
+            &library,
+            args.episodes,
+            args.after,
+            args.seed,
+            args.gamma,
+        );
+        println!("{}", m.to_markdown());
     }
     Ok(())
 }

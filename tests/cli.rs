@@ -42,6 +42,7 @@ fn run_writes_trace_metrics_and_figure() {
     let out = beliefsteer(
         &[
             "run",
+            "--planner-config",
             "--scenario",
             "intersection",
             "--planner",
@@ -112,7 +113,16 @@ fn a_config_file_replaces_the_builtin_scenario() {
         .replace("count = 2", "count = 0");
     std::fs::write(dir.path().join("m.toml"), text).unwrap();
     let out = beliefsteer(
-        &["run", "--config", "m.toml", "--planner", "idm", "--out", "o", "--no-plot"],
+        &[
+            "run",
+            "--config",
+            "m.toml",
+            "--planner",
+            "idm",
+            "--out",
+            "o",
+            "--no-plot",
+        ],
         dir.path(),
     );
     assert!(
@@ -280,6 +290,9 @@ fn every_subcommand_explains_its_options() {
         &["run", "--help"],
         &["bench", "--help"],
         &["bench", "world", "--help"],
+        &["bench", "planner", "--help"],
+        &["confusion", "--help"],
+        &["covsteer", "--help"],
     ] {
         let out = beliefsteer(args, dir.path());
         assert!(out.status.success());
@@ -289,6 +302,7 @@ fn every_subcommand_explains_its_options() {
     let out = beliefsteer(&["run", "--help"], dir.path());
     let text = String::from_utf8_lossy(&out.stdout);
     for opt in [
+        "--planner-config",
         "--scenario",
         "--config",
         "--planner",
