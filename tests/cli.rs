@@ -42,7 +42,6 @@ fn run_writes_trace_metrics_and_figure() {
     let out = beliefsteer(
         &[
             "run",
-            "--planner-config",
             "--scenario",
             "intersection",
             "--planner",
