@@ -90,7 +90,7 @@ mod tracker;
 
 pub use error::{BeliefError, Distribution};
 pub use hierarchical::{HierarchicalBelief, NORMALISATION_TOLERANCE, UpdateInfo};
-pub use tracker::BeliefTracker;
+pub use tracker::{BeliefTracker, TrackerError};
 
 #[cfg(test)]
 mod tests;

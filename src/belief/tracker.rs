@@ -11,6 +11,15 @@ use super::HierarchicalBelief;
 use crate::human::modes::{Interaction, ModeFilter, ModeLibrary};
 use crate::sim::vehicle::PathState;
 
+/// Why an observation was refused (the tracker is unchanged then).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TrackerError {
+    #[error("observation `{field}` = {value} is not a finite number")]
+    NonFinite { field: &'static str, value: f64 },
+    #[error("belief update refused: {0}")]
+    Belief(#[from] super::BeliefError),
+}
+
 /// A belief and what it needs to be updated from observations.
 #[derive(Debug, Clone)]
 pub struct BeliefTracker {
@@ -38,7 +47,9 @@ impl BeliefTracker {
         }
     }
 
-    /// One observation (see the module docs).
+    /// One observation (see the module docs). A non-finite observation (NaN, infinite) is
+    /// refused with an error naming it and changes nothing; an absurd but finite one (1e6 m/s)
+    /// is evidence like any other and leaves a valid belief.
     pub fn observe(
         &mut self,
         library: &ModeLibrary,
@@ -49,13 +60,28 @@ impl BeliefTracker {
         dt: f64,
         sensor_velocity_sd: f64,
         gamma: f64,
-    ) {
+    ) -> Result<(), TrackerError> {
+        for (field, value) in [
+            ("human_s", human_s),
+            ("human_v", human_v),
+            ("ego.s", ego.s),
+            ("ego.s_dot", ego.s_dot),
+            ("ego.d", ego.d),
+            ("ego.d_dot", ego.d_dot),
+        ] {
+            if !value.is_finite() {
+                self.refused += 1;
+                return Err(TrackerError::NonFinite { field, value });
+            }
+        }
         if self.prev.is_none() {
             self.v_ref = human_v;
             self.filters =
                 library.filters_init(human_v, human_v, sensor_velocity_sd * sensor_velocity_sd);
         }
         if let Some((x, s, v)) = self.prev {
+            // Keep the filters as they were if the belief refuses the evidence.
+            let before = self.filters.clone();
             library.filter_log_likelihoods(
                 interaction,
                 &mut self.filters,
@@ -67,10 +93,87 @@ impl BeliefTracker {
                 sensor_velocity_sd,
                 &mut self.logl,
             );
-            if self.belief.update(&self.logl, gamma).is_err() {
+            if let Err(e) = self.belief.update(&self.logl, gamma) {
+                self.filters = before;
                 self.refused += 1;
+                return Err(TrackerError::Belief(e));
             }
         }
         self.prev = Some(([ego.s, ego.s_dot, ego.d, ego.d_dot], human_s, human_v));
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn valid(b: &HierarchicalBelief) -> bool {
+        let pi = b.pi();
+        let ok = |p: &[f64]| {
+            p.iter().all(|x| x.is_finite() && *x >= 0.0)
+                && (p.iter().sum::<f64>() - 1.0).abs() < 1e-9
+        };
+        ok(&pi) && (0..b.num_intents()).all(|i| ok(&b.w(i))) && b.entropy().is_finite()
+    }
+
+    proptest! {
+        /// Any finite observations, however absurd (speeds of +-1e6 m/s, positions of 1e9 m),
+        /// keep pi and every w finite, non-negative and normalised.
+        #[test]
+        fn absurd_observations_keep_the_belief_valid(
+            obs in proptest::collection::vec((-1e9..1e9f64, prop_oneof![-1e6..1e6f64, 0.0..20.0f64]), 1..40),
+            ego_s in -100.0..100.0f64, ego_d in -1.0..4.0f64,
+        ) {
+            let lib = ModeLibrary::builtin();
+            for g in [Interaction::Merge { line_d: 1.75 }, Interaction::Crossing { ego_zone: (-5.75, 2.25), human_zone: (-2.25, 5.75) }] {
+                let mut t = BeliefTracker::new(&lib);
+                for &(s, v) in &obs {
+                    let ego = PathState { s: ego_s, s_dot: 8.0, d: ego_d, d_dot: 0.0 };
+                    let _ = t.observe(&lib, &g, &ego, s, v, 0.1, 0.1, 0.95);
+                    prop_assert!(valid(&t.belief));
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn non_finite_observations_are_refused_and_change_nothing() {
+        let lib = ModeLibrary::builtin();
+        let g = Interaction::Merge { line_d: 1.75 };
+        let ego = PathState {
+            s: 0.0,
+            s_dot: 8.0,
+            d: 0.5,
+            d_dot: 0.2,
+        };
+        let mut t = BeliefTracker::new(&lib);
+        t.observe(&lib, &g, &ego, -5.0, 10.0, 0.1, 0.1, 0.95)
+            .unwrap();
+        t.observe(&lib, &g, &ego, -4.0, 9.8, 0.1, 0.1, 0.95)
+            .unwrap();
+        let before = (t.belief.clone(), t.filters.clone());
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            let e = t
+                .observe(&lib, &g, &ego, -3.0, bad, 0.1, 0.1, 0.95)
+                .unwrap_err();
+            assert!(
+                matches!(
+                    e,
+                    TrackerError::NonFinite {
+                        field: "human_v",
+                        ..
+                    }
+                ),
+                "{e}"
+            );
+            assert_eq!((t.belief.clone(), t.filters.clone()), before);
+        }
+        assert_eq!(t.refused, 3);
+        // It goes on from the last good observation.
+        t.observe(&lib, &g, &ego, -3.0, 9.6, 0.1, 0.1, 0.95)
+            .unwrap();
+        assert!(valid(&t.belief));
     }
 }

@@ -72,7 +72,7 @@ impl Recorder for Probe<'_> {
             return;
         }
         let h = s.observed[0];
-        self.tracker.observe(
+        let _ = self.tracker.observe(
             self.library,
             &self.interaction,
             &s.ego_path,

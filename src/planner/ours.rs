@@ -661,7 +661,8 @@ impl Planner for OursPlanner {
         if obs.step == 0 {
             self.cruise_speed = (xi.s_dot + p.speed_gain).min(self.limits.speed_max);
         }
-        self.tracker.observe(
+        // A refused observation (non-finite) keeps the belief as it was.
+        let _ = self.tracker.observe(
             &self.library,
             &ev.interaction,
             &xi,
