@@ -898,7 +898,6 @@ impl Planner for OursPlanner {
             }
         }
         // Diagnostics.
-        let ni = pi.len();
         let mut k = 0;
         for v in pi.iter().chain(&w) {
             diag[k] = *v;
@@ -929,7 +928,6 @@ impl Planner for OursPlanner {
         diag[base + omega.len() + 7] = excess;
         diag[base + omega.len() + 8] = f64::from(u8::from(ev.feedback.is_some()));
         k = base + omega.len();
-        let _ = ni;
         diag[k] = cvar_max;
         diag[k + 1] = slack_max;
         diag[k + 2] = active.len() as f64;
