@@ -208,6 +208,93 @@ impl<const N: usize> Real for Dual<N> {
     }
 }
 
+/// `L` independent `f64` values computed together, lane by lane: every operation is the `f64`
+/// operation on each lane (so each lane's result is bit for bit the scalar result), which lets
+/// the processor overlap the lanes' otherwise latency-bound chains (and the compiler use SIMD
+/// for the arithmetic).
+///
+/// A lane vector has no single value: [`Real::val`] panics. Model code that branches on values
+/// must branch per lane; [`Real::sigmoid`] does.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Lanes<const L: usize>(pub [f64; L]);
+
+impl<const L: usize> Lanes<L> {
+    /// Every lane `x`.
+    #[inline]
+    pub fn splat(x: f64) -> Self {
+        Self([x; L])
+    }
+    #[inline]
+    fn map(self, f: impl Fn(f64) -> f64) -> Self {
+        Self(self.0.map(f))
+    }
+    #[inline]
+    fn zip(self, o: Self, f: impl Fn(f64, f64) -> f64) -> Self {
+        Self(std::array::from_fn(|l| f(self.0[l], o.0[l])))
+    }
+}
+
+macro_rules! lanes_binary {
+    ($tr:ident, $f:ident, $op:tt) => {
+        impl<const L: usize> $tr for Lanes<L> {
+            type Output = Self;
+            #[inline]
+            fn $f(self, o: Self) -> Self {
+                self.zip(o, |a, b| a $op b)
+            }
+        }
+        impl<const L: usize> $tr<f64> for Lanes<L> {
+            type Output = Self;
+            #[inline]
+            fn $f(self, c: f64) -> Self {
+                self.map(|a| a $op c)
+            }
+        }
+    };
+}
+lanes_binary!(Add, add, +);
+lanes_binary!(Sub, sub, -);
+lanes_binary!(Mul, mul, *);
+lanes_binary!(Div, div, /);
+
+impl<const L: usize> Neg for Lanes<L> {
+    type Output = Self;
+    #[inline]
+    fn neg(self) -> Self {
+        self.map(|a| -a)
+    }
+}
+
+impl<const L: usize> Real for Lanes<L> {
+    #[inline]
+    fn cst(x: f64) -> Self {
+        Self::splat(x)
+    }
+    fn val(self) -> f64 {
+        panic!("a lane vector has no single value (branch per lane)")
+    }
+    #[inline]
+    fn exp(self) -> Self {
+        self.map(f64::exp)
+    }
+    #[inline]
+    fn ln(self) -> Self {
+        self.map(f64::ln)
+    }
+    #[inline]
+    fn sqrt(self) -> Self {
+        self.map(f64::sqrt)
+    }
+    #[inline]
+    fn sigmoid(self) -> Self {
+        self.map(<f64 as Real>::sigmoid)
+    }
+    #[inline]
+    fn recip_real(self) -> Self {
+        self.map(<f64 as Real>::recip_real)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -227,6 +314,20 @@ mod tests {
             let fy = (f(x, y + h) - f(x, y - h)) / (2.0 * h);
             assert!((d.d[0] - fx).abs() < 1e-8, "{} vs {fx}", d.d[0]);
             assert!((d.d[1] - fy).abs() < 1e-8, "{} vs {fy}", d.d[1]);
+        }
+    }
+
+    /// Every lane of a lane vector is bit for bit the scalar computation, on both branches of
+    /// the sigmoid and through the special values.
+    #[test]
+    fn lanes_compute_each_lane_as_the_scalar() {
+        let xs = [0.3, -0.7, 1.5, -800.0, 0.0, -0.0, f64::INFINITY, f64::NAN];
+        let ys = [1.2, 2.5, 0.1, 3.0, -1.0, 0.5, 2.0, 1.0];
+        let got = f(Lanes(xs), Lanes(ys));
+        for l in 0..xs.len() {
+            assert_eq!(got.0[l].to_bits(), f(xs[l], ys[l]).to_bits(), "lane {l}");
+            let s = Real::sigmoid(Lanes(xs)).0[l];
+            assert_eq!(s.to_bits(), Real::sigmoid(xs[l]).to_bits(), "lane {l}");
         }
     }
 

@@ -6,9 +6,10 @@ use super::{CpuEvaluator, MAX_LOOKAHEAD, Request, RiskStream};
 use crate::autodiff::{Dual, Real};
 use crate::rng::key_from_seed;
 use crate::sim::vehicle::PathControl;
+use rayon::prelude::*;
 
-/// Derivative slots: (a_s, a_d) of each lookahead step.
-pub(crate) type D = Dual<{ 2 * MAX_LOOKAHEAD }>;
+/// Derivative slots: (a_s, a_d) of each lookahead step, at most.
+const MAX_SLOTS: usize = 2 * MAX_LOOKAHEAD;
 
 /// `log sum exp` of the values.
 fn log_sum_exp<T: Real>(xs: impl Iterator<Item = T> + Clone) -> T {
@@ -87,9 +88,32 @@ pub fn entropy_log<T: Real>(log_pi: &[T], log_w: &[T]) -> T {
 }
 
 /// `E[H]` and `dE[H]/du_t` (t < L; zero beyond) for a request.
+///
+/// The dual numbers carry one slot per lookahead control (`2 L`, at most `2 L_MAX`). A slot
+/// is computed from the same slot of the operands and from values only, and values never read a
+/// slot, so slots beyond `2 L` never reach a result: the lookahead runs with the narrowest width
+/// that holds `2 L` slots, with results bit for bit those of the full width.
 pub(crate) fn expected_entropy(ev: &CpuEvaluator, r: &Request<'_>) -> (f64, Vec<PathControl>) {
+    let lookahead = ev.params.entropy_lookahead.min(r.controls.len());
+    match lookahead {
+        0 | 1 => expected_entropy_n::<2>(ev, r, lookahead),
+        2 => expected_entropy_n::<4>(ev, r, lookahead),
+        3 => expected_entropy_n::<6>(ev, r, lookahead),
+        4 => expected_entropy_n::<8>(ev, r, lookahead),
+        5 => expected_entropy_n::<10>(ev, r, lookahead),
+        6 => expected_entropy_n::<12>(ev, r, lookahead),
+        7 => expected_entropy_n::<14>(ev, r, lookahead),
+        _ => expected_entropy_n::<MAX_SLOTS>(ev, r, lookahead),
+    }
+}
+
+/// [`expected_entropy`] with `N >= 2 lookahead` derivative slots.
+fn expected_entropy_n<const N: usize>(
+    ev: &CpuEvaluator,
+    r: &Request<'_>,
+    lookahead: usize,
+) -> (f64, Vec<PathControl>) {
     let p = &ev.params;
-    let lookahead = p.entropy_lookahead.min(r.controls.len());
     let shape = ev.library.shape();
     let nm = ev.library.num_modes();
     let modes: Vec<_> = ev.library.modes().collect();
@@ -109,29 +133,33 @@ pub(crate) fn expected_entropy(ev: &CpuEvaluator, r: &Request<'_>) -> (f64, Vec<
     let dt = ev.dt;
     let h = 0.5 * dt * dt;
     let samples = p.entropy_samples;
-    let mut total = D::cst(0.0);
-    let log_pi0: Vec<D> = snap.pi.iter().map(|&x| D::cst(x.ln())).collect();
-    let log_w0: Vec<D> = snap.w.iter().map(|&x| D::cst(x.ln())).collect();
-    let mut logl = vec![D::cst(0.0); nm];
-    for j in 0..samples {
+    let log_pi0: Vec<Dual<N>> = snap.pi.iter().map(|&x| Dual::<N>::cst(x.ln())).collect();
+    let log_w0: Vec<Dual<N>> = snap.w.iter().map(|&x| Dual::<N>::cst(x.ln())).collect();
+    // The final entropy of lookahead sample j (`logl` is scratch).
+    let sample = |j: usize, logl: &mut Vec<Dual<N>>| -> Dual<N> {
         let u = (j as f64 + 0.5) / samples as f64 * acc;
         let truth = cdf.iter().position(|&c| u < c).unwrap_or(nm - 1);
         let mode = modes[truth];
         let mut log_pi = log_pi0.clone();
         let mut log_w = log_w0.clone();
-        let mut x = [snap.ego.s, snap.ego.s_dot, snap.ego.d, snap.ego.d_dot].map(D::cst);
-        let (mut sh, mut vh) = (D::cst(snap.human_s), D::cst(snap.human_v));
-        let mut v_obs_prev = D::cst(snap.human_v);
-        let mut filters: Vec<_> = snap.filters.iter().map(|f| f.lift::<D>()).collect();
+        let mut x = [snap.ego.s, snap.ego.s_dot, snap.ego.d, snap.ego.d_dot].map(Dual::<N>::cst);
+        let (mut sh, mut vh) = (Dual::<N>::cst(snap.human_s), Dual::<N>::cst(snap.human_v));
+        let mut v_obs_prev = Dual::<N>::cst(snap.human_v);
+        let mut filters: Vec<_> = snap.filters.iter().map(|f| f.lift::<Dual<N>>()).collect();
         let mut v_target = 0.0;
         for t in 0..lookahead {
-            let z = super::rollout::normals(key, &r.key, RiskStream::Entropy, j, t, 0);
-            if t == 0 {
+            // Only the first two normals of the block are used after t = 0 (and the third, the
+            // target speed's, at t = 0): the rest is not computed.
+            let z = if t == 0 {
+                let z = super::rollout::normals3(key, &r.key, RiskStream::Entropy, j, t, 0);
                 v_target = snap.human_v_ref + mode.target_mean() + mode.target_var().sqrt() * z[2];
-            }
+                [z[0], z[1]]
+            } else {
+                super::rollout::normals2(key, &r.key, RiskStream::Entropy, j, t, 0)
+            };
             let c = &r.controls[t];
-            let a_s = D::var(c.a_s, 2 * t);
-            let a_d = D::var(c.a_d, 2 * t + 1);
+            let a_s = Dual::<N>::var(c.a_s, 2 * t);
+            let a_d = Dual::<N>::var(c.a_d, 2 * t + 1);
             // The true human responds to the ego's current state.
             let phi = ev.library.features.pressure(&ev.interaction, &x, sh, vh);
             let a = mode.accel(v_target, vh, phi) + z[0] * mode.accel_sd;
@@ -142,7 +170,11 @@ pub(crate) fn expected_entropy(ev: &CpuEvaluator, r: &Request<'_>) -> (f64, Vec<
                 x[3] + a_d * dt,
             ];
             let v1 = vh + a * dt;
-            let v1 = if v1.val() < 0.0 { D::cst(0.0) } else { v1 };
+            let v1 = if v1.val() < 0.0 {
+                Dual::<N>::cst(0.0)
+            } else {
+                v1
+            };
             let s1 = sh + (vh + v1) * (0.5 * dt);
             // The ego observes the new speed and updates its belief from the state it saw.
             let v_obs = v1 + z[1] * ev.sensor_velocity_sd;
@@ -155,14 +187,30 @@ pub(crate) fn expected_entropy(ev: &CpuEvaluator, r: &Request<'_>) -> (f64, Vec<
                 v_obs,
                 dt,
                 ev.sensor_velocity_sd,
-                &mut logl,
+                logl,
             );
-            update_log(&mut log_pi, &mut log_w, &shape, &logl, ev.gamma);
+            update_log(&mut log_pi, &mut log_w, &shape, logl, ev.gamma);
             v_obs_prev = v_obs;
             (x, sh, vh) = (xn, s1, v1);
         }
-        total = total + entropy_log(&log_pi, &log_w);
-    }
+        entropy_log(&log_pi, &log_w)
+    };
+    let scratch = || vec![Dual::<N>::cst(0.0); nm];
+    // The samples are independent when every mode has a filter (each step then writes every
+    // likelihood): they run in parallel and are summed in order. (With fewer filters than modes,
+    // likelihoods carry over from sample to sample: in order.)
+    let entropies: Vec<Dual<N>> = if snap.filters.len() >= nm && super::rollout::parallel() {
+        (0..samples)
+            .into_par_iter()
+            .map_init(scratch, |logl, j| sample(j, logl))
+            .collect()
+    } else {
+        let mut logl = scratch();
+        (0..samples).map(|j| sample(j, &mut logl)).collect()
+    };
+    let total = entropies
+        .into_iter()
+        .fold(Dual::<N>::cst(0.0), |total, h| total + h);
     let mean = total / samples as f64;
     let mut grad = vec![PathControl::default(); r.controls.len()];
     for (t, g) in grad.iter_mut().enumerate().take(lookahead) {

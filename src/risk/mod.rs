@@ -46,6 +46,14 @@
 //! **Random numbers** are Philox4x32-10 keyed by the experiment seed with counter
 //! `(trial, step, request, stream | sample | t | block)`, so the same request gives the same
 //! numbers on any thread, in any batch, on any backend.
+//!
+//! **Speed.** The draws of a request's rollouts depend on its key and sizes only, never on its
+//! snapshot, mode or controls, and the planner evaluates each key several times per step (once
+//! per SCP iteration): the CPU evaluator keeps the draws of the most recent keys (a few MiB) and
+//! draws only the normals a result uses. Rollouts run several samples at a time, lane by lane
+//! ([`crate::autodiff::Lanes`]), and on a pool of several threads a request's samples are split
+//! over the threads. None of this changes a result by a bit: every sample is computed by the
+//! same operations as alone, and every reduction runs in sample order.
 
 pub mod entropy;
 pub mod rollout;
@@ -210,7 +218,8 @@ pub trait Evaluator: Send + Sync {
     fn evaluate(&self, requests: &[Request<'_>], out: &mut Vec<Evaluation>);
 }
 
-/// The CPU reference evaluator (rayon over requests).
+/// The CPU reference evaluator (rayon over requests, and over a request's samples when the pool
+/// has several threads).
 #[derive(Debug, Clone)]
 pub struct CpuEvaluator {
     pub params: RiskParams,

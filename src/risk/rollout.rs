@@ -1,10 +1,12 @@
 //! Rollouts, their cost, CVaR and its adjoint gradient (see the parent module's docs).
 
-use super::{CpuEvaluator, Evaluation, Request, RiskStream};
-use crate::autodiff::{Dual, Real};
+use super::{CpuEvaluator, Evaluation, Request, RequestKey, RiskStream};
+use crate::autodiff::{Dual, Lanes, Real};
 use crate::human::modes::{Interaction, Mode};
 use crate::rng::{box_muller, key_from_seed, philox4x32_10, u01};
 use crate::sim::vehicle::{PathControl, PathState};
+use rayon::prelude::*;
+use std::sync::{Arc, Mutex};
 
 /// The cost's shape (defaults in [`Default`]).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -103,82 +105,342 @@ pub struct Snapshot {
     pub filters: Vec<crate::human::modes::ModeFilter<f64>>,
 }
 
+/// The Philox counter of block `block` of (sample, t) in a request's `stream`.
+#[inline]
+fn counter(r: &RequestKey, stream: RiskStream, sample: usize, t: usize, block: u32) -> [u32; 4] {
+    [
+        r.trial,
+        r.step,
+        r.request,
+        ((stream as u32) << 28) | ((sample as u32) << 9) | ((t as u32) << 1) | block,
+    ]
+}
+
 /// Four standard normals for (sample, t, block) of a request's rollout stream.
 #[inline]
 pub(crate) fn normals(
     key: [u32; 2],
-    r: &super::RequestKey,
+    r: &RequestKey,
     stream: RiskStream,
     sample: usize,
     t: usize,
     block: u32,
 ) -> [f64; 4] {
-    let ctr = [
-        r.trial,
-        r.step,
-        r.request,
-        ((stream as u32) << 28) | ((sample as u32) << 9) | ((t as u32) << 1) | block,
-    ];
-    let x = philox4x32_10(ctr, key);
+    let x = philox4x32_10(counter(r, stream, sample, t, block), key);
     let (a, b) = box_muller(u01(x[0]), u01(x[1]));
     let (c, d) = box_muller(u01(x[2]), u01(x[3]));
     [a, b, c, d]
 }
 
-/// The noise of one sample at one step: one disturbance per ego axis, the human's response
-/// noise, and (at t = 0, in the fourth normal) the draw of its target speed: one Philox block
-/// per (sample, t).
+/// `box_muller(u1, u2).0` alone, by the same expressions (`sin_cos` is `(sin, cos)`, so the
+/// cosine is the same number; the sine is not computed).
+#[inline]
+fn box_muller_first(u1: f64, u2: f64) -> f64 {
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+/// The first three of [`normals`], bit for bit (the fourth is not computed).
+#[inline]
+pub(crate) fn normals3(
+    key: [u32; 2],
+    r: &RequestKey,
+    stream: RiskStream,
+    sample: usize,
+    t: usize,
+    block: u32,
+) -> [f64; 3] {
+    let x = philox4x32_10(counter(r, stream, sample, t, block), key);
+    let (a, b) = box_muller(u01(x[0]), u01(x[1]));
+    [a, b, box_muller_first(u01(x[2]), u01(x[3]))]
+}
+
+/// The first two of [`normals`], bit for bit (the second pair is not computed).
+#[inline]
+pub(crate) fn normals2(
+    key: [u32; 2],
+    r: &RequestKey,
+    stream: RiskStream,
+    sample: usize,
+    t: usize,
+    block: u32,
+) -> [f64; 2] {
+    let x = philox4x32_10(counter(r, stream, sample, t, block), key);
+    let (a, b) = box_muller(u01(x[0]), u01(x[1]));
+    [a, b]
+}
+
+/// The normals of one (sample, t) that a rollout uses, the first three of its Philox block: one
+/// disturbance per ego axis and the human's response noise. (The fourth is the target speed's
+/// at t = 0 and unused after.)
+pub(crate) type StepNormals = [f64; 3];
+
+/// The noise of one sample at one step: one disturbance per ego axis and the human's response
+/// noise.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct StepNoise {
     pub w: [f64; 4],
     pub e: f64,
 }
 
-/// The sample's target speed `v* = v_ref + mu + sqrt(Sigma) z` and its step noises are drawn on
-/// demand (no storage): `noise(t)`.
-pub(crate) struct SampleNoise {
-    key: [u32; 2],
-    rk: super::RequestKey,
-    sample: usize,
-    pn: [f64; 4],
-    accel_sd: f64,
-    pub v_target: f64,
+impl StepNoise {
+    /// Scales one step's normals: one disturbance per axis, like an unmodelled acceleration (it
+    /// moves the position and the velocity of that axis together, with the configured standard
+    /// deviations), and the mode's response noise.
+    #[inline]
+    pub(crate) fn of(z: &StepNormals, pn: &[f64; 4], accel_sd: f64) -> Self {
+        Self {
+            w: [z[0] * pn[0], z[0] * pn[1], z[1] * pn[2], z[1] * pn[3]],
+            e: z[2] * accel_sd,
+        }
+    }
 }
 
-impl SampleNoise {
-    pub(crate) fn draw(ev: &CpuEvaluator, r: &Request<'_>, mode: &Mode, sample: usize) -> Self {
-        let key = key_from_seed(r.key.seed);
-        let z = normals(key, &r.key, RiskStream::Rollout, sample, 0, 0);
+/// One sample's draws of the rollout stream over `z.len()` steps (one Philox block per
+/// (sample, t)): writes the normals each step uses into `z` and returns the target speed's
+/// normal, the fourth normal at t = 0.
+fn draw_sample(key: [u32; 2], rk: &RequestKey, sample: usize, z: &mut [StepNormals]) -> f64 {
+    let z0 = normals(key, rk, RiskStream::Rollout, sample, 0, 0);
+    if let Some(first) = z.first_mut() {
+        *first = [z0[0], z0[1], z0[2]];
+    }
+    for (t, zt) in z.iter_mut().enumerate().skip(1) {
+        *zt = normals3(key, rk, RiskStream::Rollout, sample, t, 0);
+    }
+    z0[3]
+}
+
+/// Whether to split a request's samples over the current rayon pool's threads (on one thread,
+/// splitting would only cost time). Results never depend on it: every sample is computed alone
+/// and the reductions run in sample order.
+#[inline]
+pub(crate) fn parallel() -> bool {
+    rayon::current_num_threads() > 1
+}
+
+/// Samples rolled out (and drawn) together, lane by lane: see [`group_costs`].
+const LANES: usize = 4;
+
+/// [`draw_sample`] for `LANES` samples `ks` over `steps` steps: hands each lane's normals of
+/// step t to `put(lane, t, normals)` and returns the lanes' target-speed normals. Each lane
+/// computes exactly the expressions of [`normals`] (the Box-Muller transform of [`box_muller`],
+/// whose `sin_cos` is `(sin, cos)`) whose results are used, bit for bit `draw_sample` (tested);
+/// the lanes go together so that the processor overlaps their chains.
+fn draw_group(
+    key: [u32; 2],
+    rk: &RequestKey,
+    ks: [usize; LANES],
+    steps: usize,
+    mut put: impl FnMut(usize, usize, StepNormals),
+) -> [f64; LANES] {
+    use std::f64::consts::TAU;
+    let mut target = [0.0; LANES];
+    for t in 0..steps.max(1) {
+        let x = ks.map(|k| philox4x32_10(counter(rk, RiskStream::Rollout, k, t, 0), key));
+        let r1 = x.map(|x| (-2.0 * u01(x[0]).ln()).sqrt());
+        let sc1 = x.map(|x| (TAU * u01(x[1])).sin_cos());
+        let r2 = x.map(|x| (-2.0 * u01(x[2]).ln()).sqrt());
+        let a2 = x.map(|x| TAU * u01(x[3]));
+        let c2 = a2.map(f64::cos);
+        if t == 0 {
+            let s2 = a2.map(f64::sin);
+            target = std::array::from_fn(|l| r2[l] * s2[l]);
+        }
+        if t < steps {
+            for l in 0..LANES {
+                put(l, t, [r1[l] * sc1[l].1, r1[l] * sc1[l].0, r2[l] * c2[l]]);
+            }
+        }
+    }
+    target
+}
+
+/// The lanes of the group of samples starting at `k0` (the last group of a request padded with
+/// repeats of its last sample, whose results are dropped), and how many are real.
+#[inline]
+fn group_lanes(k0: usize, samples: usize) -> ([usize; LANES], usize) {
+    (
+        std::array::from_fn(|l| (k0 + l).min(samples - 1)),
+        LANES.min(samples - k0),
+    )
+}
+
+/// Every draw of a request's rollout stream for `samples` samples over `steps` steps. The
+/// draws depend on the request's key only (never on the snapshot, the mode or the controls), so
+/// one table serves every request with the same key and sizes: the planner evaluates each
+/// mode's request once per SCP iteration within a step, with the same key.
+pub(crate) struct NoiseTable {
+    key: RequestKey,
+    samples: usize,
+    steps: usize,
+    /// Per sample, the target speed's normal.
+    target: Vec<f64>,
+    /// Per (sample, t), sample-major.
+    z: Vec<StepNormals>,
+}
+
+impl NoiseTable {
+    fn build(key: RequestKey, samples: usize, steps: usize) -> Self {
+        let seed = key_from_seed(key.seed);
+        let mut target = vec![0.0; samples];
+        let mut z = vec![[0.0; 3]; samples * steps];
+        let draw = |k: usize, target: &mut f64, z: &mut [StepNormals]| {
+            *target = draw_sample(seed, &key, k, z);
+        };
+        if steps == 0 {
+            for (k, tk) in target.iter_mut().enumerate() {
+                draw(k, tk, &mut []);
+            }
+        } else if parallel() {
+            target
+                .par_iter_mut()
+                .zip(z.par_chunks_mut(steps))
+                .enumerate()
+                .with_min_len(LANES)
+                .for_each(|(k, (tk, zk))| draw(k, tk, zk));
+        } else {
+            for (k, (tk, zk)) in target.iter_mut().zip(z.chunks_mut(steps)).enumerate() {
+                draw(k, tk, zk);
+            }
+        }
         Self {
             key,
-            rk: r.key,
-            sample,
-            pn: ev.params.process_noise,
-            accel_sd: mode.accel_sd,
-            v_target: r.snapshot.human_v_ref + mode.target_mean() + mode.target_var().sqrt() * z[3],
+            samples,
+            steps,
+            target,
+            z,
         }
+    }
+
+    fn matches(&self, key: &RequestKey, samples: usize, steps: usize) -> bool {
+        self.key == *key && self.samples == samples && self.steps == steps
+    }
+
+    /// What the table counts against the cache's budget: its normals, plus one.
+    fn size(&self) -> usize {
+        table_size(self.samples, self.steps)
     }
 
     #[inline]
-    pub(crate) fn at(&self, t: usize) -> StepNoise {
-        let z = normals(self.key, &self.rk, RiskStream::Rollout, self.sample, t, 0);
-        // One disturbance per axis, like an unmodelled acceleration: it moves the position and
-        // the velocity of that axis together, with the configured standard deviations.
-        StepNoise {
-            w: [
-                z[0] * self.pn[0],
-                z[0] * self.pn[1],
-                z[1] * self.pn[2],
-                z[1] * self.pn[3],
-            ],
-            e: z[2] * self.accel_sd,
+    fn sample(&self, k: usize) -> (f64, &[StepNormals]) {
+        (
+            self.target[k],
+            &self.z[k * self.steps..(k + 1) * self.steps],
+        )
+    }
+}
+
+/// The size of a table of `samples` over `steps` in the cache's budget: one per sample-step
+/// (three normals) and per sample (its target speed's normal), plus one.
+fn table_size(samples: usize, steps: usize) -> usize {
+    samples
+        .saturating_mul(steps.saturating_add(1))
+        .saturating_add(1)
+}
+
+/// What the noise cache may hold in all (in [`table_size`]s: about 3 MiB), and the largest
+/// table it takes (larger requests draw their samples as they go).
+const NOISE_CACHE_BUDGET: usize = 1 << 17;
+const NOISE_CACHE_MAX_TABLE: usize = NOISE_CACHE_BUDGET / 4;
+
+/// The most recently used noise tables, newest last. A table is a pure function of its key and
+/// sizes, so sharing tables between evaluators, threads and batches cannot change a result.
+static NOISE_CACHE: Mutex<Vec<Arc<NoiseTable>>> = Mutex::new(Vec::new());
+
+/// The cached (or a newly built and cached) table of a request's draws, or `None` when the
+/// request is too large to cache.
+fn noise_table(key: &RequestKey, samples: usize, steps: usize) -> Option<Arc<NoiseTable>> {
+    if table_size(samples, steps) > NOISE_CACHE_MAX_TABLE {
+        return None;
+    }
+    let lock = || NOISE_CACHE.lock().unwrap_or_else(|e| e.into_inner());
+    {
+        let mut cache = lock();
+        if let Some(i) = cache.iter().position(|t| t.matches(key, samples, steps)) {
+            let t = cache.remove(i);
+            cache.push(t.clone());
+            return Some(t);
         }
     }
+    // Built outside the lock (a table another thread built meanwhile holds the same numbers).
+    let table = Arc::new(NoiseTable::build(*key, samples, steps));
+    let mut cache = lock();
+    if !cache.iter().any(|t| t.matches(key, samples, steps)) {
+        cache.push(table.clone());
+        let mut total: usize = cache.iter().map(|t| t.size()).sum();
+        while total > NOISE_CACHE_BUDGET {
+            total -= cache.remove(0).size();
+        }
+    }
+    Some(table)
+}
+
+/// Where a request's draws come from: its cached table, or (too large to cache) drawn as they
+/// are needed.
+enum RolloutNoise {
+    Table(Arc<NoiseTable>),
+    Stream {
+        key: [u32; 2],
+        rk: RequestKey,
+        steps: usize,
+    },
+}
+
+impl RolloutNoise {
+    fn of(r: &Request<'_>, samples: usize) -> Self {
+        let steps = r.controls.len();
+        match noise_table(&r.key, samples, steps) {
+            Some(t) => Self::Table(t),
+            None => Self::Stream {
+                key: key_from_seed(r.key.seed),
+                rk: r.key,
+                steps,
+            },
+        }
+    }
+
+    /// `f` of the lanes' target-speed normals and per-step normals.
+    fn with_group<R>(
+        &self,
+        ks: [usize; LANES],
+        f: impl FnOnce(&[f64; LANES], &[&[StepNormals]; LANES]) -> R,
+    ) -> R {
+        match self {
+            Self::Table(t) => f(&ks.map(|k| t.sample(k).0), &ks.map(|k| t.sample(k).1)),
+            Self::Stream { key, rk, steps } => {
+                let n = *steps;
+                let mut buf = vec![[0.0; 3]; LANES * n];
+                let tz = draw_group(*key, rk, ks, n, |l, t, v| buf[l * n + t] = v);
+                f(&tz, &std::array::from_fn(|l| &buf[l * n..(l + 1) * n]))
+            }
+        }
+    }
+
+    /// `f` of sample k's target-speed normal and per-step normals.
+    fn with_sample<R>(&self, k: usize, f: impl FnOnce(f64, &[StepNormals]) -> R) -> R {
+        match self {
+            Self::Table(t) => {
+                let (tz, z) = t.sample(k);
+                f(tz, z)
+            }
+            Self::Stream { key, rk, steps } => {
+                let mut z = vec![[0.0; 3]; *steps];
+                let tz = draw_sample(*key, rk, k, &mut z);
+                f(tz, &z)
+            }
+        }
+    }
+}
+
+/// The sample's target speed `v* = v_ref + mu + sqrt(Sigma) z` from its normal.
+#[inline]
+fn target_speed(r: &Request<'_>, mode: &Mode, z: f64) -> f64 {
+    r.snapshot.human_v_ref + mode.target_mean() + mode.target_var().sqrt() * z
 }
 
 /// One step of the rollout from `(x, sh, vh)` (module docs). Returns the new state and whether
 /// the human's speed was clipped at zero.
 #[inline]
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn step<T: Real>(
     ev: &CpuEvaluator,
     mode: &Mode,
@@ -190,8 +452,26 @@ pub(crate) fn step<T: Real>(
     e: f64,
     v_target: f64,
 ) -> ([T; 4], T, T, bool) {
-    let dt = ev.dt;
     let phi = ev.library.features.pressure(&ev.interaction, x, sh, vh);
+    advance(ev, mode, x, sh, vh, phi, u, w, e, v_target)
+}
+
+/// The step from `(x, sh, vh)` under the ego's pressure `phi` there (the rest of [`step`]).
+#[inline]
+#[allow(clippy::too_many_arguments)]
+fn advance<T: Real>(
+    ev: &CpuEvaluator,
+    mode: &Mode,
+    x: &[T; 4],
+    sh: T,
+    vh: T,
+    phi: T,
+    u: &PathControl,
+    w: &[f64; 4],
+    e: f64,
+    v_target: f64,
+) -> ([T; 4], T, T, bool) {
+    let dt = ev.dt;
     let a = mode.accel(v_target, vh, phi) + e;
     let h = 0.5 * dt * dt;
     let xn = [
@@ -236,60 +516,131 @@ fn mean_step(dt: f64, mu: &[f64; 4], u: &PathControl) -> [f64; 4] {
     ]
 }
 
-/// The cost of one sample (forward pass only).
-pub(crate) fn sample_cost(
+/// The costs of `LANES` samples (forward pass only) with target speeds `v_target` and per-step
+/// normals `z`. Each lane runs exactly the operations of a lone rollout ([`step`], then
+/// [`CostParams::step_cost`]): the pressure and the cost through [`Lanes`], which computes them
+/// lane by lane, and the rest of the step per lane; so each cost is bit for bit the lone
+/// rollout's. The samples go together so that the processor overlaps their chains of
+/// dependent steps.
+fn group_costs(
     ev: &CpuEvaluator,
     r: &Request<'_>,
     mode: &Mode,
-    noise: &SampleNoise,
-) -> f64 {
+    v_target: &[f64; LANES],
+    z: &[&[StepNormals]; LANES],
+) -> [f64; LANES] {
     let s = r.snapshot;
-    let mut x = [s.ego.s, s.ego.s_dot, s.ego.d, s.ego.d_dot];
-    let mut mu = x;
-    let (mut sh, mut vh) = (s.human_s, s.human_v);
-    let mut j = 0.0;
+    let pn = &ev.params.process_noise;
+    let x0 = [s.ego.s, s.ego.s_dot, s.ego.d, s.ego.d_dot];
+    let mut x = x0.map(Lanes::<LANES>::splat);
+    // The noise-free mean is the same in every lane.
+    let mut mu = x0;
+    let mut sh = Lanes::<LANES>::splat(s.human_s);
+    let mut vh = Lanes::<LANES>::splat(s.human_v);
+    let mut j = [0.0; LANES];
     for (t, u) in r.controls.iter().enumerate() {
-        let nz = noise.at(t);
-        let w = disturbance(ev, t, nz.w, &x, &mu);
+        let phi = ev.library.features.pressure(&ev.interaction, &x, sh, vh);
+        let (mut xn, mut s1, mut v1) = (x, sh, vh);
+        for l in 0..LANES {
+            let xl = [x[0].0[l], x[1].0[l], x[2].0[l], x[3].0[l]];
+            let nz = StepNoise::of(&z[l][t], pn, mode.accel_sd);
+            let w = disturbance(ev, t, nz.w, &xl, &mu);
+            let (xa, sa, va, _) = advance(
+                ev,
+                mode,
+                &xl,
+                sh.0[l],
+                vh.0[l],
+                phi.0[l],
+                u,
+                &w,
+                nz.e,
+                v_target[l],
+            );
+            for (xi, a) in xn.iter_mut().zip(xa) {
+                xi.0[l] = a;
+            }
+            (s1.0[l], v1.0[l]) = (sa, va);
+        }
         mu = mean_step(ev.dt, &mu, u);
-        let (xn, s1, v1, _) = step(ev, mode, &x, sh, vh, u, &w, nz.e, noise.v_target);
         (x, sh, vh) = (xn, s1, v1);
-        j += ev.params.cost.step_cost(
+        let c = ev.params.cost.step_cost(
             &ev.interaction,
             ev.footprint.length,
             ev.footprint.width,
             &x,
             sh,
         );
+        for (jl, cl) in j.iter_mut().zip(c.0) {
+            *jl += cl;
+        }
     }
     j
 }
 
-/// `dJ/du_t` for one sample by the adjoint recursion.
+/// Every sample's cost in sample order, `LANES` samples at a time (groups in parallel).
+fn all_costs(
+    ev: &CpuEvaluator,
+    r: &Request<'_>,
+    mode: &Mode,
+    noise: &RolloutNoise,
+    samples: usize,
+) -> Vec<f64> {
+    let mut costs = vec![0.0; samples];
+    let group = |(g, out): (usize, &mut [f64])| {
+        let (ks, real) = group_lanes(g * LANES, samples);
+        noise.with_group(ks, |tz, z| {
+            let v_target = tz.map(|tz| target_speed(r, mode, tz));
+            out.copy_from_slice(&group_costs(ev, r, mode, &v_target, z)[..real]);
+        });
+    };
+    if parallel() {
+        costs.par_chunks_mut(LANES).enumerate().for_each(group);
+    } else {
+        costs.chunks_mut(LANES).enumerate().for_each(group);
+    }
+    costs
+}
+
+/// The states of one rollout (the initial one and after each step) and the clipping flags the
+/// adjoint needs; reused across samples.
+#[derive(Default)]
+pub(crate) struct Trajectory {
+    xs: Vec<([f64; 4], f64, f64)>,
+    clipped: Vec<bool>,
+}
+
+/// `dJ/du_t` for one sample with target speed `v_target` and per-step normals `z`, by the
+/// adjoint recursion.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn sample_gradient(
     ev: &CpuEvaluator,
     r: &Request<'_>,
     mode: &Mode,
-    noise: &SampleNoise,
+    v_target: f64,
+    z: &[StepNormals],
+    traj: &mut Trajectory,
     grad: &mut [PathControl],
 ) {
     let s = r.snapshot;
     let n = r.controls.len();
     let dt = ev.dt;
+    let pn = &ev.params.process_noise;
     // Forward, storing states.
-    let mut xs = Vec::with_capacity(n + 1);
-    let mut clipped = Vec::with_capacity(n);
+    let Trajectory { xs, clipped } = traj;
+    xs.clear();
+    clipped.clear();
     let mut x = [s.ego.s, s.ego.s_dot, s.ego.d, s.ego.d_dot];
     let mut mu = x;
     let (mut sh, mut vh) = (s.human_s, s.human_v);
     xs.push((x, sh, vh));
-    for (t, u) in r.controls.iter().enumerate() {
-        let nz = noise.at(t);
+    for (t, (u, zt)) in r.controls.iter().zip(z).enumerate() {
+        let nz = StepNoise::of(zt, pn, mode.accel_sd);
         // With feedback the disturbance depends on the deviation from the mean, which does not
         // depend on the plan: the adjoint below is unchanged.
         let w = disturbance(ev, t, nz.w, &x, &mu);
         mu = mean_step(dt, &mu, u);
-        let (xn, s1, v1, c) = step(ev, mode, &x, sh, vh, u, &w, nz.e, noise.v_target);
+        let (xn, s1, v1, c) = step(ev, mode, &x, sh, vh, u, &w, nz.e, v_target);
         (x, sh, vh) = (xn, s1, v1);
         xs.push((x, sh, vh));
         clipped.push(c);
@@ -357,14 +708,8 @@ pub(crate) fn evaluate_cvar(ev: &CpuEvaluator, r: &Request<'_>) -> Evaluation {
         .nth(r.mode)
         .expect("request mode index within the library");
     let s_count = ev.params.samples;
-    let noises: Vec<SampleNoise> = (0..s_count)
-        .map(|k| SampleNoise::draw(ev, r, mode, k))
-        .collect();
-    // (The draws are regenerated from their counters in the gradient pass: no storage.)
-    let costs: Vec<f64> = noises
-        .iter()
-        .map(|nz| sample_cost(ev, r, mode, nz))
-        .collect();
+    let noise = RolloutNoise::of(r, s_count);
+    let costs = all_costs(ev, r, mode, &noise, s_count);
     let m = super::tail_size(ev.params.alpha, s_count);
     let worst = worst_indices(&costs, m);
     let mean = costs.iter().sum::<f64>() / s_count as f64;
@@ -373,8 +718,12 @@ pub(crate) fn evaluate_cvar(ev: &CpuEvaluator, r: &Request<'_>) -> Evaluation {
     let n = r.controls.len();
     let mut grad = vec![PathControl::default(); n];
     let mut g = vec![PathControl::default(); n];
+    let mut traj = Trajectory::default();
     for &k in &worst {
-        sample_gradient(ev, r, mode, &noises[k], &mut g);
+        noise.with_sample(k, |tz, z| {
+            let v_target = target_speed(r, mode, tz);
+            sample_gradient(ev, r, mode, v_target, z, &mut traj, &mut g);
+        });
         for (a, b) in grad.iter_mut().zip(&g) {
             a.a_s += b.a_s / m as f64;
             a.a_d += b.a_d / m as f64;
@@ -397,9 +746,8 @@ pub fn sample_costs(ev: &CpuEvaluator, r: &Request<'_>) -> Vec<f64> {
         .modes()
         .nth(r.mode)
         .expect("request mode index within the library");
-    (0..ev.params.samples)
-        .map(|k| sample_cost(ev, r, mode, &SampleNoise::draw(ev, r, mode, k)))
-        .collect()
+    let noise = RolloutNoise::of(r, ev.params.samples);
+    all_costs(ev, r, mode, &noise, ev.params.samples)
 }
 
 /// Indices of the `m` largest costs, largest first, ties broken by the lower index.
@@ -412,4 +760,111 @@ pub fn worst_indices(costs: &[f64], m: usize) -> Vec<usize> {
     }
     idx.sort_by(cmp);
     idx
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn key(request: u32) -> RequestKey {
+        RequestKey {
+            seed: 0x1234_5678_9abc,
+            trial: 3,
+            step: 17,
+            request,
+        }
+    }
+
+    fn bits<const N: usize>(x: [f64; N]) -> [u64; N] {
+        x.map(f64::to_bits)
+    }
+
+    #[test]
+    fn partial_normals_are_the_full_ones() {
+        let rk = key(4);
+        let seed = key_from_seed(rk.seed);
+        for stream in [RiskStream::Rollout, RiskStream::Entropy] {
+            for sample in [0, 1, 99, 1000] {
+                for t in [0, 1, 29, 200] {
+                    let z = normals(seed, &rk, stream, sample, t, 0);
+                    let z3 = normals3(seed, &rk, stream, sample, t, 0);
+                    let z2 = normals2(seed, &rk, stream, sample, t, 0);
+                    assert_eq!(bits(z3), bits([z[0], z[1], z[2]]));
+                    assert_eq!(bits(z2), bits([z[0], z[1]]));
+                }
+            }
+        }
+    }
+
+    /// The lane draws, the table and the streamed draws are bit for bit the scalar draws.
+    #[test]
+    fn grouped_and_tabled_draws_are_the_scalar_draws() {
+        for (samples, steps) in [(1, 1), (7, 0), (10, 30), (37, 5)] {
+            let rk = key(samples as u32);
+            let seed = key_from_seed(rk.seed);
+            let table = NoiseTable::build(rk, samples, steps);
+            let tabled = RolloutNoise::Table(Arc::new(NoiseTable::build(rk, samples, steps)));
+            let streamed = RolloutNoise::Stream {
+                key: seed,
+                rk,
+                steps,
+            };
+            for k in 0..samples {
+                let mut z = vec![[0.0; 3]; steps];
+                let tz = draw_sample(seed, &rk, k, &mut z);
+                let (ttz, tzs) = table.sample(k);
+                assert_eq!(tz.to_bits(), ttz.to_bits());
+                assert_eq!(z.len(), tzs.len());
+                for (a, b) in z.iter().zip(tzs) {
+                    assert_eq!(bits(*a), bits(*b));
+                }
+                for noise in [&tabled, &streamed] {
+                    noise.with_sample(k, |stz, sz| {
+                        assert_eq!(tz.to_bits(), stz.to_bits());
+                        assert!(z.iter().zip(sz).all(|(a, b)| bits(*a) == bits(*b)));
+                    });
+                }
+            }
+            for k0 in (0..samples).step_by(LANES) {
+                let (ks, _) = group_lanes(k0, samples);
+                for noise in [&tabled, &streamed] {
+                    noise.with_group(ks, |tz, zs| {
+                        for (l, &k) in ks.iter().enumerate() {
+                            let (ttz, tzs) = table.sample(k);
+                            assert_eq!(tz[l].to_bits(), ttz.to_bits());
+                            assert!(zs[l].iter().zip(tzs).all(|(a, b)| bits(*a) == bits(*b)));
+                        }
+                    });
+                }
+            }
+        }
+    }
+
+    /// The cache hands out the table of the request's key and sizes (whichever else it holds,
+    /// in whatever order they were asked for).
+    #[test]
+    fn the_cache_keys_on_the_request_and_its_sizes() {
+        let asks = [
+            (key(100), 20, 30),
+            (key(101), 20, 30),
+            (key(100), 21, 30),
+            (key(100), 20, 29),
+            (key(100), 20, 30),
+        ];
+        for (k, s, n) in asks.into_iter().chain(asks.into_iter().rev()) {
+            let got = noise_table(&k, s, n).expect("small enough to cache");
+            assert!(got.matches(&k, s, n));
+            let fresh = NoiseTable::build(k, s, n);
+            assert_eq!(bits_of(&got), bits_of(&fresh));
+        }
+        assert!(noise_table(&key(100), NOISE_CACHE_MAX_TABLE / 2, 1).is_none());
+        assert!(noise_table(&key(100), 1000, 30).is_some());
+    }
+
+    fn bits_of(t: &NoiseTable) -> (Vec<u64>, Vec<[u64; 3]>) {
+        (
+            t.target.iter().map(|x| x.to_bits()).collect(),
+            t.z.iter().map(|z| bits(*z)).collect(),
+        )
+    }
 }
