@@ -208,6 +208,15 @@ fn covsteer(args: CovsteerArgs) -> anyhow::Result<()> {
 }
 // ---- covsteer subcommand (end) ----
 
+/// `println!` that ignores a closed standard output (e.g. `beliefsteer run | head -1`) instead of
+/// panicking.
+macro_rules! out {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($arg)*);
+    }};
+}
+
 /// A mistake in what the user asked for: exit code 2.
 #[derive(Debug, thiserror::Error)]
 #[error("{0}")]
@@ -334,7 +343,7 @@ fn run(args: RunArgs) -> anyhow::Result<()> {
     let t = m
         .time_to_complete
         .map_or("-".to_string(), |t| format!("{t:.2} s"));
-    println!(
+    out!(
         "{} · {} · seed {} trial {} · human {}: {} ({done} {t}, min gap {}, mean speed {:.2} m/s, long. jerk {:.3} m/s^3, ang. jerk {:.4} rad/s^3, {:.3} ms/step)",
         summary.scenario,
         summary.planner,
@@ -348,7 +357,7 @@ fn run(args: RunArgs) -> anyhow::Result<()> {
         m.mean_abs_angular_jerk,
         m.planner_ms_mean
     );
-    println!("wrote {}", wrote.join(", "));
+    out!("wrote {}", wrote.join(", "));
     Ok(())
 }
 
@@ -363,12 +372,10 @@ fn bench_world(args: BenchWorldArgs) -> anyhow::Result<()> {
     let rows =
         beliefsteer::bench::world(&kinds, args.planner, args.episodes, args.repeats, args.seed);
     let peak = beliefsteer::bench::peak_memory_mib();
-    println!(
-        "| scenario | planner | episodes | steps | median s | episodes/s | steps/s | success |"
-    );
-    println!("|---|---|---:|---:|---:|---:|---:|---:|");
+    out!("| scenario | planner | episodes | steps | median s | episodes/s | steps/s | success |");
+    out!("|---|---|---:|---:|---:|---:|---:|---:|");
     for r in &rows {
-        println!(
+        out!(
             "| {} | {} | {} | {} | {:.3} | {:.0} | {:.0} | {:.1}% |",
             r.scenario,
             r.planner,
@@ -381,8 +388,8 @@ fn bench_world(args: BenchWorldArgs) -> anyhow::Result<()> {
         );
     }
     match peak {
-        Some(p) => println!("peak resident memory: {p:.1} MiB (one thread)"),
-        None => println!("peak resident memory: unknown on this platform"),
+        Some(p) => out!("peak resident memory: {p:.1} MiB (one thread)"),
+        None => out!("peak resident memory: unknown on this platform"),
     }
     if let Some(path) = args.json {
         let doc = serde_json::json!({ "rows": rows, "peak_memory_mib": peak });
@@ -403,11 +410,11 @@ fn bench_planner(args: BenchPlannerArgs) -> anyhow::Result<()> {
         args.episodes,
         args.seed,
     );
-    println!(
+    out!(
         "| scenario | planner | episodes | steps | median ms | p95 ms | max ms | median eval ms | median QP ms | success |"
     );
-    println!("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|");
-    println!(
+    out!("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|");
+    out!(
         "| {} | {} | {} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.0}% |",
         b.scenario,
         b.planner,
@@ -427,7 +434,7 @@ fn bench_planner(args: BenchPlannerArgs) -> anyhow::Result<()> {
         } else {
             format!("{} threads", rayon::current_num_threads())
         };
-        println!(
+        out!(
             "CPU evaluator ({label}): {rate:.3e} sample-steps/s (median batch of 9 modes x 100 samples x 30 steps: {:.2} ms)",
             1e3 * secs
         );
@@ -468,7 +475,7 @@ fn confusion(args: ConfusionArgs) -> anyhow::Result<()> {
             args.seed,
             args.gamma,
         );
-        println!("{}", m.to_markdown());
+        out!("{}", m.to_markdown());
     }
     Ok(())
 }

@@ -21,13 +21,13 @@
 //!    successful solves; apply its first control. If no mode's solve succeeded the planner falls
 //!    back to braking while keeping its lane, and says so.
 //!
-//!    **Departure from Algorithm 2 (default, `commit = true`).** Averaging the plans of modes
-//!    that want the ego ahead of the human with those that want it behind gives a plan that
-//!    does neither: with the belief split, the ego rides alongside the human until the ramp
-//!    ends (the deadlock the paper's failure cases describe). By default we therefore mix only
-//!    the modes whose (feasible) target lies on the *committed* side, ahead or behind, and
-//!    switch sides only when the other side's total weight exceeds the committed side's by
-//!    `commit_margin` (0.15). `commit = false` mixes every mode exactly as Algorithm 2 does.
+//!    Averaging the plans of modes that want the ego ahead of the human with those that want
+//!    it behind can give a plan that does neither (the ego riding alongside the human until the
+//!    ramp ends). Two things guard against it: a mode whose target changes side starts again
+//!    from the mixed plan (its stale plan went the other way), which suffices on the paired
+//!    test seeds with the paper's mixing (the default); and the option `commit = true` mixes
+//!    only the modes whose (feasible) target lies on the *committed* side, switching sides when
+//!    the other side's weight exceeds it by `commit_margin` (a departure from Algorithm 2).
 //!
 //! Mode targets (`J_influence`): the human's mean response under the mode along the ego's warm
 //!    start gives its predicted position and speed at the horizon; the mode's `ego_target` puts
@@ -94,7 +94,7 @@ pub struct OursParams {
     pub flat: bool,
     /// Mix only the modes whose targets lie on the committed side (ahead of or behind the
     /// human), switching sides when the other side's weight exceeds it by `commit_margin`.
-    /// `false` mixes every mode as Algorithm 2 does. Default true (see the module docs).
+    /// `false` mixes every mode as Algorithm 2 does. Default false (see the module docs).
     pub commit: bool,
     /// Default 0.15.
     pub commit_margin: f64,
@@ -133,7 +133,7 @@ impl Default for OursParams {
             speed_gain: 1.0,
             use_cvar: true,
             flat: false,
-            commit: true,
+            commit: false,
             commit_margin: 0.15,
             feedback: false,
             feedback_terminal_sd: [0.3, 0.3, 0.1, 0.1],

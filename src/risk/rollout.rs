@@ -217,42 +217,8 @@ pub(crate) fn parallel() -> bool {
     rayon::current_num_threads() > 1
 }
 
-/// Samples rolled out (and drawn) together, lane by lane: see [`group_costs`].
+/// Samples rolled out together, lane by lane: see [`group_costs`].
 const LANES: usize = 4;
-
-/// [`draw_sample`] for `LANES` samples `ks` over `steps` steps: hands each lane's normals of
-/// step t to `put(lane, t, normals)` and returns the lanes' target-speed normals. Each lane
-/// computes exactly the expressions of [`normals`] (the Box-Muller transform of [`box_muller`],
-/// whose `sin_cos` is `(sin, cos)`) whose results are used, bit for bit `draw_sample` (tested);
-/// the lanes go together so that the processor overlaps their chains.
-fn draw_group(
-    key: [u32; 2],
-    rk: &RequestKey,
-    ks: [usize; LANES],
-    steps: usize,
-    mut put: impl FnMut(usize, usize, StepNormals),
-) -> [f64; LANES] {
-    use std::f64::consts::TAU;
-    let mut target = [0.0; LANES];
-    for t in 0..steps.max(1) {
-        let x = ks.map(|k| philox4x32_10(counter(rk, RiskStream::Rollout, k, t, 0), key));
-        let r1 = x.map(|x| (-2.0 * u01(x[0]).ln()).sqrt());
-        let sc1 = x.map(|x| (TAU * u01(x[1])).sin_cos());
-        let r2 = x.map(|x| (-2.0 * u01(x[2]).ln()).sqrt());
-        let a2 = x.map(|x| TAU * u01(x[3]));
-        let c2 = a2.map(f64::cos);
-        if t == 0 {
-            let s2 = a2.map(f64::sin);
-            target = std::array::from_fn(|l| r2[l] * s2[l]);
-        }
-        if t < steps {
-            for l in 0..LANES {
-                put(l, t, [r1[l] * sc1[l].1, r1[l] * sc1[l].0, r2[l] * c2[l]]);
-            }
-        }
-    }
-    target
-}
 
 /// The lanes of the group of samples starting at `k0` (the last group of a request padded with
 /// repeats of its last sample, whose results are dropped), and how many are real.
@@ -409,7 +375,10 @@ impl RolloutNoise {
             Self::Stream { key, rk, steps } => {
                 let n = *steps;
                 let mut buf = vec![[0.0; 3]; LANES * n];
-                let tz = draw_group(*key, rk, ks, n, |l, t, v| buf[l * n + t] = v);
+                let mut tz = [0.0; LANES];
+                for (l, &k) in ks.iter().enumerate() {
+                    tz[l] = draw_sample(*key, rk, k, &mut buf[l * n..(l + 1) * n]);
+                }
                 f(&tz, &std::array::from_fn(|l| &buf[l * n..(l + 1) * n]))
             }
         }
@@ -796,9 +765,10 @@ mod tests {
         }
     }
 
-    /// The lane draws, the table and the streamed draws are bit for bit the scalar draws.
+    /// A sample's draws are its blocks' normals; the table and the streamed draws, sample by
+    /// sample and in groups, are bit for bit those.
     #[test]
-    fn grouped_and_tabled_draws_are_the_scalar_draws() {
+    fn tabled_and_streamed_draws_are_the_blocks_normals() {
         for (samples, steps) in [(1, 1), (7, 0), (10, 30), (37, 5)] {
             let rk = key(samples as u32);
             let seed = key_from_seed(rk.seed);
@@ -812,6 +782,14 @@ mod tests {
             for k in 0..samples {
                 let mut z = vec![[0.0; 3]; steps];
                 let tz = draw_sample(seed, &rk, k, &mut z);
+                assert_eq!(
+                    tz.to_bits(),
+                    normals(seed, &rk, RiskStream::Rollout, k, 0, 0)[3].to_bits()
+                );
+                for (t, zt) in z.iter().enumerate() {
+                    let full = normals(seed, &rk, RiskStream::Rollout, k, t, 0);
+                    assert_eq!(bits(*zt), bits([full[0], full[1], full[2]]));
+                }
                 let (ttz, tzs) = table.sample(k);
                 assert_eq!(tz.to_bits(), ttz.to_bits());
                 assert_eq!(z.len(), tzs.len());
