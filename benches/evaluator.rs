@@ -7,7 +7,7 @@
 //!
 //! `cargo bench --bench evaluator`. For the headline figures use `beliefsteer bench planner`.
 
-use beliefsteer::human::modes::{Interaction, ModeLibrary};
+use beliefsteer::human::modes::ModeLibrary;
 use beliefsteer::risk::{CpuEvaluator, Evaluator, Request, RequestKey, RiskParams, Snapshot};
 use beliefsteer::scenario::{Scenario, ScenarioKind};
 use beliefsteer::sim::vehicle::{PathControl, PathState};
@@ -50,16 +50,7 @@ fn setup(kind: ScenarioKind) -> (CpuEvaluator, Snapshot, Vec<PathControl>) {
         w: vec![1.0 / 3.0; nm],
         filters: library.filters_init(human_v, human_v, 0.01),
     };
-    let ev = CpuEvaluator {
-        params,
-        library,
-        interaction: Interaction::of(&sc.geometry),
-        dt: sc.dt,
-        footprint: sc.footprint,
-        sensor_velocity_sd: 0.1,
-        gamma: 0.95,
-        feedback: None,
-    };
+    let ev = CpuEvaluator::for_scenario(&sc, params, library, 0.95);
     let plan = (0..params.horizon)
         .map(|t| PathControl {
             a_s: 0.5 - 0.02 * t as f64,

@@ -176,22 +176,13 @@ pub fn planner(
 /// batches on `threads` threads (0: all cores). Returns (sample-steps per second, median batch
 /// seconds).
 pub fn evaluator(kind: ScenarioKind, threads: usize, repeats: u32) -> (f64, f64) {
-    use crate::human::modes::{Interaction, ModeLibrary};
+    use crate::human::modes::ModeLibrary;
     use crate::risk::{CpuEvaluator, Evaluator, Request, RequestKey, RiskParams, Snapshot};
     use crate::sim::vehicle::{PathControl, PathState};
     let sc = Scenario::builtin(kind);
     let library = ModeLibrary::builtin();
     let params = RiskParams::default();
-    let ev = CpuEvaluator {
-        params,
-        library: library.clone(),
-        interaction: Interaction::of(&sc.geometry),
-        dt: sc.dt,
-        footprint: sc.footprint,
-        sensor_velocity_sd: 0.1,
-        gamma: 0.95,
-        feedback: None,
-    };
+    let ev = CpuEvaluator::for_scenario(&sc, params, library.clone(), 0.95);
     let nm = library.num_modes();
     let snap = Snapshot {
         ego: PathState {

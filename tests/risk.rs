@@ -1,7 +1,7 @@
 //! The CPU reference evaluator: CVaR exactly as Eq. 6, exact pathwise gradients, and results
 //! that do not depend on batching or threads.
 
-use beliefsteer::human::modes::{Interaction, ModeLibrary};
+use beliefsteer::human::modes::ModeLibrary;
 use beliefsteer::risk::rollout::worst_indices;
 use beliefsteer::risk::{
     CpuEvaluator, Evaluation, Evaluator, Request, RequestKey, RiskParams, Snapshot, tail_size,
@@ -10,17 +10,12 @@ use beliefsteer::scenario::{Scenario, ScenarioKind};
 use beliefsteer::sim::vehicle::{PathControl, PathState};
 
 fn evaluator(kind: ScenarioKind, params: RiskParams) -> CpuEvaluator {
-    let sc = Scenario::builtin(kind);
-    CpuEvaluator {
+    CpuEvaluator::for_scenario(
+        &Scenario::builtin(kind),
         params,
-        library: ModeLibrary::builtin(),
-        interaction: Interaction::of(&sc.geometry),
-        dt: sc.dt,
-        footprint: sc.footprint,
-        sensor_velocity_sd: sc.config.sensor().velocity_std,
-        gamma: 0.95,
-        feedback: None,
-    }
+        ModeLibrary::builtin(),
+        0.95,
+    )
 }
 
 fn snapshot(kind: ScenarioKind) -> Snapshot {

@@ -563,16 +563,12 @@ impl Planner for OursPlanner {
         self.length = sc.footprint.length;
         self.seed = ctx.seed;
         self.trial = ctx.trial;
-        self.evaluator = Some(CpuEvaluator {
-            params: p.risk(),
-            library: self.library.clone(),
-            interaction: Interaction::of(&sc.geometry),
-            dt: sc.dt,
-            footprint: sc.footprint,
-            sensor_velocity_sd: sc.config.sensor().velocity_std.max(1e-3),
-            gamma: p.gamma,
-            feedback: None,
-        });
+        self.evaluator = Some(CpuEvaluator::for_scenario(
+            sc,
+            p.risk(),
+            self.library.clone(),
+            p.gamma,
+        ));
         if p.feedback {
             if self.feedback.as_ref().is_none_or(|f| f.dt != sc.dt) {
                 let problem =

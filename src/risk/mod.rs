@@ -235,6 +235,26 @@ pub struct CpuEvaluator {
 }
 
 impl CpuEvaluator {
+    /// The evaluator of `scenario` (its interaction geometry, dt, footprint and sensor speed
+    /// noise) with the open loop (no feedback gains).
+    pub fn for_scenario(
+        scenario: &crate::scenario::Scenario,
+        params: RiskParams,
+        library: ModeLibrary,
+        gamma: f64,
+    ) -> Self {
+        Self {
+            params,
+            library,
+            interaction: Interaction::of(&scenario.geometry),
+            dt: scenario.dt,
+            footprint: scenario.footprint,
+            sensor_velocity_sd: scenario.config.sensor().velocity_std.max(1e-3),
+            gamma,
+            feedback: None,
+        }
+    }
+
     /// Evaluates one request (the unit of work; results do not depend on batching).
     pub fn evaluate_one(&self, r: &Request<'_>) -> Evaluation {
         let mut ev = if r.cvar {
