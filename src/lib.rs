@@ -16,10 +16,12 @@
 #![allow(clippy::too_many_arguments)]
 
 pub mod autodiff;
+pub mod backend;
 pub mod belief;
 pub mod bench;
 pub mod experiment;
 pub mod geometry;
+pub mod gpu;
 pub mod human;
 pub mod math;
 pub mod output;

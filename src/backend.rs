@@ -1,0 +1,126 @@
+//! Evaluator backend selection: `--backend auto|cpu|wgpu` and the `backend` key of config files.
+//!
+//! * `cpu`: the reference evaluator ([`crate::risk::CpuEvaluator`], rayon).
+//! * `wgpu`: the compute-shader evaluator ([`crate::gpu::GpuEvaluator`]) on the best adapter
+//!   wgpu sees, a software one (Mesa's lavapipe) included; no adapter at all is an error.
+//! * `auto` (the default): a hardware adapter when there is one, else `cpu`.
+//!
+//! `WGPU_BACKEND` (for example `vulkan` or `gl`) restricts the wgpu backends looked at, and
+//! `WGPU_ADAPTER_NAME` (a case-insensitive substring of an adapter's name) the adapters.
+
+use crate::gpu::{GpuContext, GpuError, GpuEvaluator};
+use crate::risk::{CpuEvaluator, Evaluator};
+use std::sync::Arc;
+
+/// What the user asked for.
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Hash,
+    Default,
+    clap::ValueEnum,
+    serde::Serialize,
+    serde::Deserialize,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum BackendChoice {
+    /// A hardware GPU adapter when there is one, else the CPU.
+    #[default]
+    Auto,
+    /// The CPU reference evaluator.
+    Cpu,
+    /// The wgpu compute shaders on the best adapter present (software adapters included).
+    Wgpu,
+}
+
+impl BackendChoice {
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Auto => "auto",
+            Self::Cpu => "cpu",
+            Self::Wgpu => "wgpu",
+        }
+    }
+}
+
+impl std::fmt::Display for BackendChoice {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Why a backend could not be had.
+#[derive(Debug, thiserror::Error)]
+pub enum BackendError {
+    #[error(
+        "backend `wgpu`: no wgpu adapter found (WGPU_BACKEND={backend}, WGPU_ADAPTER_NAME={name}); \
+         install a Vulkan driver (Mesa's lavapipe: apt-get install mesa-vulkan-drivers libvulkan1) \
+         or choose --backend cpu or auto"
+    )]
+    NoAdapter { backend: String, name: String },
+    #[error("backend `wgpu`: {0}")]
+    Gpu(#[from] GpuError),
+}
+
+/// A resolved backend: the CPU, or a wgpu context shared by every evaluator made from it.
+#[derive(Debug, Clone, Default)]
+pub enum Backend {
+    #[default]
+    Cpu,
+    Wgpu(Arc<GpuContext>),
+}
+
+impl Backend {
+    /// Resolves a choice (creating the wgpu context once, when one is used).
+    pub fn resolve(choice: BackendChoice) -> Result<Self, BackendError> {
+        match choice {
+            BackendChoice::Cpu => Ok(Self::Cpu),
+            BackendChoice::Auto => Ok(match GpuContext::new(true)? {
+                Some(ctx) => Self::Wgpu(ctx),
+                None => Self::Cpu,
+            }),
+            BackendChoice::Wgpu => match GpuContext::new(false)? {
+                Some(ctx) => Ok(Self::Wgpu(ctx)),
+                None => {
+                    let var = |k: &str| std::env::var(k).unwrap_or_else(|_| "(unset)".into());
+                    Err(BackendError::NoAdapter {
+                        backend: var("WGPU_BACKEND"),
+                        name: var("WGPU_ADAPTER_NAME"),
+                    })
+                }
+            },
+        }
+    }
+
+    /// `cpu` or `wgpu`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Cpu => "cpu",
+            Self::Wgpu(_) => "wgpu",
+        }
+    }
+
+    /// One line saying which evaluator runs, for the user.
+    pub fn describe(&self) -> String {
+        match self {
+            Self::Cpu => format!(
+                "evaluator: cpu ({} threads)",
+                rayon::current_num_threads()
+            ),
+            Self::Wgpu(ctx) => format!("evaluator: wgpu on {}", ctx.describe()),
+        }
+    }
+
+    /// An evaluator of `model` (the CPU evaluator's fields are the model: parameters, mode
+    /// library, interaction, dt, footprint, sensor noise, gamma, feedback gains) on this
+    /// backend.
+    pub fn evaluator(&self, model: CpuEvaluator) -> Result<Box<dyn Evaluator>, BackendError> {
+        Ok(match self {
+            Self::Cpu => Box::new(model),
+            Self::Wgpu(ctx) => Box::new(GpuEvaluator::new(ctx.clone(), model)?),
+        })
+    }
+}
