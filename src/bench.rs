@@ -1,13 +1,21 @@
-//! `beliefsteer bench world`: how fast the world itself runs.
+//! `beliefsteer bench`: throughput.
 //!
-//! Runs `episodes` episodes of a planner per scenario on the calling thread (one core), and
-//! reports episodes and simulated steps per second (the median of `repeats` timed passes, after
-//! one warm-up pass) and the process's peak resident memory. The world must never be what makes
-//! experiments slow.
+//! * [`world`] (`bench world`): how fast the world itself runs. Runs `episodes` episodes of a
+//!   planner per scenario on the calling thread (one core), and reports episodes and simulated
+//!   steps per second (the median of `repeats` timed passes, after one warm-up pass) and the
+//!   process's peak resident memory. The world must never be what makes experiments slow.
+//! * [`planner`] / [`planner_on`] (`bench planner`): planner time per MPC step, and
+//!   [`evaluator`] / [`evaluator_on`]: the throughput of the planner's own batch.
+//! * [`evaluator_table`] (`bench evaluator`): the evaluators side by side (CPU on one thread and
+//!   on all threads, wgpu on every adapter) over sample counts and batch sizes.
 
+use crate::backend::{Backend, BackendError};
+use crate::human::modes::ModeLibrary;
 use crate::planner::PlannerKind;
+use crate::risk::{CpuEvaluator, Evaluator, Request, RequestKey, RiskParams, Snapshot};
 use crate::scenario::{Scenario, ScenarioKind};
 use crate::sim::run_episode;
+use crate::sim::vehicle::{PathControl, PathState};
 use serde::Serialize;
 use std::time::Instant;
 
@@ -128,11 +136,30 @@ fn quantile(v: &mut [f64], q: f64) -> f64 {
     v[((v.len() - 1) as f64 * q).round() as usize]
 }
 
-/// Runs `episodes` episodes on a one-thread pool and reports the per-step figures.
+/// Runs `episodes` episodes on a one-thread pool and reports the per-step figures (the planner
+/// evaluating on the CPU; see [`planner_on`]).
 pub fn planner(
     kind: ScenarioKind,
     planner: PlannerKind,
     config: &crate::planner::PlannerConfig,
+    episodes: u32,
+    seed: u64,
+) -> PlannerBench {
+    planner_impl(
+        kind,
+        planner,
+        config,
+        &crate::backend::Backend::Cpu,
+        episodes,
+        seed,
+    )
+}
+
+fn planner_impl(
+    kind: ScenarioKind,
+    planner: PlannerKind,
+    config: &crate::planner::PlannerConfig,
+    backend: &crate::backend::Backend,
     episodes: u32,
     seed: u64,
 ) -> PlannerBench {
@@ -142,7 +169,7 @@ pub fn planner(
         .expect("a one-thread pool");
     pool.install(|| {
         let scenario = Scenario::builtin(kind);
-        let mut p = planner.build_with(config);
+        let mut p = planner.build_on(config, backend);
         let mut times = StepTimes {
             total: Vec::new(),
             eval: Vec::new(),
@@ -171,14 +198,9 @@ pub fn planner(
     })
 }
 
-/// CPU evaluator throughput in sample-steps per second: a batch of one request per mode of the
-/// shipped library (S samples over N steps each, CVaR and its gradient), timed over `repeats`
-/// batches on `threads` threads (0: all cores). Returns (sample-steps per second, median batch
-/// seconds).
-pub fn evaluator(kind: ScenarioKind, threads: usize, repeats: u32) -> (f64, f64) {
-    use crate::human::modes::ModeLibrary;
-    use crate::risk::{CpuEvaluator, Evaluator, Request, RequestKey, RiskParams, Snapshot};
-    use crate::sim::vehicle::{PathControl, PathState};
+/// The planner's batch of `bench planner`: one request per mode of the shipped library at one
+/// merge (or intersection) snapshot, with the evaluator's model.
+fn mode_batch(kind: ScenarioKind) -> (CpuEvaluator, Snapshot, Vec<PathControl>) {
     let sc = Scenario::builtin(kind);
     let library = ModeLibrary::builtin();
     let params = RiskParams::default();
@@ -201,11 +223,68 @@ pub fn evaluator(kind: ScenarioKind, threads: usize, repeats: u32) -> (f64, f64)
     let plan: Vec<PathControl> = (0..params.horizon)
         .map(|_| PathControl { a_s: 0.5, a_d: 0.3 })
         .collect();
-    let requests: Vec<Request<'_>> = (0..nm)
+    (ev, snap, plan)
+}
+
+/// One warm-up batch, then `repeats` timed ones (at least one): the batch seconds.
+fn time_batches(ev: &dyn Evaluator, requests: &[Request<'_>], repeats: u32) -> Vec<f64> {
+    let mut out = Vec::new();
+    ev.evaluate(requests, &mut out);
+    (0..repeats.max(1))
+        .map(|_| {
+            let t = Instant::now();
+            ev.evaluate(requests, &mut out);
+            let dt = t.elapsed().as_secs_f64();
+            std::hint::black_box(&out);
+            dt
+        })
+        .collect()
+}
+
+/// CPU evaluator throughput in sample-steps per second: a batch of one request per mode of the
+/// shipped library (S samples over N steps each, CVaR and its gradient), timed over `repeats`
+/// batches on `threads` threads (0: all cores). Returns (sample-steps per second, median batch
+/// seconds).
+pub fn evaluator(kind: ScenarioKind, threads: usize, repeats: u32) -> (f64, f64) {
+    let (ev, snap, plan) = mode_batch(kind);
+    let requests = mode_requests(&ev, &snap, &plan);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .expect("a thread pool");
+    let mut times = pool.install(|| time_batches(&ev, &requests, repeats));
+    let median = quantile(&mut times, 0.5);
+    let sample_steps = (requests.len() * ev.params.samples * ev.params.horizon) as f64;
+    (sample_steps / median, median)
+}
+
+/// [`evaluator`]'s batch on `backend` (the CPU on the current rayon pool, or the wgpu
+/// adapter). Returns (sample-steps per second, median batch seconds), or why the backend could
+/// not make the evaluator.
+pub fn evaluator_on(
+    kind: ScenarioKind,
+    backend: &Backend,
+    repeats: u32,
+) -> Result<(f64, f64), BackendError> {
+    let (model, snap, plan) = mode_batch(kind);
+    let requests = mode_requests(&model, &snap, &plan);
+    let sample_steps = (requests.len() * model.params.samples * model.params.horizon) as f64;
+    let ev = backend.evaluator(model)?;
+    let mut times = time_batches(ev.as_ref(), &requests, repeats);
+    let median = quantile(&mut times, 0.5);
+    Ok((sample_steps / median, median))
+}
+
+fn mode_requests<'a>(
+    ev: &CpuEvaluator,
+    snap: &'a Snapshot,
+    plan: &'a [PathControl],
+) -> Vec<Request<'a>> {
+    (0..ev.library.num_modes())
         .map(|m| Request {
-            snapshot: &snap,
+            snapshot: snap,
             mode: m,
-            controls: &plan,
+            controls: plan,
             key: RequestKey {
                 seed: 0,
                 trial: 0,
@@ -215,23 +294,480 @@ pub fn evaluator(kind: ScenarioKind, threads: usize, repeats: u32) -> (f64, f64)
             cvar: true,
             entropy: false,
         })
-        .collect();
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .expect("a thread pool");
-    let mut out = Vec::new();
-    let mut times: Vec<f64> = pool.install(|| {
-        ev.evaluate(&requests, &mut out);
-        (0..repeats.max(1))
-            .map(|_| {
-                let t = Instant::now();
-                ev.evaluate(&requests, &mut out);
-                t.elapsed().as_secs_f64()
+        .collect()
+}
+
+// ---- bench evaluator (begin) ----
+
+/// The horizon of `bench evaluator`'s requests (the paper's N).
+pub const EVALUATOR_BENCH_HORIZON: usize = 30;
+
+/// At most this many distinct snapshots and plans in a `bench evaluator` batch (larger batches
+/// cycle through them, each request with its own mode and key).
+const DISTINCT_SNAPSHOTS: usize = 1024;
+
+/// Requests of a cell with no timing on its backend yet are first timed on a batch of at most
+/// this many (a warm-up and one timed batch) to estimate whether the cell fits the budget.
+const CALIBRATION_REQUESTS: usize = 9;
+
+/// What `beliefsteer bench evaluator` measures (see [`evaluator_table`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct EvaluatorBenchOptions {
+    /// S values (samples per request).
+    pub samples: Vec<usize>,
+    /// Batch sizes (requests per batch).
+    pub requests: Vec<usize>,
+    /// Timed batches per cell, after one warm-up batch (at least 1).
+    pub repeats: u32,
+    /// Cells whose estimated time (warm-up and timed batches) on a backend exceeds this many
+    /// seconds are skipped.
+    pub budget_s: f64,
+    /// Measure the CPU rows (one thread and all threads).
+    pub cpu: bool,
+    /// Measure the wgpu rows (every adapter that computes).
+    pub wgpu: bool,
+}
+
+impl Default for EvaluatorBenchOptions {
+    fn default() -> Self {
+        Self {
+            samples: vec![100, 1000, 10_000],
+            requests: vec![9, 900, 90_000],
+            repeats: 3,
+            budget_s: 20.0,
+            cpu: true,
+            wgpu: true,
+        }
+    }
+}
+
+/// One cell of `bench evaluator`: a backend (and device) at S samples and a batch size.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EvaluatorBenchRow {
+    /// `cpu` or `wgpu`.
+    pub backend: String,
+    /// `1 thread`, `2 threads`, or the adapter's name, type and API.
+    pub device: String,
+    /// The CPU rows' rayon pool size.
+    pub threads: Option<usize>,
+    /// The wgpu rows' adapter (its index in `beliefsteer gpu-info`).
+    pub adapter: Option<usize>,
+    /// S.
+    pub samples: usize,
+    /// Requests per batch.
+    pub requests: usize,
+    /// N, steps per rollout.
+    pub horizon: usize,
+    /// Timed batches (after one warm-up batch); 0 when skipped.
+    pub batches: u32,
+    /// `requests x samples x horizon` over the median batch time (None when skipped).
+    pub sample_steps_per_second: Option<f64>,
+    /// The median batch wall time in milliseconds (None when skipped).
+    pub ms_per_batch: Option<f64>,
+    /// This row's sample-steps per second over the CPU's on all threads in the same cell.
+    pub ratio_vs_cpu_all_threads: Option<f64>,
+    /// The time the cell was estimated to take (warm-up and timed batches), from the fastest
+    /// rate measured so far on the same device (None for the first cell).
+    pub estimated_s: Option<f64>,
+    /// Why the cell was not measured (`over budget`, or the backend's error).
+    pub skipped: Option<String>,
+}
+
+/// The result of [`evaluator_table`].
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EvaluatorBench {
+    /// Whose snapshots the requests hold.
+    pub scenario: String,
+    pub horizon: usize,
+    pub repeats: u32,
+    pub budget_s: f64,
+    /// Threads of the all-threads CPU rows (rayon's global pool).
+    pub cpu_threads: usize,
+    /// Rows by device (CPU one thread, CPU all threads, then each adapter), then S, then
+    /// requests.
+    pub rows: Vec<EvaluatorBenchRow>,
+}
+
+/// A batch's snapshots and plans: varied merge snapshots (ego ahead of or beside the human on
+/// the ramp, speeds, lateral progress, beliefs) and smooth varied plans.
+struct Workload {
+    snapshots: Vec<Snapshot>,
+    plans: Vec<Vec<PathControl>>,
+    modes: usize,
+}
+
+impl Workload {
+    fn new(library: &ModeLibrary, distinct: usize, horizon: usize) -> Self {
+        let nm = library.num_modes();
+        let shape = library.shape();
+        // Low-discrepancy fractions (additive recurrences with irrational steps).
+        let frac = |j: usize, a: f64| (j as f64 * a).fract();
+        let snapshots = (0..distinct)
+            .map(|j| {
+                let (u1, u2, u3, u4) = (
+                    frac(j, 0.618_033_988_7),
+                    frac(j, 0.754_877_666_2),
+                    frac(j, 0.569_840_290_9),
+                    frac(j, 0.826_031_357_7),
+                );
+                let human_v = 8.5 + 3.0 * u2;
+                let pi_raw = [1.0 + u1, 1.0 + u3, 1.0 + u4];
+                let pi_sum: f64 = pi_raw.iter().sum();
+                let mut w = Vec::with_capacity(nm);
+                let mut k0 = 0;
+                for &k in &shape {
+                    let raw: Vec<f64> = (0..k).map(|i| 1.0 + frac(j + 7 * (k0 + i), 0.5)).collect();
+                    let sum: f64 = raw.iter().sum();
+                    w.extend(raw.iter().map(|x| x / sum));
+                    k0 += k;
+                }
+                Snapshot {
+                    ego: PathState {
+                        s: -16.0 + 8.0 * u1,
+                        s_dot: 7.5 + 2.5 * u3,
+                        d: 1.5 * u4,
+                        d_dot: 0.6 * u2,
+                    },
+                    human_s: -18.0 + 8.0 * u3,
+                    human_v,
+                    human_v_ref: human_v - 0.5 + u1,
+                    pi: pi_raw
+                        .iter()
+                        .take(shape.len())
+                        .map(|x| x / pi_sum)
+                        .collect(),
+                    w,
+                    filters: library.filters_init(human_v, human_v, 0.01),
+                }
+            })
+            .collect::<Vec<_>>();
+        let plans = (0..distinct)
+            .map(|j| {
+                let phase = j as f64 * 0.7;
+                (0..horizon)
+                    .map(|t| {
+                        let x = 0.25 * t as f64 + phase;
+                        PathControl {
+                            a_s: 0.4 + 0.8 * x.sin(),
+                            a_d: 0.3 * (0.5 * x).cos(),
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
+        Self {
+            snapshots,
+            plans,
+            modes: nm,
+        }
+    }
+
+    /// `count` CVaR requests with keys distinct per request, and fresh per `run` (a cell or a
+    /// calibration) and `batch` (so every batch draws its numbers, like the planner's first
+    /// evaluation of a step, and no batch finds another's draws cached).
+    fn requests(&self, count: usize, run: u64, batch: u32) -> Vec<Request<'_>> {
+        let n = self.snapshots.len();
+        (0..count)
+            .map(|j| Request {
+                snapshot: &self.snapshots[j % n],
+                mode: j % self.modes,
+                controls: &self.plans[j % n],
+                key: RequestKey {
+                    seed: run,
+                    trial: 0,
+                    step: batch,
+                    request: j as u32,
+                },
+                cvar: true,
+                entropy: false,
             })
             .collect()
-    });
-    let median = quantile(&mut times, 0.5);
-    let sample_steps = (nm * params.samples * params.horizon) as f64;
-    (sample_steps / median, median)
+    }
+}
+
+/// A device `bench evaluator` measures on.
+struct BenchDevice {
+    backend: Backend,
+    device: String,
+    threads: Option<usize>,
+    adapter: Option<usize>,
+    /// The CPU rows' pool.
+    pool: Option<rayon::ThreadPool>,
+    /// Why the device cannot be measured.
+    error: Option<String>,
+}
+
+impl BenchDevice {
+    fn cpu(threads: usize) -> Self {
+        let device = if threads == 1 {
+            "1 thread".to_string()
+        } else {
+            format!("{threads} threads")
+        };
+        let (pool, error) = match rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+        {
+            Ok(p) => (Some(p), None),
+            Err(e) => (None, Some(format!("cannot make a {threads}-thread pool: {e}"))),
+        };
+        Self {
+            backend: Backend::Cpu,
+            device,
+            threads: Some(threads),
+            adapter: None,
+            pool,
+            error,
+        }
+    }
+
+    fn wgpu(report: &crate::gpu::AdapterReport) -> Self {
+        let fallback = format!(
+            "{} ({}, {})",
+            report.name, report.device_type, report.backend
+        );
+        let (backend, device, error) = match crate::gpu::GpuContext::with_index(report.index) {
+            Ok(ctx) => {
+                let d = ctx.describe();
+                (Backend::Wgpu(ctx), d, None)
+            }
+            Err(e) => (Backend::Cpu, fallback, Some(format!("backend `wgpu`: {e}"))),
+        };
+        Self {
+            backend,
+            device,
+            threads: None,
+            adapter: Some(report.index),
+            pool: None,
+            error,
+        }
+    }
+
+    fn install<R: Send>(&self, f: impl FnOnce() -> R + Send) -> R {
+        match &self.pool {
+            Some(p) => p.install(f),
+            None => f(),
+        }
+    }
+}
+
+/// `beliefsteer bench evaluator`: the evaluators' throughput side by side, in sample-steps per
+/// second (`requests x S x N` over the median wall time of `repeats` batches after one warm-up
+/// batch), for the CPU reference on one thread and on all threads and the wgpu evaluator on
+/// every adapter that computes, over every S in `options.samples` and every batch size in
+/// `options.requests`.
+///
+/// Requests are CVaR requests (with the gradient, no entropy) of the merge, horizon 30, over
+/// the shipped mode library, with varied snapshots and plans (up to 1024 distinct ones, cycled
+/// in larger batches) and keys distinct per request and fresh per batch (no batch reuses
+/// another's draws). On each device the cells run from the least work up; a cell whose
+/// estimated time (its warm-up and timed batches at the fastest rate measured so far on that
+/// device) exceeds `options.budget_s` is skipped and reported as over budget. `progress` is
+/// told each row as it is finished. A device that cannot be had gives rows that say why.
+pub fn evaluator_table(
+    options: &EvaluatorBenchOptions,
+    progress: &mut dyn FnMut(&EvaluatorBenchRow),
+) -> EvaluatorBench {
+    let horizon = EVALUATOR_BENCH_HORIZON;
+    let repeats = options.repeats.max(1);
+    let mut samples = options.samples.clone();
+    samples.sort_unstable();
+    samples.dedup();
+    let mut counts = options.requests.clone();
+    counts.sort_unstable();
+    counts.dedup();
+    let cpu_threads = rayon::current_num_threads().max(1);
+    let mut devices = Vec::new();
+    if options.cpu {
+        devices.push(BenchDevice::cpu(1));
+        if cpu_threads > 1 {
+            devices.push(BenchDevice::cpu(cpu_threads));
+        }
+    }
+    if options.wgpu {
+        for r in crate::gpu::adapters().iter().filter(|r| r.compute) {
+            devices.push(BenchDevice::wgpu(r));
+        }
+    }
+    let scenario = Scenario::builtin(ScenarioKind::Merge);
+    let library = ModeLibrary::builtin();
+    let largest = counts.last().copied().unwrap_or(0);
+    let workload = Workload::new(&library, largest.clamp(1, DISTINCT_SNAPSHOTS), horizon);
+    let model = |s: usize| {
+        let params = RiskParams {
+            samples: s,
+            horizon,
+            ..RiskParams::default()
+        };
+        CpuEvaluator::for_scenario(&scenario, params, library.clone(), 0.95)
+    };
+    // Each device's cells, least work first.
+    let mut cells: Vec<(usize, usize)> = samples
+        .iter()
+        .flat_map(|&s| counts.iter().map(move |&r| (s, r)))
+        .collect();
+    cells.sort_by_key(|&(s, r)| (s.saturating_mul(r), s));
+    let mut rows = Vec::new();
+    // Every cell and calibration draws under its own seed.
+    let mut run: u64 = 0;
+    for (order, dev) in devices.iter().enumerate() {
+        // The fastest rate measured on this device (sample-steps per second).
+        let mut best: Option<f64> = None;
+        for &(s, count) in &cells {
+            let work = (count * s * horizon) as f64;
+            let mut row = EvaluatorBenchRow {
+                backend: dev.backend.name().into(),
+                device: dev.device.clone(),
+                threads: dev.threads,
+                adapter: dev.adapter,
+                samples: s,
+                requests: count,
+                horizon,
+                batches: 0,
+                sample_steps_per_second: None,
+                ms_per_batch: None,
+                ratio_vs_cpu_all_threads: None,
+                estimated_s: None,
+                skipped: None,
+            };
+            if let Some(e) = &dev.error {
+                row.backend = if dev.adapter.is_some() { "wgpu" } else { "cpu" }.into();
+                row.skipped = Some(e.clone());
+                progress(&row);
+                rows.push((order, row));
+                continue;
+            }
+            let ev = match dev.backend.evaluator(model(s)) {
+                Ok(ev) => ev,
+                Err(e) => {
+                    row.skipped = Some(e.to_string());
+                    progress(&row);
+                    rows.push((order, row));
+                    continue;
+                }
+            };
+            if best.is_none() && count > CALIBRATION_REQUESTS {
+                let n = CALIBRATION_REQUESTS;
+                run += 1;
+                let secs = dev.install(|| {
+                    let mut out = Vec::new();
+                    ev.evaluate(&workload.requests(n, run, 0), &mut out);
+                    let reqs = workload.requests(n, run, 1);
+                    let t = Instant::now();
+                    ev.evaluate(&reqs, &mut out);
+                    t.elapsed().as_secs_f64()
+                });
+                best = Some((n * s * horizon) as f64 / secs.max(1e-9));
+            }
+            if let Some(rate) = best {
+                let estimate = f64::from(repeats + 1) * work / rate;
+                row.estimated_s = Some(estimate);
+                if estimate > options.budget_s {
+                    row.skipped = Some("over budget".into());
+                    progress(&row);
+                    rows.push((order, row));
+                    continue;
+                }
+            }
+            run += 1;
+            let mut times = dev.install(|| {
+                let mut out = Vec::new();
+                ev.evaluate(&workload.requests(count, run, 0), &mut out);
+                (1..=repeats)
+                    .map(|b| {
+                        let reqs = workload.requests(count, run, b);
+                        let t = Instant::now();
+                        ev.evaluate(&reqs, &mut out);
+                        let dt = t.elapsed().as_secs_f64();
+                        std::hint::black_box(&out);
+                        dt
+                    })
+                    .collect::<Vec<f64>>()
+            });
+            let median = quantile(&mut times, 0.5).max(1e-12);
+            let rate = work / median;
+            best = Some(best.map_or(rate, |b| b.max(rate)));
+            row.batches = repeats;
+            row.sample_steps_per_second = Some(rate);
+            row.ms_per_batch = Some(1e3 * median);
+            progress(&row);
+            rows.push((order, row));
+        }
+    }
+    rows.sort_by_key(|(order, r)| (*order, r.samples, r.requests));
+    let mut rows: Vec<EvaluatorBenchRow> = rows.into_iter().map(|(_, r)| r).collect();
+    let reference: Vec<(usize, usize, f64)> = rows
+        .iter()
+        .filter(|r| r.backend == "cpu" && r.threads == Some(cpu_threads))
+        .filter_map(|r| Some((r.samples, r.requests, r.sample_steps_per_second?)))
+        .collect();
+    for r in &mut rows {
+        let base = reference
+            .iter()
+            .find(|(s, n, _)| *s == r.samples && *n == r.requests)
+            .map(|x| x.2);
+        r.ratio_vs_cpu_all_threads = match (r.sample_steps_per_second, base) {
+            (Some(x), Some(b)) if b > 0.0 => Some(x / b),
+            _ => None,
+        };
+    }
+    EvaluatorBench {
+        scenario: ScenarioKind::Merge.name().into(),
+        horizon,
+        repeats,
+        budget_s: options.budget_s,
+        cpu_threads,
+        rows,
+    }
+}
+
+impl EvaluatorBench {
+    /// The table as Markdown (one row per device, S and batch size).
+    pub fn to_markdown(&self) -> String {
+        let mut t = String::from(
+            "| backend | device | S | requests | sample-steps/s | ms per batch | vs CPU all threads |\n\
+             |---|---|---:|---:|---:|---:|---:|\n",
+        );
+        for r in &self.rows {
+            let (rate, ms, ratio) = match (&r.skipped, r.sample_steps_per_second) {
+                (Some(why), _) => {
+                    let why = match r.estimated_s {
+                        Some(e) if why == "over budget" => {
+                            format!("skipped: over budget (est. {e:.0} s)")
+                        }
+                        _ => format!("skipped: {why}"),
+                    };
+                    (why, "-".to_string(), "-".to_string())
+                }
+                (None, Some(x)) => (
+                    format!("{x:.3e}"),
+                    r.ms_per_batch
+                        .map_or("-".to_string(), |m| format!("{m:.2}")),
+                    r.ratio_vs_cpu_all_threads
+                        .map_or("-".to_string(), |q| format!("{q:.2}")),
+                ),
+                (None, None) => ("-".into(), "-".into(), "-".into()),
+            };
+            t.push_str(&format!(
+                "| {} | {} | {} | {} | {rate} | {ms} | {ratio} |\n",
+                r.backend, r.device, r.samples, r.requests
+            ));
+        }
+        t
+    }
+}
+
+// ---- bench evaluator (end) ----
+
+/// [`planner`] with the planner evaluating on `backend` (the one-thread pool still bounds the
+/// CPU work around it).
+pub fn planner_on(
+    kind: ScenarioKind,
+    planner: PlannerKind,
+    config: &crate::planner::PlannerConfig,
+    backend: &crate::backend::Backend,
+    episodes: u32,
+    seed: u64,
+) -> PlannerBench {
+    planner_impl(kind, planner, config, backend, episodes, seed)
 }

@@ -1,6 +1,7 @@
 //! The `beliefsteer` command line.
 
 use anyhow::Context as _;
+use beliefsteer::backend::{Backend, BackendChoice, BackendError};
 use beliefsteer::output::{self, OutputError};
 use beliefsteer::planner::PlannerKind;
 use beliefsteer::scenario::{ConfigError, Scenario, ScenarioConfig, ScenarioKind};
@@ -28,6 +29,13 @@ enum Command {
     /// Check the mode library against the simulated CEI drivers: the confusion matrix of the
     /// belief's most likely intent against the true type, observed from a passive idm ego.
     Confusion(ConfusionArgs),
+    /// List the GPU adapters wgpu sees (name, type, API, driver, limits) and which one
+    /// `--backend auto` and `--backend wgpu` would use.
+    ///
+    /// WGPU_BACKEND (e.g. `vulkan`, `gl`) restricts the wgpu backends looked at and
+    /// WGPU_ADAPTER_NAME (a case-insensitive substring of an adapter's name) the adapters;
+    /// both are honoured here as everywhere. No adapter at all is not an error here.
+    GpuInfo(GpuInfoArgs),
     // ---- covsteer subcommand (begin) ----
     /// Solve a feedback covariance-steering problem (a lossless SDP); print the policy as JSON.
     ///
@@ -95,6 +103,11 @@ struct RunArgs {
     /// Skip the figure.
     #[arg(long)]
     no_plot: bool,
+    /// Where the planner's Monte Carlo evaluator runs: auto (a hardware GPU adapter if wgpu sees
+    /// one, else the CPU), cpu, or wgpu (any adapter, software ones included; none is an error).
+    /// Overrides the planner file's `backend` key (default auto). Ignored by idm.
+    #[arg(long, value_enum, value_name = "BACKEND")]
+    backend: Option<BackendChoice>,
 }
 
 #[derive(Args)]
@@ -127,6 +140,48 @@ enum BenchCommand {
     /// Planner time per MPC step on one core (median, 95th percentile, and for `ours` the split
     /// between evaluation and QP solving), and the CPU evaluator's throughput.
     Planner(BenchPlannerArgs),
+    /// The evaluators side by side in sample-steps per second (requests x S x 30 steps over the
+    /// median batch time, after a warm-up batch): the CPU on one thread and on all threads, and
+    /// wgpu on every adapter that computes, over S and batch sizes.
+    ///
+    /// Requests: CVaR and its gradient (no entropy) at varied merge snapshots, keys distinct per
+    /// request and fresh per batch. On each device the cells run from the least work up; a cell
+    /// whose estimated time (from the fastest rate measured so far on that device) exceeds
+    /// --budget-s is skipped and reported as over budget. Progress goes to standard error, the
+    /// table (Markdown, or JSON with --json) to standard output.
+    Evaluator(BenchEvaluatorArgs),
+}
+
+#[derive(Args)]
+struct GpuInfoArgs {
+    /// Print JSON: `adapters` (every field of each adapter), `auto` and `wgpu` (the backend and
+    /// adapter index each choice would take, or the error), and `env`.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+struct BenchEvaluatorArgs {
+    /// Samples per request (S), comma-separated.
+    #[arg(long, value_delimiter = ',', default_values_t = [100, 1000, 10000], value_name = "S,...")]
+    samples: Vec<usize>,
+    /// Requests per batch, comma-separated.
+    #[arg(long, value_delimiter = ',', default_values_t = [9, 900, 90000], value_name = "N,...")]
+    requests: Vec<usize>,
+    /// Timed batches per cell (the median is reported), after one warm-up batch.
+    #[arg(long, default_value_t = 3)]
+    repeats: u32,
+    /// Only the CPU rows (cpu) or only the wgpu rows (wgpu; no adapter is an error); every row
+    /// when omitted or auto.
+    #[arg(long, value_enum, value_name = "BACKEND")]
+    backend: Option<BackendChoice>,
+    /// Skip any cell estimated to take longer than this (seconds, warm-up included) on its
+    /// device.
+    #[arg(long, default_value_t = 20.0, value_name = "SECONDS")]
+    budget_s: f64,
+    /// Print the table as JSON instead of Markdown.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -149,6 +204,10 @@ struct BenchPlannerArgs {
     /// Evaluator batches to time (median reported).
     #[arg(long, default_value_t = 20)]
     repeats: u32,
+    /// Where the planner's evaluator runs (see `run --help`); overrides the planner file's
+    /// `backend` key.
+    #[arg(long, value_enum, value_name = "BACKEND")]
+    backend: Option<BackendChoice>,
 }
 
 #[derive(Args)]
@@ -217,6 +276,14 @@ macro_rules! out {
     }};
 }
 
+/// `eprintln!` that ignores a closed standard error instead of panicking.
+macro_rules! err {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($arg)*);
+    }};
+}
+
 /// A mistake in what the user asked for: exit code 2.
 #[derive(Debug, thiserror::Error)]
 #[error("{0}")]
@@ -244,11 +311,14 @@ fn main() -> ExitCode {
             trial: 0,
             out: PathBuf::from("results/run"),
             no_plot: false,
+            backend: None,
         }),
         Some(Command::Run(args)) => run(args),
         Some(Command::Bench(BenchCommand::World(args))) => bench_world(args),
         Some(Command::Bench(BenchCommand::Planner(args))) => bench_planner(args),
+        Some(Command::Bench(BenchCommand::Evaluator(args))) => bench_evaluator(args),
         Some(Command::Confusion(args)) => confusion(args),
+        Some(Command::GpuInfo(args)) => gpu_info(args),
         Some(Command::Covsteer(args)) => covsteer(args), // covsteer subcommand
     };
     match result {
@@ -303,11 +373,43 @@ fn load_planner_config(
     }
 }
 
+/// Resolves a backend choice (no adapter for `wgpu` is a usage error; a device that fails is
+/// not).
+fn resolve_backend(choice: BackendChoice) -> anyhow::Result<Backend> {
+    match Backend::resolve(choice) {
+        Ok(b) => Ok(b),
+        Err(e @ BackendError::NoAdapter { .. }) => Err(UsageError(e.to_string()).into()),
+        Err(e) => Err(e.into()),
+    }
+}
+
+/// The backend a planner evaluates on: the flag, else the planner file's key, resolved and
+/// announced on standard error (`describe` from within `pool` when given: its thread count).
+/// Planners that do not evaluate get the CPU, unannounced.
+fn planner_backend(
+    planner: PlannerKind,
+    flag: Option<BackendChoice>,
+    config: &beliefsteer::planner::PlannerConfig,
+    pool: Option<&rayon::ThreadPool>,
+) -> anyhow::Result<Backend> {
+    if !planner.evaluates() {
+        return Ok(Backend::Cpu);
+    }
+    let backend = resolve_backend(flag.unwrap_or(config.backend))?;
+    let line = match pool {
+        Some(p) => p.install(|| backend.describe()),
+        None => backend.describe(),
+    };
+    err!("{line}");
+    Ok(backend)
+}
+
 fn run(args: RunArgs) -> anyhow::Result<()> {
     let scenario = load_scenario(args.scenario, args.config.as_ref())?;
     output::prepare_dir(&args.out)?;
     let planner_config = load_planner_config(args.planner_config.as_ref())?;
-    let mut planner = args.planner.build_with(&planner_config);
+    let backend = planner_backend(args.planner, args.backend, &planner_config, None)?;
+    let mut planner = args.planner.build_on(&planner_config, &backend);
     let mut recorder = TraceRecorder::default();
     let summary = run_episode(
         &scenario,
@@ -403,10 +505,17 @@ fn bench_planner(args: BenchPlannerArgs) -> anyhow::Result<()> {
         return Err(UsageError("--episodes 0: must be at least 1".into()).into());
     }
     let config = load_planner_config(args.planner_config.as_ref())?;
-    let b = beliefsteer::bench::planner(
+    // The planner runs on a one-thread pool: say so.
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .context("making a one-thread pool")?;
+    let backend = planner_backend(args.planner, args.backend, &config, Some(&one))?;
+    let b = beliefsteer::bench::planner_on(
         args.scenario,
         args.planner,
         &config,
+        &backend,
         args.episodes,
         args.seed,
     );
@@ -438,6 +547,185 @@ fn bench_planner(args: BenchPlannerArgs) -> anyhow::Result<()> {
             "CPU evaluator ({label}): {rate:.3e} sample-steps/s (median batch of 9 modes x 100 samples x 30 steps: {:.2} ms)",
             1e3 * secs
         );
+    }
+    if let Backend::Wgpu(ctx) = &backend {
+        let (rate, secs) = beliefsteer::bench::evaluator_on(args.scenario, &backend, args.repeats)?;
+        out!(
+            "wgpu evaluator ({}): {rate:.3e} sample-steps/s (median batch of 9 modes x 100 samples x 30 steps: {:.2} ms)",
+            ctx.describe(),
+            1e3 * secs
+        );
+    }
+    Ok(())
+}
+
+fn bench_evaluator(args: BenchEvaluatorArgs) -> anyhow::Result<()> {
+    for &s in &args.samples {
+        let p = beliefsteer::risk::RiskParams {
+            samples: s,
+            ..Default::default()
+        };
+        if p.validate().is_err() {
+            return Err(UsageError(format!("--samples {s}: must be in [1, 524288]")).into());
+        }
+    }
+    const MAX_REQUESTS: usize = 1_000_000;
+    for &n in &args.requests {
+        if !(1..=MAX_REQUESTS).contains(&n) {
+            return Err(
+                UsageError(format!("--requests {n}: must be in [1, {MAX_REQUESTS}]")).into(),
+            );
+        }
+    }
+    if args.samples.is_empty() || args.requests.is_empty() {
+        return Err(UsageError(
+            "--samples and --requests: need at least one value each".into(),
+        )
+        .into());
+    }
+    if args.repeats == 0 {
+        return Err(UsageError("--repeats 0: must be at least 1".into()).into());
+    }
+    if !(args.budget_s.is_finite() && args.budget_s > 0.0) {
+        return Err(UsageError(format!(
+            "--budget-s {}: must be a number of seconds > 0",
+            args.budget_s
+        ))
+        .into());
+    }
+    let (cpu, wgpu) = match args.backend {
+        None | Some(BackendChoice::Auto) => (true, true),
+        Some(BackendChoice::Cpu) => (true, false),
+        Some(BackendChoice::Wgpu) => (false, true),
+    };
+    if args.backend == Some(BackendChoice::Wgpu)
+        && !beliefsteer::gpu::adapters().iter().any(|r| r.compute)
+    {
+        // No adapter computes: the same error as everywhere else.
+        resolve_backend(BackendChoice::Wgpu)?;
+    }
+    let options = beliefsteer::bench::EvaluatorBenchOptions {
+        samples: args.samples,
+        requests: args.requests,
+        repeats: args.repeats,
+        budget_s: args.budget_s,
+        cpu,
+        wgpu,
+    };
+    let bench = beliefsteer::bench::evaluator_table(&options, &mut |r| {
+        let what = match (&r.skipped, r.sample_steps_per_second, r.ms_per_batch) {
+            (Some(why), _, _) => match r.estimated_s {
+                Some(e) if why == "over budget" => format!("skipped: over budget (est. {e:.0} s)"),
+                _ => format!("skipped: {why}"),
+            },
+            (None, Some(x), Some(ms)) => format!("{x:.3e} sample-steps/s, {ms:.2} ms per batch"),
+            _ => "-".into(),
+        };
+        err!(
+            "bench evaluator: {} {} · S {} · {} requests: {what}",
+            r.backend,
+            r.device,
+            r.samples,
+            r.requests
+        );
+    });
+    if args.json {
+        let doc = serde_json::to_string_pretty(&bench).context("serialising the table")?;
+        out!("{doc}");
+    } else {
+        out!(
+            "evaluator throughput ({} snapshots, horizon {}, median of {} batches after a warm-up; budget {} s per cell)",
+            bench.scenario,
+            bench.horizon,
+            bench.repeats,
+            bench.budget_s
+        );
+        out!("");
+        out!("{}", bench.to_markdown().trim_end());
+    }
+    Ok(())
+}
+
+fn gpu_info(args: GpuInfoArgs) -> anyhow::Result<()> {
+    use beliefsteer::gpu::{adapters, pick};
+    let reports = adapters();
+    let env_var = |k: &str| std::env::var(k).ok();
+    let (backend_env, name_env) = (env_var("WGPU_BACKEND"), env_var("WGPU_ADAPTER_NAME"));
+    let no_adapter = BackendError::NoAdapter {
+        backend: backend_env.clone().unwrap_or_else(|| "(unset)".into()),
+        name: name_env.clone().unwrap_or_else(|| "(unset)".into()),
+    }
+    .to_string();
+    let auto = pick(&reports, true);
+    let wgpu = pick(&reports, false);
+    let named = |i: usize| {
+        reports
+            .iter()
+            .find(|r| r.index == i)
+            .map_or(String::new(), |r| {
+                format!("{} ({}, {})", r.name, r.device_type, r.backend)
+            })
+    };
+    if args.json {
+        let doc = serde_json::json!({
+            "adapters": reports,
+            "auto": {
+                "backend": if auto.is_some() { "wgpu" } else { "cpu" },
+                "adapter": auto,
+            },
+            "wgpu": {
+                "backend": if wgpu.is_some() { "wgpu" } else { "none" },
+                "adapter": wgpu,
+                "error": if wgpu.is_none() { Some(no_adapter.clone()) } else { None },
+            },
+            "env": {
+                "WGPU_BACKEND": backend_env,
+                "WGPU_ADAPTER_NAME": name_env,
+            },
+        });
+        out!("{doc:#}");
+        return Ok(());
+    }
+    match reports.len() {
+        0 => out!("no wgpu adapters"),
+        1 => out!("1 wgpu adapter:"),
+        n => out!("{n} wgpu adapters:"),
+    }
+    for r in &reports {
+        out!("[{}] {}", r.index, r.name);
+        out!(
+            "    type {} ({}), backend {}, driver {} ({}), compute shaders: {}",
+            r.device_type,
+            if r.hardware { "hardware" } else { "software" },
+            r.backend,
+            if r.driver.is_empty() { "-" } else { &r.driver },
+            if r.driver_info.is_empty() { "-" } else { &r.driver_info },
+            if r.compute { "yes" } else { "no" }
+        );
+        // The limits: every `max_*` field of the report, in its order.
+        let limits: Vec<String> = match serde_json::to_value(r) {
+            Ok(serde_json::Value::Object(m)) => m
+                .iter()
+                .filter(|(k, _)| k.starts_with("max_"))
+                .map(|(k, v)| format!("{k} {v}"))
+                .collect(),
+            _ => Vec::new(),
+        };
+        out!("    limits: {}", limits.join(", "));
+    }
+    match auto {
+        Some(i) => out!("--backend auto: wgpu on adapter {i}, {}", named(i)),
+        None => out!("--backend auto: cpu (no hardware adapter that computes)"),
+    }
+    match wgpu {
+        Some(i) => out!("--backend wgpu: adapter {i}, {}", named(i)),
+        None => out!("--backend wgpu: none (error: {no_adapter})"),
+    }
+    if let Some(v) = &backend_env {
+        out!("WGPU_BACKEND={v}: only these wgpu backends are looked at");
+    }
+    if let Some(v) = &name_env {
+        out!("WGPU_ADAPTER_NAME={v}: only adapters whose name contains it (any case) are listed");
     }
     Ok(())
 }

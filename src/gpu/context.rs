@@ -70,20 +70,35 @@ fn report(index: usize, a: &wgpu::Adapter) -> AdapterReport {
     }
 }
 
-/// The adapters wgpu sees, honouring `WGPU_BACKEND` (which backends to look at) and
+/// The adapters wgpu sees, honouring `WGPU_BACKEND` (which backends to look at; by default
+/// Vulkan, Metal and DX12, and GL only where those have no adapter, since GL's compute is the
+/// least capable and probing it prints windowing-system noise on headless machines) and
 /// `WGPU_ADAPTER_NAME` (a case-insensitive substring of the adapter's name: only matching
 /// adapters are candidates). Returns the instance (adapters live no longer than it) and the
 /// candidates, in wgpu's order.
 fn candidates() -> (wgpu::Instance, Vec<wgpu::Adapter>) {
-    let desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
-    let instance = wgpu::Instance::new(desc);
-    let backends = wgpu::Backends::from_env().unwrap_or(wgpu::Backends::all());
-    let mut adapters = pollster::block_on(instance.enumerate_adapters(backends));
-    if let Ok(want) = std::env::var("WGPU_ADAPTER_NAME") {
-        let want = want.to_lowercase();
-        adapters.retain(|a| a.get_info().name.to_lowercase().contains(&want));
+    let open = |backends: wgpu::Backends| {
+        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+        desc.backends = backends;
+        let instance = wgpu::Instance::new(desc);
+        let mut adapters = pollster::block_on(instance.enumerate_adapters(backends));
+        if let Ok(want) = std::env::var("WGPU_ADAPTER_NAME") {
+            let want = want.to_lowercase();
+            adapters.retain(|a| a.get_info().name.to_lowercase().contains(&want));
+        }
+        (instance, adapters)
+    };
+    match wgpu::Backends::from_env() {
+        Some(backends) => open(backends),
+        None => {
+            let primary = open(wgpu::Backends::PRIMARY);
+            if primary.1.is_empty() {
+                open(wgpu::Backends::GL)
+            } else {
+                primary
+            }
+        }
     }
-    (instance, adapters)
 }
 
 /// Every adapter wgpu sees (after `WGPU_BACKEND` / `WGPU_ADAPTER_NAME`).

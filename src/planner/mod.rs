@@ -125,22 +125,44 @@ impl PlannerKind {
         }
     }
 
-    /// A fresh planner of this kind with its default parameters.
+    /// Whether planners of this kind run the Monte Carlo evaluator (and so care about the
+    /// evaluator backend): the `ours` family does, `idm` does not.
+    pub fn evaluates(self) -> bool {
+        !matches!(self, Self::Idm)
+    }
+
+    /// A fresh planner of this kind with its default parameters, evaluating on the CPU.
     pub fn build(self) -> Box<dyn Planner> {
         self.build_with(&ours::PlannerConfig::default())
     }
 
     /// A fresh planner of this kind with the parameters of a planner file (the ablations apply
-    /// their one change on top of the file's `[ours]` table).
+    /// their one change on top of the file's `[ours]` table), evaluating on the CPU whatever the
+    /// file's `backend` says (see [`PlannerKind::build_on`]).
     pub fn build_with(self, config: &ours::PlannerConfig) -> Box<dyn Planner> {
+        self.build_on(config, &crate::backend::Backend::Cpu)
+    }
+
+    /// A fresh planner of this kind with the parameters of a planner file, evaluating on
+    /// `backend` (resolved by the caller, from the file's `backend` key or a `--backend` flag,
+    /// with [`crate::backend::Backend::resolve`]). On [`crate::backend::Backend::Cpu`] this is
+    /// exactly [`PlannerKind::build_with`]; planners that do not evaluate ignore the backend.
+    pub fn build_on(
+        self,
+        config: &ours::PlannerConfig,
+        backend: &crate::backend::Backend,
+    ) -> Box<dyn Planner> {
         let lib = crate::human::ModeLibrary::builtin;
         let p = config.ours;
+        let ours = |name: &str, p: OursParams| {
+            Box::new(OursPlanner::new(name, p, lib()).with_backend(backend.clone()))
+        };
         match self {
             Self::Idm => Box::new(IdmPlanner::new(IdmPlannerParams::default())),
-            Self::Ours => Box::new(OursPlanner::new("ours", p, lib())),
-            Self::OursNoprobe => Box::new(OursPlanner::new("ours-noprobe", p.no_probe(), lib())),
-            Self::OursNocvar => Box::new(OursPlanner::new("ours-nocvar", p.no_cvar(), lib())),
-            Self::OursFlat => Box::new(OursPlanner::new("ours-flat", p.flat(), lib())),
+            Self::Ours => ours("ours", p),
+            Self::OursNoprobe => ours("ours-noprobe", p.no_probe()),
+            Self::OursNocvar => ours("ours-nocvar", p.no_cvar()),
+            Self::OursFlat => ours("ours-flat", p.flat()),
         }
     }
 }

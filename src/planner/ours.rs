@@ -41,6 +41,7 @@
 //! K_i = 1).
 
 use super::{Observation, Plan, PlanStatus, Planner, PlannerContext};
+use crate::backend::{Backend, BackendChoice};
 use crate::belief::{BeliefTracker, HierarchicalBelief};
 use crate::human::modes::{Interaction, ModeLibrary, Place};
 use crate::risk::{
@@ -247,11 +248,18 @@ impl OursParams {
     }
 }
 
-/// A planner parameter file (`experiments/planner.toml`): the `[ours]` table, every key
-/// optional with the paper's defaults; the ablations apply their one change on top.
+/// A planner parameter file (`experiments/planner.toml`): the evaluator `backend` and the
+/// `[ours]` table, every key optional with the paper's defaults; the ablations apply their one
+/// change on top.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlannerConfig {
+    /// Which evaluator backend the planner asks for (`auto`, `cpu` or `wgpu`; default `auto`).
+    /// The command line's `--backend` overrides it; whoever builds the planner resolves it
+    /// ([`Backend::resolve`]) and passes the result to
+    /// [`PlannerKind::build_on`](super::PlannerKind::build_on).
+    #[serde(default)]
+    pub backend: BackendChoice,
     #[serde(default)]
     pub ours: OursParams,
 }
@@ -302,7 +310,13 @@ pub struct OursPlanner {
     name: String,
     params: OursParams,
     library: ModeLibrary,
-    evaluator: Option<CpuEvaluator>,
+    /// Where the evaluator runs.
+    backend: Backend,
+    /// The evaluator's model (set by `reset`): its interaction geometry, dt and sensor noise
+    /// are also the planner's.
+    model: Option<CpuEvaluator>,
+    /// The evaluator of `model` on `backend` (set by `reset`), or why it could not be made.
+    evaluator: Option<Result<Box<dyn Evaluator>, String>>,
     geometry: Option<Geometry>,
     tracker: BeliefTracker,
     qps: Vec<SteeringQp>,
@@ -368,7 +382,8 @@ pub fn feedback_problem(
 }
 
 impl OursPlanner {
-    /// `name` is what records call it (`ours`, `ours-noprobe`, ...).
+    /// `name` is what records call it (`ours`, `ours-noprobe`, ...). It evaluates on the CPU;
+    /// see [`OursPlanner::with_backend`].
     pub fn new(name: &str, params: OursParams, library: ModeLibrary) -> Self {
         let library = if params.flat {
             library.flattened()
@@ -380,6 +395,8 @@ impl OursPlanner {
             name: name.to_string(),
             params,
             library,
+            backend: Backend::Cpu,
+            model: None,
             evaluator: None,
             geometry: None,
             tracker,
@@ -403,6 +420,20 @@ impl OursPlanner {
             timing: StepTiming::default(),
             feedback: None,
         }
+    }
+
+    /// The same planner evaluating on `backend` (the CPU reference by default). The evaluator
+    /// is made at every [`Planner::reset`]; if that fails, every step falls back (braking in
+    /// its lane) with the error as the reason.
+    pub fn with_backend(mut self, backend: Backend) -> Self {
+        self.backend = backend;
+        self.evaluator = None;
+        self
+    }
+
+    /// The backend the planner evaluates on.
+    pub fn backend(&self) -> &Backend {
+        &self.backend
     }
 
     /// The status of the feedback SDP (`None` unless `feedback` is on and an episode was reset).
@@ -439,7 +470,7 @@ impl OursPlanner {
         plan: &[PathControl],
     ) -> ([f64; 4], [f64; 4], Place) {
         let m = self.library.modes().nth(mode).expect("mode index");
-        let ev = self.evaluator.as_ref().expect("reset before plan");
+        let ev = self.model.as_ref().expect("reset before plan");
         let dt = ev.dt;
         // The human's mean response along the ego's plan.
         let mut x = [xi.s, xi.s_dot, xi.d, xi.d_dot];
@@ -563,12 +594,7 @@ impl Planner for OursPlanner {
         self.length = sc.footprint.length;
         self.seed = ctx.seed;
         self.trial = ctx.trial;
-        self.evaluator = Some(CpuEvaluator::for_scenario(
-            sc,
-            p.risk(),
-            self.library.clone(),
-            p.gamma,
-        ));
+        let mut model = CpuEvaluator::for_scenario(sc, p.risk(), self.library.clone(), p.gamma);
         if p.feedback {
             if self.feedback.as_ref().is_none_or(|f| f.dt != sc.dt) {
                 let problem =
@@ -598,12 +624,17 @@ impl Planner for OursPlanner {
                     },
                 });
             }
-            if let (Some(ev), Some(FeedbackCache { gains, .. })) =
-                (self.evaluator.as_mut(), self.feedback.as_ref())
-            {
-                ev.feedback = gains.clone();
+            if let Some(FeedbackCache { gains, .. }) = self.feedback.as_ref() {
+                model.feedback = gains.clone();
             }
         }
+        // The evaluator is made from the finished model (feedback gains included).
+        self.evaluator = Some(
+            self.backend
+                .evaluator(model.clone())
+                .map_err(|e| e.to_string()),
+        );
+        self.model = Some(model);
         self.tracker = BeliefTracker::new(&self.library);
         let nm = self.library.num_modes();
         if self.qps.len() != nm {
@@ -646,8 +677,12 @@ impl Planner for OursPlanner {
             Some(Geometry::Merge(g)) if xi.d > g.boundary_d() => g.target_d(),
             _ => 0.0,
         };
-        let Some(ev) = self.evaluator.as_ref() else {
-            return self.fallback(&xi, lane_d, "planner used before reset".into());
+        let (ev, model) = match (&self.evaluator, &self.model) {
+            (Some(Ok(ev)), Some(model)) => (ev.as_ref(), model),
+            (Some(Err(why)), _) => {
+                return self.fallback(&xi, lane_d, format!("no evaluator: {why}"));
+            }
+            _ => return self.fallback(&xi, lane_d, "planner used before reset".into()),
         };
         let p = self.params;
         let Some(h) = obs.others.first() else {
@@ -660,12 +695,12 @@ impl Planner for OursPlanner {
         // A refused observation (non-finite) keeps the belief as it was.
         let _ = self.tracker.observe(
             &self.library,
-            &ev.interaction,
+            &model.interaction,
             &xi,
             h.s,
             h.v,
-            ev.dt,
-            ev.sensor_velocity_sd,
+            model.dt,
+            model.sensor_velocity_sd,
             p.gamma,
         );
         let belief = &self.tracker.belief;
@@ -709,7 +744,9 @@ impl Planner for OursPlanner {
                 cvar: false,
                 entropy: true,
             };
-            let e = ev.evaluate_one(&r);
+            let mut out = Vec::with_capacity(1);
+            ev.evaluate(&[r], &mut out);
+            let e = out.pop().unwrap_or_default();
             eval_time += t0.elapsed().as_secs_f64();
             Some((
                 e.expected_entropy,
@@ -922,7 +959,7 @@ impl Planner for OursPlanner {
         // constraint can be met by a plan whose true CVaR is above the limit): recorded, not
         // hidden.
         diag[base + omega.len() + 7] = excess;
-        diag[base + omega.len() + 8] = f64::from(u8::from(ev.feedback.is_some()));
+        diag[base + omega.len() + 8] = f64::from(u8::from(model.feedback.is_some()));
         k = base + omega.len();
         diag[k] = cvar_max;
         diag[k + 1] = slack_max;
@@ -970,6 +1007,7 @@ mod tests {
     fn the_shipped_planner_file_holds_the_defaults() {
         let c = PlannerConfig::from_toml_str(PLANNER_TOML, "experiments/planner.toml").unwrap();
         assert_eq!(c.ours, OursParams::default());
+        assert_eq!(c.backend, BackendChoice::Auto);
         assert_eq!(OursParams::default().samples, 100);
         assert_eq!(OursParams::default().alpha, 0.05);
         assert_eq!(OursParams::default().beta, 5.0);
@@ -989,6 +1027,18 @@ mod tests {
     }
 
     #[test]
+    fn the_backend_key_is_read() {
+        for (text, want) in [
+            ("", BackendChoice::Auto),
+            ("backend = \"cpu\"\n", BackendChoice::Cpu),
+            ("backend = \"wgpu\"\n[ours]\nalpha = 0.2\n", BackendChoice::Wgpu),
+        ] {
+            let c = PlannerConfig::from_toml_str(text, "p.toml").unwrap();
+            assert_eq!(c.backend, want, "{text:?}");
+        }
+    }
+
+    #[test]
     fn bad_planner_files_are_rejected_naming_the_field() {
         for (text, needle) in [
             ("[ours]\nalpha = 1.5\n", "ours.alpha"),
@@ -998,6 +1048,7 @@ mod tests {
             ("[ours]\nalphaa = 0.1\n", "alphaa"),
             ("[ours]\nalpha = \"high\"\n", "ours.alpha"),
             ("[ours.cost]\nscale = 0.0\n", "ours.cost.scale"),
+            ("backend = \"gpu\"\n", "backend"),
         ] {
             let e = PlannerConfig::from_toml_str(text, "p.toml").unwrap_err();
             assert!(
