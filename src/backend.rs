@@ -106,11 +106,25 @@ impl Backend {
     /// One line saying which evaluator runs, for the user.
     pub fn describe(&self) -> String {
         match self {
-            Self::Cpu => format!(
-                "evaluator: cpu ({} threads)",
-                rayon::current_num_threads()
-            ),
+            Self::Cpu => match rayon::current_num_threads() {
+                1 => "evaluator: cpu (1 thread)".to_string(),
+                n => format!("evaluator: cpu ({n} threads)"),
+            },
             Self::Wgpu(ctx) => format!("evaluator: wgpu on {}", ctx.describe()),
+        }
+    }
+
+    /// Whether this backend can evaluate a model with these parameters and this library (the
+    /// CPU can evaluate any valid model; the shaders have fixed capacities), before anything
+    /// runs.
+    pub fn check(
+        &self,
+        params: &crate::risk::RiskParams,
+        library: &crate::human::ModeLibrary,
+    ) -> Result<(), BackendError> {
+        match self {
+            Self::Cpu => Ok(()),
+            Self::Wgpu(_) => Ok(GpuEvaluator::supports(params, library)?),
         }
     }
 

@@ -504,12 +504,12 @@ impl BenchDevice {
         } else {
             format!("{threads} threads")
         };
-        let (pool, error) = match rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-        {
+        let (pool, error) = match rayon::ThreadPoolBuilder::new().num_threads(threads).build() {
             Ok(p) => (Some(p), None),
-            Err(e) => (None, Some(format!("cannot make a {threads}-thread pool: {e}"))),
+            Err(e) => (
+                None,
+                Some(format!("cannot make a {threads}-thread pool: {e}")),
+            ),
         };
         Self {
             backend: Backend::Cpu,

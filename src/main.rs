@@ -396,6 +396,13 @@ fn planner_backend(
         return Ok(Backend::Cpu);
     }
     let backend = resolve_backend(flag.unwrap_or(config.backend))?;
+    // A model the backend cannot hold is refused before anything runs.
+    backend
+        .check(
+            &config.ours.risk(),
+            &beliefsteer::human::ModeLibrary::builtin(),
+        )
+        .map_err(|e| UsageError(e.to_string()))?;
     let line = match pool {
         Some(p) => p.install(|| backend.describe()),
         None => backend.describe(),
@@ -578,10 +585,9 @@ fn bench_evaluator(args: BenchEvaluatorArgs) -> anyhow::Result<()> {
         }
     }
     if args.samples.is_empty() || args.requests.is_empty() {
-        return Err(UsageError(
-            "--samples and --requests: need at least one value each".into(),
-        )
-        .into());
+        return Err(
+            UsageError("--samples and --requests: need at least one value each".into()).into(),
+        );
     }
     if args.repeats == 0 {
         return Err(UsageError("--repeats 0: must be at least 1".into()).into());
@@ -699,7 +705,11 @@ fn gpu_info(args: GpuInfoArgs) -> anyhow::Result<()> {
             if r.hardware { "hardware" } else { "software" },
             r.backend,
             if r.driver.is_empty() { "-" } else { &r.driver },
-            if r.driver_info.is_empty() { "-" } else { &r.driver_info },
+            if r.driver_info.is_empty() {
+                "-"
+            } else {
+                &r.driver_info
+            },
             if r.compute { "yes" } else { "no" }
         );
         // The limits: every `max_*` field of the report, in its order.

@@ -290,6 +290,8 @@ fn every_subcommand_explains_its_options() {
         &["bench", "--help"],
         &["bench", "world", "--help"],
         &["bench", "planner", "--help"],
+        &["bench", "evaluator", "--help"],
+        &["gpu-info", "--help"],
         &["confusion", "--help"],
         &["covsteer", "--help"],
     ] {
@@ -309,6 +311,7 @@ fn every_subcommand_explains_its_options() {
         "--trial",
         "--out",
         "--no-plot",
+        "--backend",
     ] {
         assert!(text.contains(opt), "{opt} missing from run --help");
     }
@@ -363,4 +366,210 @@ fn a_planner_config_file_is_read_and_checked() {
     );
     assert_usage_error(&out, &["bad.toml", "ours.alpha", "1.5", "(0, 1)"]);
     assert_one_line(&out);
+}
+
+/// The binary with environment variables set. `XDG_RUNTIME_DIR` points at `cwd`: the graphics
+/// drivers that wgpu loads print a complaint on stderr when it is unset, which is not ours.
+fn beliefsteer_env(args: &[&str], cwd: &Path, env: &[(&str, &str)]) -> Output {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_beliefsteer"));
+    c.args(args).current_dir(cwd).env("XDG_RUNTIME_DIR", cwd);
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    c.output().expect("the binary runs")
+}
+
+#[test]
+fn backend_wgpu_without_an_adapter_is_a_usage_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let none = [("WGPU_ADAPTER_NAME", "no-such-adapter")];
+    for args in [
+        &["run", "--backend", "wgpu", "--no-plot", "--out", "o"][..],
+        &["bench", "planner", "--backend", "wgpu", "--episodes", "1"],
+        &[
+            "bench",
+            "evaluator",
+            "--backend",
+            "wgpu",
+            "--samples",
+            "100",
+        ],
+    ] {
+        let out = beliefsteer_env(args, dir.path(), &none);
+        assert_usage_error(
+            &out,
+            &["backend `wgpu`", "no-such-adapter", "--backend cpu"],
+        );
+        assert_one_line(&out);
+        assert!(out.stdout.is_empty(), "{args:?}");
+    }
+    // The planner file's key asks for it just as the flag does; the flag overrides the key.
+    std::fs::write(dir.path().join("p.toml"), "backend = \"wgpu\"\n").unwrap();
+    let out = beliefsteer_env(
+        &[
+            "run",
+            "--planner-config",
+            "p.toml",
+            "--no-plot",
+            "--out",
+            "o",
+        ],
+        dir.path(),
+        &none,
+    );
+    assert_usage_error(&out, &["backend `wgpu`", "no-such-adapter"]);
+    assert_one_line(&out);
+    let out = beliefsteer_env(
+        &[
+            "run",
+            "--planner",
+            "idm",
+            "--planner-config",
+            "p.toml",
+            "--backend",
+            "cpu",
+            "--no-plot",
+            "--out",
+            "o",
+        ],
+        dir.path(),
+        &none,
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn an_unknown_backend_is_a_usage_error() {
+    let dir = tempfile::tempdir().unwrap();
+    for args in [
+        &["run", "--backend", "bogus"][..],
+        &["bench", "evaluator", "--backend", "bogus"],
+    ] {
+        let out = beliefsteer(args, dir.path());
+        assert_usage_error(&out, &["bogus", "auto", "cpu", "wgpu"]);
+    }
+    std::fs::write(dir.path().join("p.toml"), "backend = \"bogus\"\n").unwrap();
+    let out = beliefsteer(&["run", "--planner-config", "p.toml"], dir.path());
+    assert_usage_error(&out, &["p.toml", "backend", "bogus", "auto"]);
+    assert_one_line(&out);
+}
+
+#[test]
+fn gpu_info_lists_the_adapters() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = beliefsteer_env(&["gpu-info", "--json"], dir.path(), &[]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let adapters = doc["adapters"].as_array().expect("an array of adapters");
+    for a in adapters {
+        for key in [
+            "index",
+            "name",
+            "device_type",
+            "backend",
+            "hardware",
+            "compute",
+        ] {
+            assert!(a.get(key).is_some(), "{key} missing from {a}");
+        }
+    }
+    assert!(["cpu", "wgpu"].contains(&doc["auto"]["backend"].as_str().unwrap()));
+    assert!(["wgpu", "none"].contains(&doc["wgpu"]["backend"].as_str().unwrap()));
+    // No adapter at all is no error for gpu-info; it says so.
+    let none = [("WGPU_ADAPTER_NAME", "no-such-adapter")];
+    let out = beliefsteer_env(&["gpu-info", "--json"], dir.path(), &none);
+    assert!(out.status.success());
+    let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(doc["adapters"].as_array().map(Vec::len), Some(0));
+    assert_eq!(doc["auto"]["backend"], "cpu");
+    assert_eq!(doc["wgpu"]["backend"], "none");
+    assert_eq!(doc["env"]["WGPU_ADAPTER_NAME"], "no-such-adapter");
+    let out = beliefsteer_env(&["gpu-info"], dir.path(), &none);
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("no wgpu adapters"), "{text}");
+    assert!(text.contains("--backend auto: cpu"), "{text}");
+    assert!(text.contains("--backend wgpu: none"), "{text}");
+}
+
+#[test]
+fn bench_evaluator_reports_sample_steps_per_second() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = beliefsteer_env(
+        &[
+            "bench",
+            "evaluator",
+            "--samples",
+            "100",
+            "--requests",
+            "9",
+            "--repeats",
+            "1",
+            "--backend",
+            "cpu",
+            "--json",
+        ],
+        dir.path(),
+        &[],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let rows = doc["rows"].as_array().unwrap();
+    assert!(!rows.is_empty());
+    for r in rows {
+        assert_eq!(r["backend"], "cpu");
+        assert_eq!(
+            (r["samples"].as_u64(), r["requests"].as_u64()),
+            (Some(100), Some(9))
+        );
+        let rate = r["sample_steps_per_second"].as_f64().unwrap();
+        assert!(rate > 0.0 && rate.is_finite(), "{r}");
+        assert!(r["ms_per_batch"].as_f64().unwrap() > 0.0, "{r}");
+    }
+    // A tiny budget skips everything but the first cell, and says so.
+    let out = beliefsteer_env(
+        &[
+            "bench",
+            "evaluator",
+            "--samples",
+            "100",
+            "--requests",
+            "9,900",
+            "--repeats",
+            "1",
+            "--backend",
+            "cpu",
+            "--budget-s",
+            "0.000001",
+        ],
+        dir.path(),
+        &[],
+    );
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("skipped: over budget"), "{text}");
+    for (args, needles) in [
+        (&["--samples", "0"][..], &["--samples 0", "[1, 524288]"][..]),
+        (&["--requests", "0"], &["--requests 0"]),
+        (&["--repeats", "0"], &["--repeats 0"]),
+        (&["--budget-s", "0"], &["--budget-s 0"]),
+    ] {
+        let mut a = vec!["bench", "evaluator", "--backend", "cpu"];
+        a.extend_from_slice(args);
+        let out = beliefsteer(&a, dir.path());
+        assert_usage_error(&out, needles);
+        assert_one_line(&out);
+    }
 }

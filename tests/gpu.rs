@@ -17,11 +17,11 @@
 
 use beliefsteer::gpu::{GpuContext, GpuEvaluator};
 use beliefsteer::human::modes::ModeLibrary;
-use beliefsteer::rng::{CounterRng, Stream, box_muller, philox4x32_10, u01};
 use beliefsteer::risk::rollout::sample_costs;
 use beliefsteer::risk::{
     CpuEvaluator, Evaluation, Evaluator, Request, RequestKey, RiskParams, Snapshot,
 };
+use beliefsteer::rng::{CounterRng, Stream, box_muller, philox4x32_10, u01};
 use beliefsteer::scenario::{Scenario, ScenarioKind};
 use beliefsteer::sim::vehicle::{PathControl, PathState};
 use std::sync::{Arc, OnceLock};
@@ -68,7 +68,12 @@ fn raw_draws_are_the_cpus_bit_for_bit() {
     for _ in 0..2000 {
         counters.push([r.next_u32(), r.next_u32(), r.next_u32(), r.next_u32()]);
     }
-    for key in [[0, 0], [5, 0], [0xdead_beef, 0x1234_5678], [u32::MAX, u32::MAX]] {
+    for key in [
+        [0, 0],
+        [5, 0],
+        [0xdead_beef, 0x1234_5678],
+        [u32::MAX, u32::MAX],
+    ] {
         let (words, normals) = ctx.draws(key, &counters).unwrap();
         assert_eq!(words.len(), counters.len());
         let mut worst: f64 = 0.0;
@@ -207,7 +212,12 @@ fn grad_error(a: &[PathControl], b: &[PathControl]) -> (f64, f64) {
 }
 
 /// Compares every case on both backends; returns (requests compared, ambiguous tails).
-fn compare(ctx: &Arc<GpuContext>, cpu: &CpuEvaluator, cases: &[Case], label: &str) -> (usize, usize) {
+fn compare(
+    ctx: &Arc<GpuContext>,
+    cpu: &CpuEvaluator,
+    cases: &[Case],
+    label: &str,
+) -> (usize, usize) {
     let gpu = GpuEvaluator::new(ctx.clone(), cpu.clone()).unwrap();
     let reqs = requests(cases);
     let (mut want, mut got) = (Vec::new(), Vec::new());
@@ -218,9 +228,18 @@ fn compare(ctx: &Arc<GpuContext>, cpu: &CpuEvaluator, cases: &[Case], label: &st
     let mut ambiguous = 0;
     let mut worst = [0.0f64; 5];
     for (i, (r, (w, g))) in reqs.iter().zip(want.iter().zip(&got)).enumerate() {
-        let at = || format!("{label} request {i} (mode {}, S {})", r.mode, cpu.params.samples);
+        let at = || {
+            format!(
+                "{label} request {i} (mode {}, S {})",
+                r.mode, cpu.params.samples
+            )
+        };
         if r.cvar {
-            for (name, a, b) in [("mean", g.mean, w.mean), ("var", g.var, w.var), ("cvar", g.cvar, w.cvar)] {
+            for (name, a, b) in [
+                ("mean", g.mean, w.mean),
+                ("var", g.var, w.var),
+                ("cvar", g.cvar, w.cvar),
+            ] {
                 assert!(close(a, b, 2e-4, 1e-5), "{}: {name} {a} vs {b}", at());
                 worst[0] = worst[0].max((a - b).abs() / (1e-5 + b.abs()));
             }
@@ -248,10 +267,18 @@ fn compare(ctx: &Arc<GpuContext>, cpu: &CpuEvaluator, cases: &[Case], label: &st
             assert!((a - b).abs() <= 1e-4, "{}: E[H] {a} vs {b}", at());
             worst[2] = worst[2].max((a - b).abs());
             let (d, n) = grad_error(&g.entropy_grad, &w.entropy_grad);
-            assert!(d <= 1e-3 * n + 1e-6, "{}: E[H] gradient off by {d} (norm {n})", at());
+            assert!(
+                d <= 1e-3 * n + 1e-6,
+                "{}: E[H] gradient off by {d} (norm {n})",
+                at()
+            );
             worst[3] = worst[3].max(d / (n + 1e-6));
         } else {
-            assert!(g.expected_entropy.is_nan() && g.entropy_grad.is_empty(), "{}", at());
+            assert!(
+                g.expected_entropy.is_nan() && g.entropy_grad.is_empty(),
+                "{}",
+                at()
+            );
         }
     }
     eprintln!(
@@ -266,7 +293,13 @@ fn compare(ctx: &Arc<GpuContext>, cpu: &CpuEvaluator, cases: &[Case], label: &st
     (reqs.len(), ambiguous)
 }
 
-fn random_cases(kind: ScenarioKind, n: usize, horizon: usize, stream: u32, entropy_every: usize) -> Vec<Case> {
+fn random_cases(
+    kind: ScenarioKind,
+    n: usize,
+    horizon: usize,
+    stream: u32,
+    entropy_every: usize,
+) -> Vec<Case> {
     let lib = ModeLibrary::builtin();
     let mut r = rng(stream);
     (0..n)
@@ -304,7 +337,10 @@ fn random_requests_agree_with_the_cpu() {
         (1000, 0.1),
     ];
     for (ci, (samples, alpha)) in configs.into_iter().enumerate() {
-        for (ki, kind) in [ScenarioKind::Merge, ScenarioKind::Intersection].into_iter().enumerate() {
+        for (ki, kind) in [ScenarioKind::Merge, ScenarioKind::Intersection]
+            .into_iter()
+            .enumerate()
+        {
             let params = RiskParams {
                 samples,
                 alpha,
@@ -312,13 +348,21 @@ fn random_requests_agree_with_the_cpu() {
             };
             let cpu = evaluator(kind, params);
             let cases = random_cases(kind, 20, 30, (10 * ci + ki) as u32, 4);
-            let (n, a) = compare(&ctx, &cpu, &cases, &format!("{kind:?} S={samples} alpha={alpha}"));
+            let (n, a) = compare(
+                &ctx,
+                &cpu,
+                &cases,
+                &format!("{kind:?} S={samples} alpha={alpha}"),
+            );
             total += n;
             ambiguous += a;
         }
     }
     assert!(total >= 200);
-    assert!(ambiguous * 20 <= total, "{ambiguous} of {total} tails ambiguous");
+    assert!(
+        ambiguous * 20 <= total,
+        "{ambiguous} of {total} tails ambiguous"
+    );
 }
 
 /// Ties in cost (a frozen human and no process noise: every sample costs the same, so the tail
@@ -468,7 +512,11 @@ fn results_do_not_depend_on_how_a_batch_is_split() {
         let mut b = Vec::new();
         split.evaluate(&reqs, &mut b);
         for (i, (x, y)) in a.iter().zip(&b).enumerate() {
-            assert_eq!(bits(x), bits(y), "request {i}, chunks of {chunk}, segments of {segment}");
+            assert_eq!(
+                bits(x),
+                bits(y),
+                "request {i}, chunks of {chunk}, segments of {segment}"
+            );
         }
     }
     for i in [0, 1, 17, 60] {
@@ -526,8 +574,73 @@ fn a_hundred_thousand_requests_in_one_batch() {
     gpu.evaluate(&reqs, &mut got);
     assert_eq!(got.len(), n);
     for (i, (w, g)) in want.iter().zip(&got).enumerate() {
-        assert!(close(g.cvar, w.cvar, 2e-4, 1e-5), "request {i}: {} vs {}", g.cvar, w.cvar);
+        assert!(
+            close(g.cvar, w.cvar, 2e-4, 1e-5),
+            "request {i}: {} vs {}",
+            g.cvar,
+            w.cvar
+        );
         let (d, nrm) = grad_error(&g.cvar_grad, &w.cvar_grad);
-        assert!(d <= 1e-3 * nrm + 1e-5, "request {i}: gradient off by {d} (norm {nrm})");
+        assert!(
+            d <= 1e-3 * nrm + 1e-5,
+            "request {i}: gradient off by {d} (norm {nrm})"
+        );
     }
+}
+
+/// `ours` on both backends from the same seeds (10 merge, 4 intersection): the same outcome,
+/// the same fallbacks, and the ego's path within 5 cm of the CPU run's at every step (the
+/// backends differ by f32 rounding; on lavapipe the paths agree to about a micrometre).
+#[test]
+fn ours_runs_the_same_episodes_on_both_backends() {
+    use beliefsteer::backend::Backend;
+    use beliefsteer::planner::{PlannerConfig, PlannerKind};
+    use beliefsteer::sim::{TraceRecorder, run_episode};
+    let Some(ctx) = context("ours_runs_the_same_episodes_on_both_backends") else {
+        return;
+    };
+    let config = PlannerConfig::default();
+    let run = |backend: &Backend, kind: ScenarioKind, trial: u32| {
+        let sc = Scenario::builtin(kind);
+        let mut p = PlannerKind::Ours.build_on(&config, backend);
+        let mut rec = TraceRecorder::default();
+        let s = run_episode(&sc, p.as_mut(), 0, trial, &mut [&mut rec]);
+        (s.metrics.outcome, rec.trace)
+    };
+    let gpu = Backend::Wgpu(ctx);
+    let mut worst: f64 = 0.0;
+    let trials = (0..10)
+        .map(|t| (ScenarioKind::Merge, t))
+        .chain((0..4).map(|t| (ScenarioKind::Intersection, t)));
+    for (kind, trial) in trials {
+        let (oc, tc) = run(&Backend::Cpu, kind, trial);
+        let (og, tg) = run(&gpu, kind, trial);
+        assert_eq!(oc, og, "trial {trial}: outcome");
+        assert_eq!(
+            tc.rows.len(),
+            tg.rows.len(),
+            "trial {trial}: episode length"
+        );
+        for (a, b) in tc.rows.iter().zip(&tg.rows) {
+            let d = (a.ego.x - b.ego.x).hypot(a.ego.y - b.ego.y);
+            worst = worst.max(d);
+            assert!(
+                d < 0.05,
+                "{kind:?} trial {trial} step {}: ego {d} m apart",
+                a.step
+            );
+            for f in a.action.iter().zip(&b.action) {
+                let (x, y) = f;
+                assert_eq!(
+                    x.fallback.is_some(),
+                    y.fallback.is_some(),
+                    "trial {trial} step {}: fallback {:?} vs {:?}",
+                    a.step,
+                    x.fallback,
+                    y.fallback
+                );
+            }
+        }
+    }
+    eprintln!("ours on cpu and wgpu, 14 trials: ego paths at most {worst:.2e} m apart");
 }

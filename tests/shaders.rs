@@ -34,8 +34,14 @@ fn each_file_validates_on_its_stated_prelude() {
     let cases = [
         ("rng", vec![shaders::RNG]),
         ("rng+model", vec![shaders::RNG, shaders::MODEL]),
-        ("rng+model+cvar", vec![shaders::RNG, shaders::MODEL, shaders::CVAR]),
-        ("rng+model+entropy", vec![shaders::RNG, shaders::MODEL, shaders::ENTROPY]),
+        (
+            "rng+model+cvar",
+            vec![shaders::RNG, shaders::MODEL, shaders::CVAR],
+        ),
+        (
+            "rng+model+entropy",
+            vec![shaders::RNG, shaders::MODEL, shaders::ENTROPY],
+        ),
         ("rng+draws", vec![shaders::RNG, shaders::DRAWS]),
     ];
     for (name, parts) in cases {

@@ -58,9 +58,7 @@ fn report(index: usize, a: &wgpu::Adapter) -> AdapterReport {
         driver: info.driver.clone(),
         driver_info: info.driver_info.clone(),
         hardware: is_hardware(info.device_type),
-        compute: caps
-            .flags
-            .contains(wgpu::DownlevelFlags::COMPUTE_SHADERS),
+        compute: caps.flags.contains(wgpu::DownlevelFlags::COMPUTE_SHADERS),
         max_storage_buffer_binding_size: l.max_storage_buffer_binding_size,
         max_buffer_size: l.max_buffer_size,
         max_compute_workgroups_per_dimension: l.max_compute_workgroups_per_dimension,
@@ -104,7 +102,11 @@ fn candidates() -> (wgpu::Instance, Vec<wgpu::Adapter>) {
 /// Every adapter wgpu sees (after `WGPU_BACKEND` / `WGPU_ADAPTER_NAME`).
 pub fn adapters() -> Vec<AdapterReport> {
     let (_instance, adapters) = candidates();
-    adapters.iter().enumerate().map(|(i, a)| report(i, a)).collect()
+    adapters
+        .iter()
+        .enumerate()
+        .map(|(i, a)| report(i, a))
+        .collect()
 }
 
 /// Which adapter a backend choice would take among `reports`: `hardware_only` (the `auto`

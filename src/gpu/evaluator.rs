@@ -12,7 +12,7 @@
 //!
 //! **Precision.** The shaders compute in f32 (WGSL has no f64); positions are shifted on the
 //! host so that f32 keeps them precise (see `model.wgsl`). The random draws are the CPU's bit
-//! for bit (same Philox words); normals, costs, CVaR, gradients and E[H] agree with the CPU
+//! for bit (same Philox words); normals, costs, CVaR, gradients and `E[H]` agree with the CPU
 //! reference within f32 tolerance (the parity tests state it). Where two samples' costs are
 //! within f32 rounding of each other at the VaR, the two backends may put different samples in
 //! the tail; CVaR is then the same within tolerance and the gradient may differ by the two
@@ -264,10 +264,12 @@ fn origins(g: &Interaction, human_s: f64) -> (f64, f64) {
 }
 
 impl GpuEvaluator {
-    /// The evaluator of `model` on `ctx`'s device. Fails (naming the field) where the model
-    /// exceeds what the shaders hold: at most 16 modes, 8 intents, a 64-step horizon.
-    pub fn new(ctx: Arc<GpuContext>, model: CpuEvaluator) -> Result<Self, GpuError> {
-        let p = &model.params;
+    /// Whether the shaders hold a model with these parameters and this library (at most 16
+    /// modes, 8 intents, a 64-step horizon); the error names the field. Needs no device.
+    pub fn supports(
+        p: &crate::risk::RiskParams,
+        library: &crate::human::ModeLibrary,
+    ) -> Result<(), GpuError> {
         let unsupported = |field: &str, value: usize, allowed: &str| {
             Err(GpuError::Unsupported {
                 field: field.into(),
@@ -282,17 +284,27 @@ impl GpuEvaluator {
                 allowed: "valid evaluator parameters".into(),
             });
         }
-        let nm = model.library.num_modes();
-        let shape = model.library.shape();
+        let nm = library.num_modes();
+        let ni = library.shape().len();
         if nm > MAX_MODES {
             return unsupported("modes", nm, "at most 16 modes");
         }
-        if shape.len() > MAX_INTENTS {
-            return unsupported("intents", shape.len(), "at most 8 intents");
+        if ni > MAX_INTENTS {
+            return unsupported("intents", ni, "at most 8 intents");
         }
         if p.horizon > MAX_HORIZON {
             return unsupported("horizon", p.horizon, "at most 64 steps");
         }
+        Ok(())
+    }
+
+    /// The evaluator of `model` on `ctx`'s device. Fails (naming the field) where the model
+    /// exceeds what the shaders hold: at most 16 modes, 8 intents, a 64-step horizon.
+    pub fn new(ctx: Arc<GpuContext>, model: CpuEvaluator) -> Result<Self, GpuError> {
+        Self::supports(&model.params, &model.library)?;
+        let p = &model.params;
+        let nm = model.library.num_modes();
+        let shape = model.library.shape();
         let f = &model.library.features;
         let c = &p.cost;
         let mut modes = [GpuMode::default(); MAX_MODES];
@@ -479,7 +491,12 @@ impl GpuEvaluator {
             }
             reqs.push(GpuRequest {
                 ego: [s.ego.s - oe, s.ego.s_dot, s.ego.d, s.ego.d_dot].map(|x| x as f32),
-                human: [(s.human_s - oh) as f32, s.human_v as f32, s.human_v_ref as f32, 0.0],
+                human: [
+                    (s.human_s - oh) as f32,
+                    s.human_v as f32,
+                    s.human_v_ref as f32,
+                    0.0,
+                ],
                 key: [
                     r.key.seed as u32,
                     (r.key.seed >> 32) as u32,
@@ -714,15 +731,14 @@ impl Evaluator for GpuEvaluator {
     }
 }
 
+/// The Philox words and the normals of each counter (see [`GpuContext::draws`]).
+pub type Draws = (Vec<[u32; 4]>, Vec<[f32; 4]>);
+
 impl GpuContext {
     /// The Philox words and the four Box-Muller normals of each counter under `key`, computed
     /// by the shaders' own functions (`rng.wgsl`): for tests that compare raw draws with the
     /// CPU's.
-    pub fn draws(
-        &self,
-        key: [u32; 2],
-        counters: &[[u32; 4]],
-    ) -> Result<(Vec<[u32; 4]>, Vec<[f32; 4]>), GpuError> {
+    pub fn draws(&self, key: [u32; 2], counters: &[[u32; 4]]) -> Result<Draws, GpuError> {
         use wgpu::BufferUsages as U;
         let device = &self.device;
         let n = counters.len();

@@ -36,6 +36,11 @@
 //!    conflict zone at the ego's cruising speed / stopped before it until the human has cleared
 //!    (intersection). The target covariance is `diag(gap_sd, speed_sd, lateral_sd, 0.5)^2`.
 //!
+//! Evaluation runs on the backend the planner was built for ([`OursPlanner::with_backend`],
+//! [`PlannerKind::build_on`](super::PlannerKind::build_on); the CPU reference by default): the
+//! evaluator is made from the model at every reset, and if the backend cannot make it (a model
+//! the shaders cannot hold), every step falls back, with the error as the reason.
+//!
 //! Ablations (planner names): `ours-noprobe` (lambda_H = 0), `ours-nocvar` (no CVaR constraint;
 //! CVaR still evaluated once for the record), `ours-flat` (each intent's modes merged into one,
 //! K_i = 1).
@@ -235,7 +240,8 @@ impl OursParams {
             .map_err(|m| m.replacen("field `", "field `ours.", 1))
     }
 
-    fn risk(&self) -> RiskParams {
+    /// The evaluator parameters this planner uses.
+    pub fn risk(&self) -> RiskParams {
         RiskParams {
             samples: self.samples,
             alpha: self.alpha,
@@ -1026,12 +1032,59 @@ mod tests {
         );
     }
 
+    /// `ours` whose evaluator could not be made (as on a backend that refuses the model).
+    struct NoEvaluator(OursPlanner);
+
+    impl Planner for NoEvaluator {
+        fn name(&self) -> &str {
+            self.0.name()
+        }
+        fn diagnostic_names(&self) -> Vec<String> {
+            self.0.diagnostic_names()
+        }
+        fn reset(&mut self, ctx: &PlannerContext<'_>) {
+            self.0.reset(ctx);
+            self.0.evaluator = Some(Err("backend `wgpu`: field `horizon` = 99: refused".into()));
+        }
+        fn plan(&mut self, obs: &Observation<'_>, diagnostics: &mut [f64]) -> Plan {
+            self.0.plan(obs, diagnostics)
+        }
+    }
+
+    #[test]
+    fn without_an_evaluator_every_step_falls_back_saying_why() {
+        use crate::scenario::{Scenario, ScenarioKind};
+        let sc = Scenario::builtin(ScenarioKind::Merge);
+        let p = OursPlanner::new("ours", OursParams::default(), ModeLibrary::builtin())
+            .with_backend(Backend::Cpu);
+        let mut planner = NoEvaluator(p);
+        let mut rec = crate::sim::TraceRecorder::default();
+        crate::sim::run_episode(&sc, &mut planner, 0, 0, &mut [&mut rec]);
+        let actions: Vec<_> = rec
+            .trace
+            .rows
+            .iter()
+            .filter_map(|r| r.action.as_ref())
+            .collect();
+        assert!(!actions.is_empty());
+        for a in actions {
+            let why = a.fallback.as_deref().expect("a fallback");
+            assert!(
+                why.contains("no evaluator") && why.contains("horizon"),
+                "{why}"
+            );
+        }
+    }
+
     #[test]
     fn the_backend_key_is_read() {
         for (text, want) in [
             ("", BackendChoice::Auto),
             ("backend = \"cpu\"\n", BackendChoice::Cpu),
-            ("backend = \"wgpu\"\n[ours]\nalpha = 0.2\n", BackendChoice::Wgpu),
+            (
+                "backend = \"wgpu\"\n[ours]\nalpha = 0.2\n",
+                BackendChoice::Wgpu,
+            ),
         ] {
             let c = PlannerConfig::from_toml_str(text, "p.toml").unwrap();
             assert_eq!(c.backend, want, "{text:?}");
