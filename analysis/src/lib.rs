@@ -6,8 +6,14 @@
 //! * [`welch_t_test`]: two-sided Welch t-test of two means with the Welch-Satterthwaite degrees
 //!   of freedom, the Student t tail from the regularised incomplete beta function.
 //!
-//! This crate will also hold the polars side (records to Parquet, tables and plots); it is kept
-//! out of the engine so that the engine builds and tests quickly.
+//! * [`records`]: per-episode records as polars frames and Parquet files;
+//! * [`tables`]: Tables I and II (Markdown, CSV, LaTeX) with the paper's numbers beside ours.
+//!
+//! The polars side is kept out of the engine so that the engine builds and tests quickly.
+
+pub use polars;
+pub mod records;
+pub mod tables;
 
 use std::f64::consts::SQRT_2;
 

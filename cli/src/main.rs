@@ -7,6 +7,8 @@ use beliefsteer::planner::PlannerKind;
 use beliefsteer::scenario::{ConfigError, Scenario, ScenarioConfig, ScenarioKind};
 use beliefsteer::sim::{TraceRecorder, run_episode};
 use clap::{Args, Parser, Subcommand};
+
+mod reproduce;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -23,6 +25,11 @@ struct Cli {
 enum Command {
     /// Run one episode and write its trace (CSV), metrics (JSON) and figure (PNG).
     Run(RunArgs),
+    /// Reproduce the paper's comparison: every planner on the same trials of both scenarios,
+    /// per-episode records (Parquet), Tables I and II (Markdown, CSV, LaTeX) with the paper's
+    /// numbers beside ours. Interrupted and started again with the same arguments, it resumes
+    /// from the episodes already recorded.
+    Reproduce(ReproduceArgs),
     /// Measure throughput.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -108,6 +115,37 @@ struct RunArgs {
     /// Overrides the planner file's `backend` key (default auto). Ignored by idm.
     #[arg(long, value_enum, value_name = "BACKEND")]
     backend: Option<BackendChoice>,
+}
+
+/// The planners of the default reproduction: the baselines, ours, the ablations.
+const REPRODUCE_PLANNERS: &str = "ap-ih,cc-mpc,ap-mp,ours,ours-noprobe,ours-nocvar,ours-flat";
+
+#[derive(Args)]
+struct ReproduceArgs {
+    /// Output directory: records/ (one Parquet file per scenario and planner), tables/.
+    #[arg(long, value_name = "DIR", default_value = "results")]
+    out: PathBuf,
+    /// Trials per scenario and planner (the paper: 500).
+    #[arg(long, default_value_t = 500, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    trials: u32,
+    /// Scenarios (repeat the flag for several; both when omitted).
+    #[arg(long, value_enum)]
+    scenario: Vec<ScenarioKind>,
+    /// Planners, comma separated.
+    #[arg(long, value_delimiter = ',', default_value = REPRODUCE_PLANNERS)]
+    planners: Vec<PlannerKind>,
+    /// Where the Monte Carlo evaluator runs (see `run --help`); overrides the planner file.
+    #[arg(long, value_enum, value_name = "BACKEND")]
+    backend: Option<BackendChoice>,
+    /// B, episodes in lockstep (default: 256 on wgpu, twice the threads on the CPU).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=4096))]
+    jobs: Option<u32>,
+    /// Experiment seed of the evaluation trials (tuning used seed 0).
+    #[arg(long, default_value_t = reproduce::EVALUATION_SEED)]
+    seed: u64,
+    /// A planner parameter file (experiments/planner.toml's form).
+    #[arg(long, value_name = "FILE")]
+    planner_config: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -314,6 +352,7 @@ fn main() -> ExitCode {
             backend: None,
         }),
         Some(Command::Run(args)) => run(args),
+        Some(Command::Reproduce(args)) => reproduce_cmd(args),
         Some(Command::Bench(BenchCommand::World(args))) => bench_world(args),
         Some(Command::Bench(BenchCommand::Planner(args))) => bench_planner(args),
         Some(Command::Bench(BenchCommand::Evaluator(args))) => bench_evaluator(args),
@@ -409,6 +448,60 @@ fn planner_backend(
     };
     err!("{line}");
     Ok(backend)
+}
+
+fn reproduce_cmd(args: ReproduceArgs) -> anyhow::Result<()> {
+    let started = std::time::Instant::now();
+    let planner_config = load_planner_config(args.planner_config.as_ref())?;
+    let scenarios = if args.scenario.is_empty() {
+        vec![ScenarioKind::Merge, ScenarioKind::Intersection]
+    } else {
+        let mut v = args.scenario.clone();
+        v.dedup();
+        v
+    };
+    let mut planners = args.planners.clone();
+    planners.dedup();
+    let evaluates = planners.iter().any(|p| p.evaluates());
+    let backend = match planners.iter().find(|p| p.evaluates()) {
+        Some(p) => planner_backend(*p, args.backend, &planner_config, None)?,
+        None => Backend::Cpu,
+    };
+    let batch = match (args.jobs, &backend) {
+        (Some(b), _) => b as usize,
+        (None, Backend::Wgpu(_)) => 256,
+        (None, _) => 2 * rayon::current_num_threads(),
+    };
+    output::prepare_dir(&args.out)?;
+    let plan = reproduce::Plan {
+        out: args.out.clone(),
+        scenarios,
+        planners,
+        trials: args.trials,
+        seed: args.seed,
+        batch,
+        config: planner_config,
+    };
+    let tables = reproduce::reproduce(&plan, &backend)?;
+    for t in &tables {
+        out!(
+            "\n## {} ({} trials per planner, seed {})\n\n{}\nTests against ours (p-values):\n\n{}",
+            t.scenario,
+            args.trials,
+            args.seed,
+            t.markdown(),
+            t.p_values_markdown()
+        );
+    }
+    err!(
+        "reproduce: {} in {:.1} s ({}; B = {batch}); records in {}, tables in {}",
+        if evaluates { "done" } else { "done (no planner evaluates)" },
+        started.elapsed().as_secs_f64(),
+        backend.describe(),
+        args.out.join("records").display(),
+        args.out.join("tables").display()
+    );
+    Ok(())
 }
 
 fn run(args: RunArgs) -> anyhow::Result<()> {

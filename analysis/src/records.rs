@@ -1,0 +1,290 @@
+//! Per-episode records as polars frames and Parquet files.
+//!
+//! One row per episode, the columns of [`EpisodeRecord`] (`final_belief` and `belief_intents`
+//! are list columns). Files are written atomically (a temporary sibling, then a rename), so a
+//! reader never sees half a file; Python's polars and pandas (with pyarrow) read them.
+
+use beliefsteer::experiment::runner::EpisodeRecord;
+use polars::prelude::*;
+use std::path::{Path, PathBuf};
+
+/// Why records could not be written or read.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordsError {
+    #[error("{path}: {message}")]
+    Io { path: String, message: String },
+    #[error("{path}: not a records file: {message}")]
+    Format { path: String, message: String },
+}
+
+/// The records as a frame (one row per record, in order).
+pub fn to_frame(records: &[EpisodeRecord]) -> PolarsResult<DataFrame> {
+    let strings = |f: fn(&EpisodeRecord) -> &str| -> Vec<&str> { records.iter().map(f).collect() };
+    let floats = |f: fn(&EpisodeRecord) -> f64| -> Vec<f64> { records.iter().map(f).collect() };
+    let opts = |f: fn(&EpisodeRecord) -> Option<f64>| -> Vec<Option<f64>> {
+        records.iter().map(f).collect()
+    };
+    let ints = |f: fn(&EpisodeRecord) -> u32| -> Vec<u32> { records.iter().map(f).collect() };
+    let mut df = df!(
+        "scenario" => strings(|r| &r.scenario),
+        "planner" => strings(|r| &r.planner),
+        "seed" => records.iter().map(|r| r.seed).collect::<Vec<u64>>(),
+        "trial" => ints(|r| r.trial),
+        "human_type" => strings(|r| &r.human_type),
+        "success" => records.iter().map(|r| r.success).collect::<Vec<bool>>(),
+        "outcome" => strings(|r| &r.outcome),
+        "time_to_complete" => opts(|r| r.time_to_complete),
+        "min_gap" => opts(|r| r.min_gap),
+        "mean_velocity" => floats(|r| r.mean_velocity),
+        "mean_abs_long_jerk" => floats(|r| r.mean_abs_long_jerk),
+        "mean_abs_angular_jerk" => floats(|r| r.mean_abs_angular_jerk),
+        "planner_ms_mean" => floats(|r| r.planner_ms_mean),
+        "planner_ms_max" => floats(|r| r.planner_ms_max),
+        "steps" => ints(|r| r.steps),
+        "fallback_steps" => ints(|r| r.fallback_steps),
+        "qp_failures" => ints(|r| r.qp_failures),
+        "duration" => floats(|r| r.duration),
+        "final_entropy" => floats(|r| r.final_entropy),
+        "backend" => strings(|r| &r.backend),
+    )?;
+    let belief: ListChunked = records
+        .iter()
+        .map(|r| Some(Series::new("".into(), r.final_belief.as_slice())))
+        .collect();
+    let intents: ListChunked = records
+        .iter()
+        .map(|r| {
+            let names: Vec<&str> = r.belief_intents.iter().map(String::as_str).collect();
+            Some(Series::new("".into(), names))
+        })
+        .collect();
+    df.with_column(belief.into_series().with_name("final_belief".into()))?;
+    df.with_column(intents.into_series().with_name("belief_intents".into()))?;
+    Ok(df)
+}
+
+/// Writes `records` to `path` as Parquet, atomically.
+pub fn write_parquet(path: &Path, records: &[EpisodeRecord]) -> Result<(), RecordsError> {
+    let io = |message: String| RecordsError::Io {
+        path: path.display().to_string(),
+        message,
+    };
+    let mut df = to_frame(records).map_err(|e| io(e.to_string()))?;
+    beliefsteer::output::commit_with(path, |tmp| -> Result<(), String> {
+        let file = std::fs::File::create(tmp).map_err(|e| e.to_string())?;
+        ParquetWriter::new(file)
+            .finish(&mut df)
+            .map_err(|e| e.to_string())?;
+        Ok(())
+    })
+    .map_err(|e| io(e.to_string()))
+}
+
+/// Writes a frame as CSV, atomically (list columns are left out: CSV has no lists).
+pub fn write_csv(path: &Path, df: &DataFrame) -> Result<(), RecordsError> {
+    let io = |message: String| RecordsError::Io {
+        path: path.display().to_string(),
+        message,
+    };
+    let keep: Vec<PlSmallStr> = df
+        .columns()
+        .iter()
+        .filter(|c| !matches!(c.dtype(), DataType::List(_)))
+        .map(|c| c.name().clone())
+        .collect();
+    let mut flat = df.select(keep).map_err(|e| io(e.to_string()))?;
+    beliefsteer::output::commit_with(path, |tmp| -> Result<(), String> {
+        let file = std::fs::File::create(tmp).map_err(|e| e.to_string())?;
+        CsvWriter::new(file)
+            .finish(&mut flat)
+            .map_err(|e| e.to_string())
+    })
+    .map_err(|e| io(e.to_string()))
+}
+
+/// Reads one records file.
+pub fn read_parquet(path: &Path) -> Result<DataFrame, RecordsError> {
+    let file = std::fs::File::open(path).map_err(|e| RecordsError::Io {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    })?;
+    ParquetReader::new(file)
+        .finish()
+        .map_err(|e| RecordsError::Format {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })
+}
+
+/// Every `*.parquet` file under `dir` (recursively), sorted by path; temporary files (names
+/// starting with a dot) are skipped.
+pub fn parquet_files(dir: &Path) -> Result<Vec<PathBuf>, RecordsError> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        let entries = std::fs::read_dir(&d).map_err(|e| RecordsError::Io {
+            path: d.display().to_string(),
+            message: e.to_string(),
+        })?;
+        for e in entries.flatten() {
+            let p = e.path();
+            let hidden = p
+                .file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with('.'));
+            if hidden {
+                continue;
+            }
+            if p.is_dir() {
+                stack.push(p);
+            } else if p.extension().is_some_and(|x| x == "parquet") {
+                out.push(p);
+            }
+        }
+    }
+    out.sort();
+    Ok(out)
+}
+
+/// Every records file under `dir`, stacked (rows in file order, then row order).
+pub fn read_dir(dir: &Path) -> Result<Option<DataFrame>, RecordsError> {
+    let mut all: Option<DataFrame> = None;
+    for p in parquet_files(dir)? {
+        let df = read_parquet(&p)?;
+        all = Some(match all {
+            None => df,
+            Some(mut a) => {
+                a.vstack_mut(&df).map_err(|e| RecordsError::Format {
+                    path: p.display().to_string(),
+                    message: e.to_string(),
+                })?;
+                a
+            }
+        });
+    }
+    Ok(all)
+}
+
+/// The (seed, trial) pairs already recorded in a frame (for resuming).
+pub fn recorded_trials(df: &DataFrame) -> PolarsResult<Vec<(u64, u32)>> {
+    let seed = df.column("seed")?.u64()?.clone();
+    let trial = df.column("trial")?.u32()?.clone();
+    Ok(seed
+        .iter()
+        .zip(trial.iter())
+        .filter_map(|(s, t)| Some((s?, t?)))
+        .collect())
+}
+
+/// The rows of experiment `seed` with trial < `trials`, sorted by planner and trial.
+pub fn keep_trials(df: DataFrame, seed: u64, trials: u32) -> PolarsResult<DataFrame> {
+    df
+        .lazy()
+        .filter(col("seed").eq(lit(seed)).and(col("trial").lt(lit(trials))))
+        .sort(["planner", "trial"], SortMultipleOptions::default())
+        .collect()
+}
+
+
+/// Records back from a frame written by [`write_parquet`] (or read from such a file).
+pub fn from_frame(df: &DataFrame) -> PolarsResult<Vec<EpisodeRecord>> {
+    let s = |c: &str| -> PolarsResult<Vec<String>> {
+        Ok(df
+            .column(c)?
+            .str()?
+            .iter()
+            .map(|x| x.unwrap_or("").to_string())
+            .collect())
+    };
+    let f = |c: &str| -> PolarsResult<Vec<f64>> {
+        Ok(df
+            .column(c)?
+            .f64()?
+            .iter()
+            .map(|x| x.unwrap_or(f64::NAN))
+            .collect())
+    };
+    let o = |c: &str| -> PolarsResult<Vec<Option<f64>>> {
+        Ok(df.column(c)?.f64()?.iter().collect())
+    };
+    let u = |c: &str| -> PolarsResult<Vec<u32>> {
+        Ok(df
+            .column(c)?
+            .u32()?
+            .iter()
+            .map(|x| x.unwrap_or(0))
+            .collect())
+    };
+    let scenario = s("scenario")?;
+    let planner = s("planner")?;
+    let seed: Vec<u64> = df
+        .column("seed")?
+        .u64()?
+        .iter()
+        .map(|x| x.unwrap_or(0))
+        .collect();
+    let trial = u("trial")?;
+    let human = s("human_type")?;
+    let success: Vec<bool> = df
+        .column("success")?
+        .bool()?
+        .iter()
+        .map(|x| x.unwrap_or(false))
+        .collect();
+    let outcome = s("outcome")?;
+    let ttc = o("time_to_complete")?;
+    let gap = o("min_gap")?;
+    let vel = f("mean_velocity")?;
+    let lj = f("mean_abs_long_jerk")?;
+    let aj = f("mean_abs_angular_jerk")?;
+    let pm = f("planner_ms_mean")?;
+    let px = f("planner_ms_max")?;
+    let steps = u("steps")?;
+    let fb = u("fallback_steps")?;
+    let qp = u("qp_failures")?;
+    let dur = f("duration")?;
+    let ent = f("final_entropy")?;
+    let backend = s("backend")?;
+    let belief = df.column("final_belief")?.list()?.clone();
+    let intents = df.column("belief_intents")?.list()?.clone();
+    let mut out = Vec::with_capacity(df.height());
+    for i in 0..df.height() {
+        let (b, n) = (belief.get_as_series(i), intents.get_as_series(i));
+        let b: Vec<f64> = match b {
+            Some(s) => s.f64()?.iter().map(|x| x.unwrap_or(f64::NAN)).collect(),
+            None => Vec::new(),
+        };
+        let n: Vec<String> = match n {
+            Some(s) => s
+                .str()?
+                .iter()
+                .map(|x| x.unwrap_or("").to_string())
+                .collect(),
+            None => Vec::new(),
+        };
+        out.push(EpisodeRecord {
+            scenario: scenario[i].clone(),
+            planner: planner[i].clone(),
+            seed: seed[i],
+            trial: trial[i],
+            human_type: human[i].clone(),
+            success: success[i],
+            outcome: outcome[i].clone(),
+            time_to_complete: ttc[i],
+            min_gap: gap[i],
+            mean_velocity: vel[i],
+            mean_abs_long_jerk: lj[i],
+            mean_abs_angular_jerk: aj[i],
+            planner_ms_mean: pm[i],
+            planner_ms_max: px[i],
+            steps: steps[i],
+            fallback_steps: fb[i],
+            qp_failures: qp[i],
+            duration: dur[i],
+            final_belief: b,
+            belief_intents: n,
+            final_entropy: ent[i],
+            backend: backend[i].clone(),
+        });
+    }
+    Ok(out)
+}

@@ -1,0 +1,429 @@
+//! Tables I (merge) and II (intersection) from the per-episode records, built by polars.
+//!
+//! Rows: the paper's six metrics. Columns: the planners (the baselines, ours, then the
+//! ablations, then any other planner), each cell mean +- std (sample std, n - 1) over the
+//! episodes where the metric is defined, the success row with its 95% Wilson interval; then the
+//! paper's own numbers in a labelled block. A companion table gives, for every planner against
+//! ours, the two-proportion z-test's p-value on success and Welch t-tests' p-values on the
+//! continuous metrics. Nothing is typed in except the paper's numbers ([`PAPER_MERGE`],
+//! [`PAPER_INTERSECTION`]), which are labelled as the paper's.
+//!
+//! Metric definitions: time to merge/cross over the episodes that completed the maneuver; gap
+//! over the episodes where it was defined (the minimum bumper-to-bumper gap during the
+//! interaction); velocity and jerks over all episodes.
+
+use crate::{Summary, TestResult, Z_95, two_proportion_z_test, welch_t_test, wilson_interval};
+use polars::prelude::*;
+
+/// The continuous metrics: column, label (merge, intersection), unit.
+pub const METRICS: [(&str, &str, &str, &str); 5] = [
+    ("time_to_complete", "Time to merge", "Time to cross", "s"),
+    ("min_gap", "Gap to vehicle", "Gap to vehicle", "m"),
+    ("mean_velocity", "Velocity", "Velocity", "m/s"),
+    ("mean_abs_long_jerk", "Longitudinal jerk", "Longitudinal jerk", "m/s^3"),
+    ("mean_abs_angular_jerk", "Angular jerk", "Angular jerk", "rad/s^3"),
+];
+
+/// The column order: the baselines, ours, the ablations, the reference.
+pub const PLANNER_ORDER: [&str; 8] = [
+    "ap-ih",
+    "cc-mpc",
+    "ap-mp",
+    "ours",
+    "ours-noprobe",
+    "ours-nocvar",
+    "ours-flat",
+    "idm",
+];
+
+/// One planner's numbers in one scenario.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlannerStats {
+    pub planner: String,
+    pub episodes: u64,
+    pub successes: u64,
+    /// In the order of [`METRICS`].
+    pub metrics: Vec<Summary>,
+}
+
+impl PlannerStats {
+    pub fn success_rate(&self) -> f64 {
+        self.successes as f64 / self.episodes.max(1) as f64
+    }
+}
+
+/// The paper's numbers for one scenario (Table I or II): success rate and (mean, std) of each
+/// metric, for AP-IH, CC-MPC, AP-MP and ours.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PaperTable {
+    pub success: [f64; 4],
+    pub metrics: [[(f64, f64); 4]; 5],
+}
+
+/// The paper's planners, in its column order.
+pub const PAPER_PLANNERS: [&str; 4] = ["ap-ih", "cc-mpc", "ap-mp", "ours"];
+
+/// Table I of the paper (lane merge, 500 runs per planner).
+pub const PAPER_MERGE: PaperTable = PaperTable {
+    success: [0.82, 0.87, 0.92, 0.96],
+    metrics: [
+        [(6.80, 1.34), (4.72, 1.65), (5.25, 1.42), (2.03, 1.38)],
+        [(9.54, 3.60), (9.84, 2.10), (8.10, 2.20), (7.60, 2.29)],
+        [(8.35, 1.06), (7.90, 1.08), (8.01, 1.17), (8.88, 1.02)],
+        [(0.31, 0.18), (0.28, 0.19), (0.21, 0.22), (0.22, 0.16)],
+        [(0.0152, 0.0121), (0.0184, 0.0110), (0.0176, 0.0105), (0.0149, 0.0098)],
+    ],
+};
+
+/// Table II of the paper (unsignalled four-way intersection, 500 runs per planner).
+pub const PAPER_INTERSECTION: PaperTable = PaperTable {
+    success: [0.78, 0.84, 0.88, 0.94],
+    metrics: [
+        [(8.02, 2.04), (5.78, 1.90), (6.80, 2.90), (4.14, 1.87)],
+        [(6.20, 2.10), (6.80, 2.00), (6.10, 1.90), (5.70, 2.00)],
+        [(4.56, 0.78), (4.73, 0.72), (4.84, 0.67), (5.11, 0.61)],
+        [(0.21, 0.15), (0.20, 0.16), (0.19, 0.14), (0.16, 0.13)],
+        [(0.18, 0.12), (0.15, 0.11), (0.12, 0.10), (0.14, 0.11)],
+    ],
+};
+
+/// Per-planner statistics of one scenario's records, by a polars group-by (planners in
+/// [`PLANNER_ORDER`], others after in name order).
+pub fn planner_stats(df: &DataFrame) -> PolarsResult<Vec<PlannerStats>> {
+    let mut aggs = vec![
+        len().alias("episodes"),
+        col("success").cast(DataType::UInt64).sum().alias("successes"),
+    ];
+    for (m, ..) in METRICS {
+        // Undefined metrics are null; NaN would poison the means.
+        let x = col(m).fill_nan(lit(NULL));
+        aggs.push(x.clone().count().alias(format!("{m}__n")));
+        aggs.push(x.clone().mean().alias(format!("{m}__mean")));
+        aggs.push(x.std(1).alias(format!("{m}__std")));
+    }
+    let out = df
+        .clone()
+        .lazy()
+        .group_by([col("planner")])
+        .agg(aggs)
+        .sort(["planner"], SortMultipleOptions::default())
+        .collect()?;
+    let planners = out.column("planner")?.str()?.clone();
+    let u = |name: &str| -> PolarsResult<Vec<u64>> {
+        Ok(out
+            .column(name)?
+            .cast(&DataType::UInt64)?
+            .u64()?
+            .iter()
+            .map(|x| x.unwrap_or(0))
+            .collect())
+    };
+    let f = |name: &str| -> PolarsResult<Vec<f64>> {
+        Ok(out
+            .column(name)?
+            .cast(&DataType::Float64)?
+            .f64()?
+            .iter()
+            .map(|x| x.unwrap_or(f64::NAN))
+            .collect())
+    };
+    let episodes = u("episodes")?;
+    let successes = u("successes")?;
+    let mut per_metric = Vec::new();
+    for (m, ..) in METRICS {
+        per_metric.push((
+            u(&format!("{m}__n"))?,
+            f(&format!("{m}__mean"))?,
+            f(&format!("{m}__std"))?,
+        ));
+    }
+    let mut stats: Vec<PlannerStats> = planners
+        .iter()
+        .enumerate()
+        .map(|(i, p)| PlannerStats {
+            planner: p.unwrap_or("").to_string(),
+            episodes: episodes[i],
+            successes: successes[i],
+            metrics: per_metric
+                .iter()
+                .map(|(n, mean, std)| Summary {
+                    n: n[i] as usize,
+                    mean: mean[i],
+                    std: std[i],
+                })
+                .collect(),
+        })
+        .collect();
+    let rank = |p: &str| {
+        PLANNER_ORDER
+            .iter()
+            .position(|q| *q == p)
+            .unwrap_or(PLANNER_ORDER.len())
+    };
+    stats.sort_by(|a, b| {
+        rank(&a.planner)
+            .cmp(&rank(&b.planner))
+            .then(a.planner.cmp(&b.planner))
+    });
+    Ok(stats)
+}
+
+/// One scenario's table.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScenarioTable {
+    /// `merge` or `intersection`.
+    pub scenario: String,
+    pub stats: Vec<PlannerStats>,
+}
+
+/// `x` with as many decimals as its size needs (2 at 1 and above, down to 4 below 0.1).
+fn num(x: f64, scale: f64) -> String {
+    if !x.is_finite() {
+        return "-".into();
+    }
+    let d = if scale >= 1.0 {
+        2
+    } else if scale >= 0.1 {
+        3
+    } else {
+        4
+    };
+    format!("{x:.d$}")
+}
+
+fn mean_std(mean: f64, std: f64) -> String {
+    if !mean.is_finite() {
+        return "-".into();
+    }
+    let scale = mean.abs().max(if std.is_finite() { std } else { 0.0 });
+    if std.is_finite() {
+        format!("{} ± {}", num(mean, scale), num(std, scale))
+    } else {
+        num(mean, scale)
+    }
+}
+
+fn p_value(t: &TestResult) -> String {
+    if !t.p_value.is_finite() {
+        "-".into()
+    } else if t.p_value < 1e-16 {
+        "< 1e-16".into()
+    } else if t.p_value < 0.001 {
+        format!("{:.1e}", t.p_value)
+    } else {
+        format!("{:.3}", t.p_value)
+    }
+}
+
+impl ScenarioTable {
+    pub fn new(scenario: &str, df: &DataFrame) -> PolarsResult<Self> {
+        Ok(Self {
+            scenario: scenario.to_string(),
+            stats: planner_stats(df)?,
+        })
+    }
+
+    /// The paper's table for this scenario.
+    pub fn paper(&self) -> Option<&'static PaperTable> {
+        match self.scenario.as_str() {
+            "merge" => Some(&PAPER_MERGE),
+            "intersection" => Some(&PAPER_INTERSECTION),
+            _ => None,
+        }
+    }
+
+    fn label(&self, k: usize) -> String {
+        let (_, merge, cross, unit) = METRICS[k];
+        let name = if self.scenario == "intersection" {
+            cross
+        } else {
+            merge
+        };
+        format!("{name} ({unit})")
+    }
+
+    fn ours(&self) -> Option<&PlannerStats> {
+        self.stats.iter().find(|s| s.planner == "ours")
+    }
+
+    /// The rows as cells: header, then one row per metric.
+    fn cells(&self) -> Vec<Vec<String>> {
+        let paper = self.paper();
+        let mut header = vec!["Metric".to_string()];
+        header.extend(self.stats.iter().map(|s| s.planner.clone()));
+        if paper.is_some() {
+            header.extend(PAPER_PLANNERS.iter().map(|p| format!("paper: {p}")));
+        }
+        let mut rows = vec![header];
+        let mut success = vec!["Success rate (95% CI)".to_string()];
+        for s in &self.stats {
+            let (lo, hi) = wilson_interval(s.successes, s.episodes, Z_95);
+            success.push(format!(
+                "{:.1}% [{:.1}, {:.1}] (n={})",
+                100.0 * s.success_rate(),
+                100.0 * lo,
+                100.0 * hi,
+                s.episodes
+            ));
+        }
+        if let Some(p) = paper {
+            success.extend(p.success.iter().map(|x| format!("{:.0}%", 100.0 * x)));
+        }
+        rows.push(success);
+        for k in 0..METRICS.len() {
+            let mut row = vec![self.label(k)];
+            for s in &self.stats {
+                row.push(mean_std(s.metrics[k].mean, s.metrics[k].std));
+            }
+            if let Some(p) = paper {
+                row.extend(p.metrics[k].iter().map(|(m, sd)| mean_std(*m, *sd)));
+            }
+            rows.push(row);
+        }
+        rows
+    }
+
+    /// The p-values against ours: header, then success and each metric.
+    fn p_cells(&self) -> Vec<Vec<String>> {
+        let Some(ours) = self.ours() else {
+            return Vec::new();
+        };
+        let others: Vec<&PlannerStats> =
+            self.stats.iter().filter(|s| s.planner != "ours").collect();
+        let mut header = vec!["Test against ours".to_string()];
+        header.extend(others.iter().map(|s| s.planner.clone()));
+        let mut rows = vec![header];
+        let mut success = vec!["Success (two-proportion z)".to_string()];
+        for s in &others {
+            success.push(p_value(&two_proportion_z_test(
+                s.successes,
+                s.episodes,
+                ours.successes,
+                ours.episodes,
+            )));
+        }
+        rows.push(success);
+        for k in 0..METRICS.len() {
+            let mut row = vec![format!("{} (Welch t)", self.label(k))];
+            for s in &others {
+                row.push(p_value(&welch_t_test(&s.metrics[k], &ours.metrics[k])));
+            }
+            rows.push(row);
+        }
+        rows
+    }
+
+    /// The table as Markdown.
+    pub fn markdown(&self) -> String {
+        markdown(&self.cells())
+    }
+
+    /// The p-values as Markdown.
+    pub fn p_values_markdown(&self) -> String {
+        markdown(&self.p_cells())
+    }
+
+    /// The table as LaTeX (booktabs), the paper's block after a vertical rule.
+    pub fn latex(&self) -> String {
+        let rows = self.cells();
+        let ours_cols = self.stats.len();
+        let paper_cols = rows[0].len() - 1 - ours_cols;
+        let mut s = String::new();
+        s.push_str(&format!(
+            "\\begin{{tabular}}{{l{}{}}}\n\\toprule\n",
+            "c".repeat(ours_cols),
+            if paper_cols > 0 {
+                format!("|{}", "c".repeat(paper_cols))
+            } else {
+                String::new()
+            }
+        ));
+        let esc = |c: &str| {
+            c.replace('%', "\\%")
+                .replace('±', "$\\pm$")
+                .replace("^3", "$^3$")
+        };
+        for (i, r) in rows.iter().enumerate() {
+            let line: Vec<String> = r.iter().map(|c| esc(c)).collect();
+            s.push_str(&line.join(" & "));
+            s.push_str(" \\\\\n");
+            if i == 0 {
+                s.push_str("\\midrule\n");
+            }
+        }
+        s.push_str("\\bottomrule\n\\end{tabular}\n");
+        s
+    }
+
+    /// Long-format CSV: scenario, source (`this run` or `paper`), planner, metric, n, mean,
+    /// std, ci_low, ci_high, p_vs_ours.
+    pub fn csv(&self) -> String {
+        let mut s =
+            String::from("scenario,source,planner,metric,n,mean,std,ci_low,ci_high,p_vs_ours\n");
+        let ours = self.ours();
+        for st in &self.stats {
+            let (lo, hi) = wilson_interval(st.successes, st.episodes, Z_95);
+            let p = ours
+                .filter(|_| st.planner != "ours")
+                .map(|o| {
+                    two_proportion_z_test(st.successes, st.episodes, o.successes, o.episodes)
+                        .p_value
+                        .to_string()
+                })
+                .unwrap_or_default();
+            s.push_str(&format!(
+                "{},this run,{},success_rate,{},{},,{lo},{hi},{p}\n",
+                self.scenario,
+                st.planner,
+                st.episodes,
+                st.success_rate()
+            ));
+            for (k, (m, ..)) in METRICS.iter().enumerate() {
+                let x = &st.metrics[k];
+                let p = ours
+                    .filter(|_| st.planner != "ours")
+                    .map(|o| welch_t_test(x, &o.metrics[k]).p_value.to_string())
+                    .unwrap_or_default();
+                s.push_str(&format!(
+                    "{},this run,{},{m},{},{},{},,,{p}\n",
+                    self.scenario, st.planner, x.n, x.mean, x.std
+                ));
+            }
+        }
+        if let Some(paper) = self.paper() {
+            for (j, p) in PAPER_PLANNERS.iter().enumerate() {
+                s.push_str(&format!(
+                    "{},paper,{p},success_rate,500,{},,,,\n",
+                    self.scenario, paper.success[j]
+                ));
+                for (k, (m, ..)) in METRICS.iter().enumerate() {
+                    let (mean, std) = paper.metrics[k][j];
+                    s.push_str(&format!(
+                        "{},paper,{p},{m},500,{mean},{std},,,\n",
+                        self.scenario
+                    ));
+                }
+            }
+        }
+        s
+    }
+}
+
+fn markdown(rows: &[Vec<String>]) -> String {
+    let Some(header) = rows.first() else {
+        return String::new();
+    };
+    let mut s = format!("| {} |\n", header.join(" | "));
+    s.push_str(&format!(
+        "|{}\n",
+        header
+            .iter()
+            .enumerate()
+            .map(|(i, _)| if i == 0 { "---|" } else { "---:|" })
+            .collect::<String>()
+    ));
+    for r in &rows[1..] {
+        s.push_str(&format!("| {} |\n", r.join(" | ")));
+    }
+    s
+}

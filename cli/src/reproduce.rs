@@ -1,0 +1,274 @@
+//! `beliefsteer reproduce`: the paper's comparison (Tables I and II) from per-episode records.
+//!
+//! Every planner runs the same trials of the same experiment seed in each scenario (paired), in
+//! the batched runner (B episodes in lockstep, one evaluator batch per step across them). Records
+//! are committed as Parquet parts under `OUT/parts/SCENARIO-PLANNER/` (atomically, at most every
+//! two seconds while episodes finish, and at the end), so an interrupted run loses at most the
+//! last two seconds of finished episodes; started again with the same arguments it skips every
+//! recorded trial. When every trial of a scenario and planner is recorded, its parts are
+//! consolidated into `OUT/records/SCENARIO-PLANNER.parquet` (sorted by trial), and the tables
+//! are built from those files only, so an interrupted-and-resumed run ends with exactly the
+//! tables of an uninterrupted one.
+
+use anyhow::Context as _;
+use beliefsteer::backend::Backend;
+use beliefsteer::experiment::runner::{EpisodeRecord, Job, RunOptions, run_jobs};
+use beliefsteer::planner::{PlannerConfig, PlannerKind};
+use beliefsteer::scenario::ScenarioKind;
+use beliefsteer_analysis::records;
+use beliefsteer_analysis::tables::ScenarioTable;
+use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+/// The evaluation seed of the reproduction. Tuning (of ours and the baselines alike) used
+/// experiment seed 0; evaluation uses a different one, so no planner is scored on the episodes
+/// it was tuned on.
+pub const EVALUATION_SEED: u64 = 2026;
+
+/// What to run.
+#[derive(Debug, Clone)]
+pub struct Plan {
+    pub out: PathBuf,
+    pub scenarios: Vec<ScenarioKind>,
+    pub planners: Vec<PlannerKind>,
+    pub trials: u32,
+    pub seed: u64,
+    pub batch: usize,
+    pub config: PlannerConfig,
+}
+
+fn group_name(s: ScenarioKind, p: PlannerKind) -> String {
+    format!("{}-{}", s.name(), p.name())
+}
+
+/// The recorded trials of each group, read from its parts and consolidated file.
+fn recorded(out: &Path, s: ScenarioKind, p: PlannerKind, seed: u64) -> anyhow::Result<BTreeSet<u32>> {
+    let mut done = BTreeSet::new();
+    let name = group_name(s, p);
+    let mut files = Vec::new();
+    let parts = out.join("parts").join(&name);
+    if parts.is_dir() {
+        files.extend(records::parquet_files(&parts)?);
+    }
+    let whole = out.join("records").join(format!("{name}.parquet"));
+    if whole.is_file() {
+        files.push(whole);
+    }
+    for f in files {
+        let df = records::read_parquet(&f)?;
+        for (sd, t) in records::recorded_trials(&df).with_context(|| f.display().to_string())? {
+            if sd == seed {
+                done.insert(t);
+            }
+        }
+    }
+    Ok(done)
+}
+
+/// Pending records of one group, committed as parts.
+struct Parts {
+    pending: BTreeMap<String, Vec<EpisodeRecord>>,
+    last_flush: Instant,
+    written: usize,
+}
+
+impl Parts {
+    fn flush(&mut self, out: &Path) -> anyhow::Result<()> {
+        for (group, recs) in std::mem::take(&mut self.pending) {
+            if recs.is_empty() {
+                continue;
+            }
+            let dir = out.join("parts").join(&group);
+            std::fs::create_dir_all(&dir).with_context(|| dir.display().to_string())?;
+            let first = recs.iter().map(|r| r.trial).min().unwrap_or(0);
+            let path = dir.join(format!(
+                "part-{first:06}-{:06}-{}.parquet",
+                self.written,
+                std::process::id()
+            ));
+            records::write_parquet(&path, &recs)?;
+            self.written += 1;
+        }
+        self.last_flush = Instant::now();
+        Ok(())
+    }
+}
+
+/// Runs what is not recorded yet, consolidates, and writes the tables. Returns the tables.
+pub fn reproduce(plan: &Plan, backend: &Backend) -> anyhow::Result<Vec<ScenarioTable>> {
+    std::fs::create_dir_all(&plan.out)
+        .with_context(|| format!("cannot create {}", plan.out.display()))?;
+    let mut jobs = Vec::new();
+    let mut per_scenario: BTreeMap<&'static str, (u64, u64)> = BTreeMap::new();
+    for &s in &plan.scenarios {
+        for &p in &plan.planners {
+            let done = recorded(&plan.out, s, p, plan.seed)?;
+            let e = per_scenario.entry(s.name()).or_default();
+            e.0 += u64::from(plan.trials);
+            e.1 += (0..plan.trials).filter(|t| done.contains(t)).count() as u64;
+            for trial in 0..plan.trials {
+                if !done.contains(&trial) {
+                    jobs.push(Job {
+                        scenario: s,
+                        planner: p,
+                        seed: plan.seed,
+                        trial,
+                    });
+                }
+            }
+        }
+    }
+    // Interleave the planners of a scenario so that the batches mix them and every bar moves.
+    jobs.sort_by_key(|j| (j.scenario.name(), j.trial, j.planner.name()));
+    let bars = MultiProgress::new();
+    let style = ProgressStyle::with_template(
+        "{prefix:>12} [{bar:30}] {pos}/{len} episodes, {msg}, {elapsed} elapsed, ETA {eta}",
+    )
+    .expect("a valid template")
+    .progress_chars("=> ");
+    let mut bar_of: BTreeMap<&'static str, (ProgressBar, u64, u64)> = BTreeMap::new();
+    for (name, (total, done)) in &per_scenario {
+        let pb = bars.add(ProgressBar::new(*total));
+        pb.set_style(style.clone());
+        pb.set_prefix(name.to_string());
+        pb.set_position(*done);
+        pb.set_message("success -");
+        bar_of.insert(name, (pb, 0, 0));
+    }
+    let parts = Mutex::new(Parts {
+        pending: BTreeMap::new(),
+        last_flush: Instant::now(),
+        written: 0,
+    });
+    let failure: Mutex<Option<anyhow::Error>> = Mutex::new(None);
+    let bar_of = Mutex::new(bar_of);
+    run_jobs(
+        &jobs,
+        backend,
+        &RunOptions {
+            batch: plan.batch,
+            config: plan.config,
+        },
+        |i, record| {
+            let job = &jobs[i];
+            {
+                let mut bars = bar_of.lock().unwrap_or_else(|e| e.into_inner());
+                if let Some((pb, n, ok)) = bars.get_mut(job.scenario.name()) {
+                    *n += 1;
+                    *ok += u64::from(record.success);
+                    pb.inc(1);
+                    pb.set_message(format!("success {:.1}%", 100.0 * *ok as f64 / *n as f64));
+                }
+            }
+            let mut p = parts.lock().unwrap_or_else(|e| e.into_inner());
+            p.pending
+                .entry(group_name(job.scenario, job.planner))
+                .or_default()
+                .push(record);
+            if p.last_flush.elapsed() >= Duration::from_secs(2) {
+                if let Err(e) = p.flush(&plan.out) {
+                    failure.lock().unwrap_or_else(|e| e.into_inner()).get_or_insert(e);
+                }
+            }
+        },
+    );
+    parts
+        .into_inner()
+        .unwrap_or_else(|e| e.into_inner())
+        .flush(&plan.out)?;
+    if let Some(e) = failure.into_inner().unwrap_or_else(|e| e.into_inner()) {
+        return Err(e);
+    }
+    for (_, (pb, ..)) in bar_of.into_inner().unwrap_or_else(|e| e.into_inner()) {
+        pb.finish();
+    }
+    // Consolidate each complete group.
+    let records_dir = plan.out.join("records");
+    std::fs::create_dir_all(&records_dir)?;
+    let mut frames: BTreeMap<&'static str, Vec<PathBuf>> = BTreeMap::new();
+    for &s in &plan.scenarios {
+        for &p in &plan.planners {
+            let name = group_name(s, p);
+            let whole = records_dir.join(format!("{name}.parquet"));
+            let parts_dir = plan.out.join("parts").join(&name);
+            let mut files = Vec::new();
+            if whole.is_file() {
+                files.push(whole.clone());
+            }
+            if parts_dir.is_dir() {
+                files.extend(records::parquet_files(&parts_dir)?);
+            }
+            let mut recs: BTreeMap<u32, EpisodeRecord> = BTreeMap::new();
+            for f in &files {
+                for r in records::from_frame(&records::read_parquet(f)?)
+                    .with_context(|| f.display().to_string())?
+                {
+                    if r.seed == plan.seed {
+                        recs.entry(r.trial).or_insert(r);
+                    }
+                }
+            }
+            let want: Vec<EpisodeRecord> = (0..plan.trials)
+                .filter_map(|t| recs.get(&t).cloned())
+                .collect();
+            anyhow::ensure!(
+                want.len() == plan.trials as usize,
+                "{name}: {} of {} trials recorded after the run",
+                want.len(),
+                plan.trials
+            );
+            // Keep records of trials beyond this run's count (an earlier, larger run).
+            let extra: Vec<EpisodeRecord> = recs
+                .range(plan.trials..)
+                .map(|(_, r)| r.clone())
+                .collect();
+            let mut all = want;
+            all.extend(extra);
+            records::write_parquet(&whole, &all)?;
+            if parts_dir.is_dir() {
+                std::fs::remove_dir_all(&parts_dir)
+                    .with_context(|| parts_dir.display().to_string())?;
+            }
+            frames.entry(s.name()).or_default().push(whole);
+        }
+    }
+    let _ = std::fs::remove_dir(plan.out.join("parts"));
+    // Tables, from the consolidated records of this run's trials.
+    let tables_dir = plan.out.join("tables");
+    std::fs::create_dir_all(&tables_dir)?;
+    let mut tables = Vec::new();
+    for (scenario, files) in frames {
+        let mut df: Option<beliefsteer_analysis::polars::prelude::DataFrame> = None;
+        for f in files {
+            let part = records::read_parquet(&f)?;
+            df = Some(match df {
+                None => part,
+                Some(mut a) => {
+                    a.vstack_mut(&part)?;
+                    a
+                }
+            });
+        }
+        let df = df.expect("at least one planner");
+        let df = records::keep_trials(df, plan.seed, plan.trials)?;
+        let table = ScenarioTable::new(scenario, &df)?;
+        let stem = match scenario {
+            "merge" => "table1_merge",
+            _ => "table2_intersection",
+        };
+        let w = |name: String, text: String| -> anyhow::Result<()> {
+            beliefsteer::output::write_atomic(&tables_dir.join(name), text.as_bytes())?;
+            Ok(())
+        };
+        w(format!("{stem}.md"), table.markdown())?;
+        w(format!("{stem}_pvalues.md"), table.p_values_markdown())?;
+        w(format!("{stem}.csv"), table.csv())?;
+        w(format!("{stem}.tex"), table.latex())?;
+        tables.push(table);
+    }
+    Ok(tables)
+}
+
