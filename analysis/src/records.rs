@@ -58,8 +58,8 @@ pub fn to_frame(records: &[EpisodeRecord]) -> PolarsResult<DataFrame> {
             Some(Series::new("".into(), names))
         })
         .collect();
-    df.with_column(belief.into_series().with_name("final_belief".into()))?;
-    df.with_column(intents.into_series().with_name("belief_intents".into()))?;
+    df.with_column(belief.into_series().with_name("final_belief".into()).into())?;
+    df.with_column(intents.into_series().with_name("belief_intents".into()).into())?;
     Ok(df)
 }
 
