@@ -71,6 +71,10 @@ pub enum Backend {
     #[default]
     Cpu,
     Wgpu(Arc<GpuContext>),
+    /// The batched runner's lockstep batcher over a real backend
+    /// ([`crate::experiment::runner::Lockstep`]): evaluators made from it hand their requests to
+    /// the batcher, which evaluates every episode's requests together.
+    Lockstep(Arc<crate::experiment::runner::Lockstep>),
 }
 
 impl Backend {
@@ -100,6 +104,7 @@ impl Backend {
         match self {
             Self::Cpu => "cpu",
             Self::Wgpu(_) => "wgpu",
+            Self::Lockstep(b) => b.backend().name(),
         }
     }
 
@@ -111,6 +116,7 @@ impl Backend {
                 n => format!("evaluator: cpu ({n} threads)"),
             },
             Self::Wgpu(ctx) => format!("evaluator: wgpu on {}", ctx.describe()),
+            Self::Lockstep(b) => format!("{}, batched", b.backend().describe()),
         }
     }
 
@@ -125,6 +131,7 @@ impl Backend {
         match self {
             Self::Cpu => Ok(()),
             Self::Wgpu(_) => Ok(GpuEvaluator::supports(params, library)?),
+            Self::Lockstep(b) => b.backend().check(params, library),
         }
     }
 
@@ -135,6 +142,7 @@ impl Backend {
         Ok(match self {
             Self::Cpu => Box::new(model),
             Self::Wgpu(ctx) => Box::new(GpuEvaluator::new(ctx.clone(), model)?),
+            Self::Lockstep(b) => Box::new(b.client(model)?),
         })
     }
 }

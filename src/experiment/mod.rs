@@ -1,4 +1,5 @@
-//! Experiments over many episodes: checks of the models, and (later) the batched runner,
-//! sweeps and records.
+//! Experiments over many episodes: checks of the models, the batched runner, and (later)
+//! sweeps.
 
 pub mod confusion;
+pub mod runner;

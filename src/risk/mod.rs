@@ -220,7 +220,7 @@ pub trait Evaluator: Send + Sync {
 
 /// The CPU reference evaluator (rayon over requests, and over a request's samples when the pool
 /// has several threads).
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct CpuEvaluator {
     pub params: RiskParams,
     pub library: ModeLibrary,
