@@ -1,5 +1,10 @@
 //! Episode figures: a top-down view of the road with every vehicle's path and footprints, and
-//! the speed profiles, drawn with plotters to PNG or SVG.
+//! the speed profiles, drawn with plotters to PNG or SVG ([`render_episode`]); and the
+//! reproduction's figures, each written as both PNG and SVG from recorded data: the paper's
+//! Fig. 1 ([`render_fig1`]: trajectories with footprints at t1..t5, the intent belief, CVaR and
+//! control over time), Fig. 2 ([`render_snapshot`]: the scene at one step with the belief),
+//! Fig. 3 ([`render_comparison`]: several planners from the same start) and histograms of a
+//! per-episode metric per planner ([`render_histograms`]).
 //!
 //! The top panel has an equal aspect ratio (one metre is as many pixels along x as along y); its
 //! height follows the shape of the scene within bounds, the speed panel takes the rest. Text is
@@ -19,6 +24,13 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
+
+mod figures;
+
+pub use figures::{
+    COMPARISON_SIZE, FIG1_SIZE, HISTOGRAM_SIZE, render_comparison, render_fig1, render_histograms,
+    render_snapshot, snapshot_size,
+};
 
 /// Why a figure could not be drawn.
 #[derive(Debug, thiserror::Error)]
@@ -90,27 +102,15 @@ pub fn render_episode(trace: &Trace, scenario: &Scenario, path: &Path) -> Result
     }
     ensure_font().map_err(&fail)?;
     let figure = Figure::new(trace, scenario);
-    // The bitmap backend picks its encoder from the file extension, so the temporary sibling
-    // keeps `.png` at its end.
-    let tmp = match format {
-        Format::Png => {
-            let mut t = crate::output::temp_path(path).into_os_string();
-            t.push(".png");
-            PathBuf::from(t)
-        }
-        Format::Svg => crate::output::temp_path(path),
-    };
-    let result = match format {
-        Format::Png => draw_png(&figure, &tmp),
-        Format::Svg => draw_svg(&figure, &tmp),
-    }
-    .and_then(|()| {
-        // Make the content durable before it becomes visible under its final name.
-        std::fs::File::open(&tmp)
-            .and_then(|f| f.sync_all())
-            .map_err(|e| format!("syncing {}: {e}", tmp.display()))
-    })
-    .and_then(|()| std::fs::rename(&tmp, path).map_err(|e| e.to_string()));
+    let tmp = temp_for(path, format);
+    let result = draw_file(&figure, FIGURE_SIZE, format, &tmp)
+        .and_then(|()| {
+            // Make the content durable before it becomes visible under its final name.
+            std::fs::File::open(&tmp)
+                .and_then(|f| f.sync_all())
+                .map_err(|e| format!("syncing {}: {e}", tmp.display()))
+        })
+        .and_then(|()| std::fs::rename(&tmp, path).map_err(|e| e.to_string()));
     if let Err(message) = result {
         let _ = std::fs::remove_file(&tmp);
         return Err(fail(message));
@@ -118,18 +118,49 @@ pub fn render_episode(trace: &Trace, scenario: &Scenario, path: &Path) -> Result
     Ok(())
 }
 
-/// Draws into a PNG at `tmp`. The backend is dropped before returning, so it cannot write the
-/// file again after a failure has been cleaned up.
-fn draw_png(figure: &Figure<'_>, tmp: &Path) -> Result<(), String> {
-    let root = BitMapBackend::new(tmp, FIGURE_SIZE).into_drawing_area();
-    figure.draw(&root)?;
-    root.present().map_err(err)
+/// Something that draws itself onto any plotters backend; `format` says which file the backend
+/// writes (for the little text the bitmap's rasteriser sets differently).
+trait Drawing {
+    fn draw<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+        format: Format,
+    ) -> Result<(), String>;
 }
 
-fn draw_svg(figure: &Figure<'_>, tmp: &Path) -> Result<(), String> {
-    let root = SVGBackend::new(tmp, FIGURE_SIZE).into_drawing_area();
-    figure.draw(&root)?;
-    root.present().map_err(err)
+/// The temporary sibling a figure of `format` at `path` is drawn into. The bitmap backend picks
+/// its encoder from the file extension, so a PNG's temporary name keeps `.png` at its end.
+fn temp_for(path: &Path, format: Format) -> PathBuf {
+    match format {
+        Format::Png => {
+            let mut t = crate::output::temp_path(path).into_os_string();
+            t.push(".png");
+            PathBuf::from(t)
+        }
+        Format::Svg => crate::output::temp_path(path),
+    }
+}
+
+/// Draws `drawing` at `size` pixels into `tmp` in `format`. The backend is dropped before
+/// returning, so it cannot write the file again after a failure has been cleaned up.
+fn draw_file(
+    drawing: &impl Drawing,
+    size: (u32, u32),
+    format: Format,
+    tmp: &Path,
+) -> Result<(), String> {
+    match format {
+        Format::Png => {
+            let root = BitMapBackend::new(tmp, size).into_drawing_area();
+            drawing.draw(&root, format)?;
+            root.present().map_err(err)
+        }
+        Format::Svg => {
+            let root = SVGBackend::new(tmp, size).into_drawing_area();
+            drawing.draw(&root, format)?;
+            root.present().map_err(err)
+        }
+    }
 }
 
 fn err<E: std::error::Error + Send + Sync>(e: DrawingAreaErrorKind<E>) -> String {
@@ -156,9 +187,53 @@ struct Figure<'a> {
     humans: Vec<Track>,
     /// Snapshot instants (s).
     snap_times: Vec<f64>,
+    /// The text beside the ego's footprint at each snapshot instant.
+    snap_labels: Vec<String>,
+    /// Whether the interacting human's footprints are labelled too (with the text of
+    /// `snap_labels` up to its first space).
+    label_humans: bool,
     t_range: (f64, f64),
     /// Time the maneuver completed and its verb, when it did.
     completed: Option<(f64, &'static str)>,
+}
+
+/// The maneuver's verb for a scenario kind: ("merge", "merged") or ("cross", "crossed").
+fn verbs(kind: ScenarioKind) -> (&'static str, &'static str) {
+    match kind {
+        ScenarioKind::Merge => ("merge", "merged"),
+        ScenarioKind::Intersection => ("cross", "crossed"),
+    }
+}
+
+/// The outcome in words: "success, time to merge 3.6 s", "collision", ...
+fn outcome_text(metrics: &crate::sim::EpisodeMetrics, kind: ScenarioKind) -> String {
+    match (metrics.outcome, metrics.time_to_complete) {
+        (Outcome::Success, Some(t)) => format!("success, time to {} {t:.1} s", verbs(kind).0),
+        (o, _) => o.name().replace('_', " "),
+    }
+}
+
+/// "merge · ours · seed 0 trial 0 · human aggressive · success, ... · min gap 3.7 m", or
+/// "merge · episode trace (no summary)" for a trace without a summary.
+fn episode_title(trace: &Trace, scenario: &Scenario) -> String {
+    match &trace.summary {
+        Some(s) => {
+            let m = &s.metrics;
+            let outcome = outcome_text(m, scenario.kind());
+            let gap = m
+                .min_gap
+                .map_or(String::new(), |g| format!(" · min gap {g:.1} m"));
+            format!(
+                "{} · {} · seed {} trial {} · human {} · {outcome}{gap}",
+                s.scenario,
+                s.planner,
+                s.seed,
+                s.trial,
+                s.human_type.name(),
+            )
+        }
+        None => format!("{} · episode trace (no summary)", scenario.kind()),
+    }
 }
 
 fn finite(p: &(f64, f64)) -> bool {
@@ -177,7 +252,8 @@ impl<'a> Figure<'a> {
             .map(|k| ((k * (n - 1)) as f64 / (SNAPSHOTS - 1) as f64).round() as usize)
             .collect();
         snap_rows.dedup();
-        let snap_times = snap_rows.iter().map(|&i| rows[i].t).collect();
+        let snap_times: Vec<f64> = snap_rows.iter().map(|&i| rows[i].t).collect();
+        let snap_labels = snap_times.iter().map(|t| format!("t={t:.1} s")).collect();
 
         let ego = Track {
             path: rows.iter().map(|r| (r.ego.x, r.ego.y)).collect(),
@@ -233,31 +309,8 @@ impl<'a> Figure<'a> {
             })
             .collect();
 
-        let verb = match scenario.kind() {
-            ScenarioKind::Merge => ("merge", "merged"),
-            ScenarioKind::Intersection => ("cross", "crossed"),
-        };
-        let title = match &trace.summary {
-            Some(s) => {
-                let m = &s.metrics;
-                let outcome = match (m.outcome, m.time_to_complete) {
-                    (Outcome::Success, Some(t)) => format!("success, time to {} {t:.1} s", verb.0),
-                    (o, _) => o.name().replace('_', " "),
-                };
-                let gap = m
-                    .min_gap
-                    .map_or(String::new(), |g| format!(" · min gap {g:.1} m"));
-                format!(
-                    "{} · {} · seed {} trial {} · human {} · {outcome}{gap}",
-                    s.scenario,
-                    s.planner,
-                    s.seed,
-                    s.trial,
-                    s.human_type.name(),
-                )
-            }
-            None => format!("{} · episode trace (no summary)", scenario.kind()),
-        };
+        let verb = verbs(scenario.kind());
+        let title = episode_title(trace, scenario);
         let completed = trace
             .summary
             .as_ref()
@@ -269,6 +322,8 @@ impl<'a> Figure<'a> {
             ego,
             humans,
             snap_times,
+            snap_labels,
+            label_humans: false,
             t_range: (rows[0].t, rows[n - 1].t),
             completed,
         }
@@ -317,7 +372,7 @@ impl<'a> Figure<'a> {
         (xs.0 - pad..xs.1 + pad, ys.0 - pad..ys.1 + pad)
     }
 
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+    fn draw_figure<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
         root.fill(&WHITE).map_err(err)?;
         let body = root
             .titled(&self.title, (FONT, 24).into_font().color(&BLACK))
@@ -429,40 +484,93 @@ impl<'a> Figure<'a> {
         Ok(())
     }
 
-    /// "t=… s" next to each of the ego's footprints, moved along until it overlaps no earlier
-    /// label.
+    /// The snapshot labels ("t=… s") next to each of the ego's footprints (and, with
+    /// `label_humans`, the short labels next to the interacting human's), each moved along until
+    /// it overlaps no earlier label.
     fn draw_time_labels<DB: DrawingBackend>(
         &self,
         chart: &mut Chart2d<'_, DB>,
         area: &DrawingArea<DB, Shift>,
     ) -> Result<(), String> {
-        let style = (FONT, 14).into_font().color(&EGO);
         let mut placed: Vec<(i32, i32, i32, i32)> = Vec::new();
-        for (c, &t) in self.ego.snapshots.iter().zip(&self.snap_times) {
-            let text = format!("t={t:.1} s");
+        let w = match &self.scenario.geometry {
+            Geometry::Merge(g) => g.lane_width,
+            Geometry::Intersection(g) => g.lane_width,
+        };
+        let merge = matches!(self.scenario.geometry, Geometry::Merge(_));
+        // Below the ramp for the merge, to the right of the northbound lane at the
+        // intersection; further out when that spot is taken.
+        let ego_labels = self
+            .ego
+            .snapshots
+            .iter()
+            .zip(self.snap_labels.iter().cloned());
+        let mut jobs: Vec<(&[Vec2; 4], String, bool)> =
+            ego_labels.map(|(c, text)| (c, text, false)).collect();
+        if self.label_humans
+            && let Some(h) = self.humans.first()
+        {
+            for (c, text) in h.snapshots.iter().zip(&self.snap_labels) {
+                let short = text.split(' ').next().unwrap_or_default().to_string();
+                jobs.push((c, short, true));
+            }
+        }
+        if let Geometry::Merge(g) = &self.scenario.geometry {
+            // The "merge point" label (drawn with the road) is taken.
+            let style = (FONT, 13).into_font().color(&BLACK);
+            let (tw, th) = area
+                .estimate_text_size("merge point", &style)
+                .map_err(err)?;
+            let (x, y) = chart.backend_coord(&(g.merge_point, 0.5 * w + 0.4));
+            let half = tw as i32 / 2 + 2;
+            placed.push((x - half, y - th as i32, x + half, y));
+        }
+        // Pixels per metre, from a span wide enough to be exact to a pixel.
+        let (px0, py0) = chart.backend_coord(&(0.0, 0.0));
+        let (px1, py1) = chart.backend_coord(&(100.0, 100.0));
+        let sx = f64::from(px1 - px0) / 100.0;
+        let sy = f64::from(py1 - py0) / 100.0;
+        if sx == 0.0 || sy == 0.0 {
+            return Ok(());
+        }
+        for (c, text, human) in jobs {
+            let color = if human { HUMAN } else { EGO };
+            let style = (FONT, 14).into_font().color(&color);
             let (tw, th) = area.estimate_text_size(&text, &style).map_err(err)?;
             let (tw, th) = (tw as i32, th as i32);
             let centre = Vec2::new(
                 0.25 * (c[0].x + c[1].x + c[2].x + c[3].x),
                 0.25 * (c[0].y + c[1].y + c[2].y + c[3].y),
             );
-            // Below the ramp for the merge, to the right of the northbound lane at the
-            // intersection; further out when that spot is taken.
-            let (anchor, step, pos) = match &self.scenario.geometry {
-                Geometry::Merge(g) => (
-                    (centre.x, -1.5 * g.lane_width - 0.6),
+            if !(centre.x.is_finite() && centre.y.is_finite()) {
+                continue;
+            }
+            let (anchor, step, pos) = match (merge, human) {
+                (true, false) => (
+                    (centre.x, -1.5 * w - 0.6),
                     (0, th + 2),
                     Pos::new(HPos::Center, VPos::Top),
                 ),
-                Geometry::Intersection(g) => (
-                    (g.lane_width + 0.6, centre.y),
+                (true, true) => (
+                    (centre.x, 0.5 * w + 0.6),
+                    (0, -(th + 2)),
+                    Pos::new(HPos::Center, VPos::Bottom),
+                ),
+                (false, false) => (
+                    (w + 0.6, centre.y),
                     (tw + 8, 0),
                     Pos::new(HPos::Left, VPos::Center),
                 ),
+                (false, true) => (
+                    (centre.x, -w - 0.6),
+                    (0, th + 2),
+                    Pos::new(HPos::Center, VPos::Top),
+                ),
             };
             let base = chart.backend_coord(&anchor);
-            let boxed = |(x, y): (i32, i32)| match pos.h_pos {
-                HPos::Left => (x, y - th / 2, x + tw, y + th / 2),
+            let boxed = |(x, y): (i32, i32)| match (pos.h_pos, pos.v_pos) {
+                (HPos::Left, _) => (x, y - th / 2, x + tw, y + th / 2),
+                (_, VPos::Bottom) => (x - tw / 2, y - th, x + tw / 2, y),
                 _ => (x - tw / 2, y, x + tw / 2, y + th),
             };
             let mut at = base;
@@ -475,10 +583,6 @@ impl<'a> Figure<'a> {
             }
             placed.push(boxed(at));
             // Back from pixels to chart coordinates for a chart-space element.
-            let (px0, py0) = chart.backend_coord(&(0.0, 0.0));
-            let (px1, py1) = chart.backend_coord(&(1.0, 1.0));
-            let sx = f64::from(px1 - px0);
-            let sy = f64::from(py1 - py0);
             let coord = (
                 anchor.0 + f64::from(at.0 - base.0) / sx,
                 anchor.1 + f64::from(at.1 - base.1) / sy,
@@ -617,6 +721,16 @@ impl<'a> Figure<'a> {
             .draw()
             .map_err(err)?;
         Ok(())
+    }
+}
+
+impl Drawing for Figure<'_> {
+    fn draw<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+        _format: Format,
+    ) -> Result<(), String> {
+        self.draw_figure(root)
     }
 }
 
