@@ -449,9 +449,16 @@ pub fn run_jobs(
                         .find(|(k, _)| *k == job.scenario)
                         .expect("every job's scenario is built")
                         .1;
-                    batcher.enter();
+                    // Planners that never evaluate stay out of the lockstep: the others would
+                    // otherwise wait for their episodes to end before every batch.
+                    let evaluates = job.planner.evaluates();
+                    if evaluates {
+                        batcher.enter();
+                    }
                     let record = run_job(job, scenario, &options.config, &lockstep, &mut []);
-                    batcher.leave();
+                    if evaluates {
+                        batcher.leave();
+                    }
                     let mut f = done.lock().unwrap_or_else(|e| e.into_inner());
                     (*f)(i, record);
                 }

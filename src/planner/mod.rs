@@ -7,12 +7,19 @@
 //! ([`Planner::diagnostic_names`]), which the recorders write into traces. A planner that cannot
 //! find a plan falls back to a safe action itself and says so in [`PlanStatus`].
 
+pub mod apih;
+pub mod apmp;
+pub mod baseline;
+pub mod ccmpc;
 pub mod idm;
 pub mod ours;
 
 use crate::scenario::Scenario;
 use crate::sim::vehicle::{EgoState, Lane, PathControl, PathState, UnicycleCommand};
 
+pub use apih::{ApIhParams, ApIhPlanner};
+pub use apmp::{ApMpParams, ApMpPlanner};
+pub use ccmpc::{CcMpcParams, CcMpcPlanner};
 pub use idm::{IdmPlanner, IdmPlannerParams};
 pub use ours::{OursParams, OursPlanner, PlannerConfig};
 
@@ -112,6 +119,15 @@ pub enum PlannerKind {
     OursNocvar,
     /// Ablation: flat belief (one mode per intent).
     OursFlat,
+    /// Baseline: active probing by information radius, then influencing (Wang, Lyu and Dolan
+    /// 2023).
+    ApIh,
+    /// Baseline: chance-constrained MPC against the Gaussian-mixture prediction, no probing (Ren,
+    /// Ahn and Kamgarpour 2022).
+    CcMpc,
+    /// Baseline: probing with flat multimodal predictions and a Wasserstein risk threshold
+    /// (Gadginmath et al. 2025).
+    ApMp,
 }
 
 impl PlannerKind {
@@ -122,13 +138,17 @@ impl PlannerKind {
             Self::OursNoprobe => "ours-noprobe",
             Self::OursNocvar => "ours-nocvar",
             Self::OursFlat => "ours-flat",
+            Self::ApIh => "ap-ih",
+            Self::CcMpc => "cc-mpc",
+            Self::ApMp => "ap-mp",
         }
     }
 
     /// Whether planners of this kind run the Monte Carlo evaluator (and so care about the
-    /// evaluator backend): the `ours` family does, `idm` does not.
+    /// evaluator backend): the `ours` family and `ap-mp` (its `E[H]`) do; `idm`, `ap-ih` and
+    /// `cc-mpc` (closed-form predictions only) do not.
     pub fn evaluates(self) -> bool {
-        !matches!(self, Self::Idm)
+        !matches!(self, Self::Idm | Self::ApIh | Self::CcMpc)
     }
 
     /// A fresh planner of this kind with its default parameters, evaluating on the CPU.
@@ -137,7 +157,8 @@ impl PlannerKind {
     }
 
     /// A fresh planner of this kind with the parameters of a planner file (the ablations apply
-    /// their one change on top of the file's `[ours]` table), evaluating on the CPU whatever the
+    /// their one change on top of the file's `[ours]` table; the baselines read their own
+    /// `[ap-ih]`, `[cc-mpc]` and `[ap-mp]` tables), evaluating on the CPU whatever the
     /// file's `backend` says (see [`PlannerKind::build_on`]).
     pub fn build_with(self, config: &ours::PlannerConfig) -> Box<dyn Planner> {
         self.build_on(config, &crate::backend::Backend::Cpu)
@@ -163,6 +184,11 @@ impl PlannerKind {
             Self::OursNoprobe => ours("ours-noprobe", p.no_probe()),
             Self::OursNocvar => ours("ours-nocvar", p.no_cvar()),
             Self::OursFlat => ours("ours-flat", p.flat()),
+            Self::ApIh => Box::new(ApIhPlanner::new(config.ap_ih, lib())),
+            Self::CcMpc => Box::new(CcMpcPlanner::new(config.cc_mpc, lib())),
+            Self::ApMp => {
+                Box::new(ApMpPlanner::new(config.ap_mp, lib()).with_backend(backend.clone()))
+            }
         }
     }
 }

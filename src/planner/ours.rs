@@ -254,9 +254,10 @@ impl OursParams {
     }
 }
 
-/// A planner parameter file (`experiments/planner.toml`): the evaluator `backend` and the
-/// `[ours]` table, every key optional with the paper's defaults; the ablations apply their one
-/// change on top.
+/// A planner parameter file (`experiments/planner.toml`): the evaluator `backend`, the
+/// `[ours]` table (the ablations apply their one change on top) and the baselines' `[ap-ih]`,
+/// `[cc-mpc]` and `[ap-mp]` tables, every table and key optional with its defaults (the paper's
+/// for `ours`, the tuned ones for the baselines).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlannerConfig {
@@ -268,6 +269,15 @@ pub struct PlannerConfig {
     pub backend: BackendChoice,
     #[serde(default)]
     pub ours: OursParams,
+    /// `ap-ih` ([`super::apih`]).
+    #[serde(default, rename = "ap-ih")]
+    pub ap_ih: super::apih::ApIhParams,
+    /// `cc-mpc` ([`super::ccmpc`]).
+    #[serde(default, rename = "cc-mpc")]
+    pub cc_mpc: super::ccmpc::CcMpcParams,
+    /// `ap-mp` ([`super::apmp`]).
+    #[serde(default, rename = "ap-mp")]
+    pub ap_mp: super::apmp::ApMpParams,
 }
 
 /// The shipped planner file (the defaults, documented).
@@ -291,6 +301,9 @@ impl PlannerConfig {
         })?;
         c.ours
             .validate()
+            .and_then(|()| c.ap_ih.validate())
+            .and_then(|()| c.cc_mpc.validate())
+            .and_then(|()| c.ap_mp.validate())
             .map_err(|m| format!("{source_name}: {m}"))?;
         Ok(c)
     }

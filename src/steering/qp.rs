@@ -26,6 +26,12 @@
 //! updates q, the CVaR row of A and b in place (clarabel's data updates; presolve and
 //! zero-dropping are off so the structure stays fixed). A failed or infeasible solve is a
 //! [`QpStatus`], never a panic.
+//!
+//! **Extra rows** (for the baselines, [`crate::planner::baseline`]): a QP built with
+//! [`SteeringQp::with_rows`] holds a fixed number of further soft linear inequalities
+//! `sum_t c_t . u_t <= b + sigma` ([`LinearRow`], sharing the slack sigma), given per solve to
+//! [`SteeringQp::solve_with_rows`]; unused ones are zero rows with a loose bound. A QP built with
+//! [`SteeringQp::new`] has none, and its matrices and solves are exactly those described above.
 
 use crate::sim::vehicle::{PathControl, PathState};
 use clarabel::algebra::CscMatrix;
@@ -107,7 +113,25 @@ pub struct SteeringQp {
     solver: Option<DefaultSolver<f64>>,
     q: Vec<f64>,
     b: Vec<f64>,
+    /// Extra linear inequality rows ([`LinearRow`]) the structure holds (0 for [`SteeringQp::new`]).
+    extra: usize,
 }
+
+/// An extra linear inequality of the QP over the per-step controls, soft through the shared
+/// slack `sigma` (the one the CVaR row uses, penalised by `beta`):
+/// `sum_t coeffs_t . u_t <= bound + sigma` (with `coeffs_t . u_t = coeffs_t.a_s u_t.a_s +
+/// coeffs_t.a_d u_t.a_d`; the coefficients are summed over each move-blocking block like the
+/// CVaR gradient). The baselines use them for linearised clearance and risk constraints
+/// ([`crate::planner::baseline`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinearRow {
+    /// Per-step coefficients, t = 0..N-1 (missing steps count as zero).
+    pub coeffs: Vec<PathControl>,
+    pub bound: f64,
+}
+
+/// The bound of an unused extra row (its coefficients are zero, so it never binds).
+const INACTIVE_ROW_BOUND: f64 = 1e3;
 
 impl std::fmt::Debug for SteeringQp {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -121,6 +145,13 @@ impl std::fmt::Debug for SteeringQp {
 impl SteeringQp {
     /// The QP for a horizon of `n` steps of `dt`, controls held over blocks of `block` steps.
     pub fn new(n: usize, dt: f64, weights: QpWeights, block: usize) -> Self {
+        Self::with_rows(n, dt, weights, block, 0)
+    }
+
+    /// [`SteeringQp::new`] with room for `extra` soft linear inequality rows ([`LinearRow`],
+    /// given to [`SteeringQp::solve_with_rows`]); rows not given in a solve are inactive. With
+    /// `extra = 0` this is exactly [`SteeringQp::new`].
+    pub fn with_rows(n: usize, dt: f64, weights: QpWeights, block: usize, extra: usize) -> Self {
         let block = block.clamp(1, n.max(1));
         let nb = n.div_ceil(block);
         let nu = 2 * n;
@@ -166,16 +197,25 @@ impl SteeringQp {
             colptr.push(rowval.len());
         }
         let p = CscMatrix::new(nv, nv, colptr, rowval, nzval);
-        // A: row 0 the CVaR row, row 1 -sigma <= 0, then +u_j <= hi_j and -u_j <= -lo_j.
-        let m = 2 + 4 * nb;
+        // A: row 0 the CVaR row, row 1 -sigma <= 0, then +u_j <= hi_j and -u_j <= -lo_j, then
+        // the extra rows (dense over the controls, -sigma).
+        let m = 2 + 4 * nb + extra;
         let (mut colptr, mut rowval, mut nzval) = (vec![0], Vec::new(), Vec::new());
         for j in 0..2 * nb {
             rowval.extend([0, 2 + 2 * j, 3 + 2 * j]);
             nzval.extend([0.0, 1.0, -1.0]);
+            for r in 0..extra {
+                rowval.push(2 + 4 * nb + r);
+                nzval.push(0.0);
+            }
             colptr.push(rowval.len());
         }
         rowval.extend([0, 1]);
         nzval.extend([-1.0, -1.0]);
+        for r in 0..extra {
+            rowval.push(2 + 4 * nb + r);
+            nzval.push(-1.0);
+        }
         colptr.push(rowval.len());
         let a = CscMatrix::new(m, nv, colptr, rowval, nzval);
         let settings = DefaultSettingsBuilder::default()
@@ -198,7 +238,13 @@ impl SteeringQp {
             solver: None,
             q: vec![0.0; nv],
             b: vec![0.0; m],
+            extra,
         }
+    }
+
+    /// How many extra rows the structure holds.
+    pub fn extra_rows(&self) -> usize {
+        self.extra
     }
 
     /// The terminal mean `mu_N(u)` of the linear model from `xi0`.
@@ -246,6 +292,24 @@ impl SteeringQp {
 
     /// Solves one iteration (module docs).
     pub fn solve(&mut self, d: &QpData<'_>) -> QpSolution {
+        self.solve_with_rows(d, &[])
+    }
+
+    /// [`SteeringQp::solve`] with extra soft linear rows (at most [`SteeringQp::extra_rows`];
+    /// more is a failed status, never a panic).
+    pub fn solve_with_rows(&mut self, d: &QpData<'_>, rows: &[LinearRow]) -> QpSolution {
+        if rows.len() > self.extra {
+            return QpSolution {
+                status: QpStatus::Failed(format!(
+                    "{} extra rows given, the structure holds {}",
+                    rows.len(),
+                    self.extra
+                )),
+                u: d.nominal.to_vec(),
+                slack: 0.0,
+                iterations: 0,
+            };
+        }
         let (n, nb, block) = (self.n, self.nb, self.block);
         let dt = self.dt;
         let w = self.weights;
@@ -293,9 +357,10 @@ impl SteeringQp {
             e.1 += d.nominal[t].a_d;
             e.2 += 1;
         }
+        let stride = 3 + self.extra;
         for b in 0..nb {
-            self.a.nzval[3 * (2 * b)] = gb[b].0;
-            self.a.nzval[3 * (2 * b + 1)] = gb[b].1;
+            self.a.nzval[stride * (2 * b)] = gb[b].0;
+            self.a.nzval[stride * (2 * b + 1)] = gb[b].1;
             let (u0s, u0d) = (mean[b].0 / mean[b].2 as f64, mean[b].1 / mean[b].2 as f64);
             let tr = d.trust_region;
             let (s_hi, d_hi) = (hi_s.min(u0s + tr), ad_max.min(u0d + tr));
@@ -309,6 +374,29 @@ impl SteeringQp {
             None => 1.0,
         };
         self.b[1] = 0.0;
+        // The extra rows: block sums of the coefficients (zero and a loose bound when unused).
+        for r in 0..self.extra {
+            let mut cb = vec![(0.0, 0.0); nb];
+            let bound = match rows.get(r) {
+                Some(row) => {
+                    for (t, c) in row.coeffs.iter().enumerate().take(n) {
+                        cb[blk(t)].0 += c.a_s;
+                        cb[blk(t)].1 += c.a_d;
+                    }
+                    row.bound
+                }
+                None => INACTIVE_ROW_BOUND,
+            };
+            for (b, c) in cb.iter().enumerate() {
+                self.a.nzval[stride * (2 * b) + 3 + r] = c.0;
+                self.a.nzval[stride * (2 * b + 1) + 3 + r] = c.1;
+            }
+            self.b[2 + 4 * nb + r] = if bound.is_finite() {
+                bound
+            } else {
+                INACTIVE_ROW_BOUND
+            };
+        }
         let solver = match &mut self.solver {
             Some(s) => {
                 let ok = s.update_q(&self.q).is_ok()
@@ -316,7 +404,7 @@ impl SteeringQp {
                     && s.update_A(&self.a.nzval).is_ok();
                 if !ok {
                     self.solver = None;
-                    return self.solve(d);
+                    return self.solve_with_rows(d, rows);
                 }
                 s
             }
