@@ -45,7 +45,7 @@
 
 use super::baseline::{
     self, Check, HumanPrediction, Setting, checked_steps, ego_variance, fallback, mode_qp,
-    mode_target, predict_human, rollout,
+    mode_target, observe, predict_human, rollout, unreset_fallback,
 };
 use super::{Observation, Plan, PlanStatus, Planner, PlannerContext};
 use crate::backend::Backend;
@@ -558,18 +558,7 @@ impl Planner for ApMpPlanner {
         let xi = obs.ego_path;
         let p = self.params;
         let Some(setting) = self.setting else {
-            return fallback(
-                &xi,
-                0.0,
-                &crate::sim::vehicle::EgoLimits {
-                    accel_min: -6.0,
-                    accel_max: 3.0,
-                    yaw_rate_max: 0.6,
-                    speed_max: 20.0,
-                },
-                p.lateral_accel_max,
-                "planner used before reset".into(),
-            );
+            return unreset_fallback(&xi, p.lateral_accel_max);
         };
         let lane_d = setting.lane_d(&xi);
         let fall = |why: String| fallback(&xi, lane_d, &setting.limits, p.lateral_accel_max, why);
@@ -583,17 +572,7 @@ impl Planner for ApMpPlanner {
         if obs.step == 0 {
             self.cruise_speed = (xi.s_dot + p.speed_gain).min(setting.limits.speed_max);
         }
-        let _ = self.tracker.observe(
-            &self.library,
-            &setting.interaction,
-            &xi,
-            hs,
-            hv,
-            setting.dt,
-            setting.sensor_velocity_sd,
-            p.gamma,
-        );
-        if self.tracker.filters.len() != self.library.num_modes() {
+        if !observe(&mut self.tracker, &self.library, &setting, h, &xi, p.gamma) {
             return fall("no valid observation of the human yet".into());
         }
         let pi = self.tracker.belief.pi();

@@ -114,6 +114,47 @@ pub fn fallback(
     }
 }
 
+/// The fallback of a planner asked to plan before `reset` (no scenario, so generic limits).
+pub fn unreset_fallback(xi: &PathState, lateral_accel_max: f64) -> Plan {
+    let limits = EgoLimits {
+        accel_min: -6.0,
+        accel_max: 3.0,
+        yaw_rate_max: 0.6,
+        speed_max: 20.0,
+    };
+    fallback(
+        xi,
+        0.0,
+        &limits,
+        lateral_accel_max,
+        "planner used before reset".into(),
+    )
+}
+
+/// Feeds the step's observation of the interacting human into the belief (a refused,
+/// non-finite observation keeps the belief as it was); returns whether every mode's filter is
+/// running, i.e. whether the belief can be planned on.
+pub fn observe(
+    tracker: &mut crate::belief::BeliefTracker,
+    library: &ModeLibrary,
+    setting: &Setting,
+    h: &super::ObservedVehicle,
+    xi: &PathState,
+    gamma: f64,
+) -> bool {
+    let _ = tracker.observe(
+        library,
+        &setting.interaction,
+        xi,
+        h.s,
+        h.v,
+        setting.dt,
+        setting.sensor_velocity_sd,
+        gamma,
+    );
+    tracker.filters.len() == library.num_modes()
+}
+
 /// The plan shifted by one step (the last control repeated): the MPC warm start.
 pub fn shift(plan: &[PathControl]) -> Vec<PathControl> {
     let mut v: Vec<PathControl> = plan.iter().skip(1).copied().collect();

@@ -39,7 +39,8 @@
 
 use super::baseline::{
     self, Check, ClearanceSpec, Setting, checked_steps, clearance_rows, ego_variance, fallback,
-    gaussian_cvar_factor, mode_qp, mode_target, predict_human, rollout, rows_needed,
+    gaussian_cvar_factor, mode_qp, mode_target, observe, predict_human, rollout, rows_needed,
+    unreset_fallback,
 };
 use super::{Observation, Plan, PlanStatus, Planner, PlannerContext};
 use crate::belief::BeliefTracker;
@@ -238,18 +239,7 @@ impl Planner for CcMpcPlanner {
         let xi = obs.ego_path;
         let p = self.params;
         let Some(setting) = self.setting else {
-            return fallback(
-                &xi,
-                0.0,
-                &crate::sim::vehicle::EgoLimits {
-                    accel_min: -6.0,
-                    accel_max: 3.0,
-                    yaw_rate_max: 0.6,
-                    speed_max: 20.0,
-                },
-                p.lateral_accel_max,
-                "planner used before reset".into(),
-            );
+            return unreset_fallback(&xi, p.lateral_accel_max);
         };
         let lane_d = setting.lane_d(&xi);
         let fall = |why: String| fallback(&xi, lane_d, &setting.limits, p.lateral_accel_max, why);
@@ -259,17 +249,7 @@ impl Planner for CcMpcPlanner {
         if obs.step == 0 {
             self.cruise_speed = (xi.s_dot + p.speed_gain).min(setting.limits.speed_max);
         }
-        let _ = self.tracker.observe(
-            &self.library,
-            &setting.interaction,
-            &xi,
-            h.s,
-            h.v,
-            setting.dt,
-            setting.sensor_velocity_sd,
-            p.gamma,
-        );
-        if self.tracker.filters.len() != self.library.num_modes() {
+        if !observe(&mut self.tracker, &self.library, &setting, h, &xi, p.gamma) {
             return fall("no valid observation of the human yet".into());
         }
         let t0 = std::time::Instant::now();
