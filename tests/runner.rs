@@ -35,7 +35,7 @@ fn jobs() -> Vec<Job> {
     v
 }
 
-fn run(batch: usize, threads: usize) -> Vec<EpisodeRecord> {
+fn run(batch: usize, threads: usize, traces: bool) -> Vec<EpisodeRecord> {
     let jobs = jobs();
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
@@ -49,8 +49,21 @@ fn run(batch: usize, threads: usize) -> Vec<EpisodeRecord> {
             &RunOptions {
                 batch,
                 config: PlannerConfig::default(),
+                traces,
             },
-            |i, r| out[i] = Some(r),
+            |i, r, trace| {
+                // A trace, when asked for, is the same episode's: one row per step and the
+                // final state, and the metrics of the record.
+                assert_eq!(trace.is_some(), traces);
+                if let Some(t) = trace {
+                    assert_eq!(t.rows.len(), r.steps as usize + 1);
+                    let m = &t.summary.as_ref().expect("a finished trace").metrics;
+                    assert_eq!(m.steps, r.steps);
+                    assert_eq!(m.success, r.success);
+                    assert_eq!(m.mean_velocity.to_bits(), r.mean_velocity.to_bits());
+                }
+                out[i] = Some(r)
+            },
         )
     });
     out.into_iter().map(|r| r.expect("every job ran")).collect()
@@ -70,8 +83,8 @@ fn records_do_not_depend_on_batch_size_or_threads() {
             )
         })
         .collect();
-    for (batch, threads) in [(1, 1), (8, 2), (3, 1)] {
-        let got = run(batch, threads);
+    for (batch, threads, traces) in [(1, 1, false), (8, 2, true), (3, 1, false)] {
+        let got = run(batch, threads, traces);
         for (a, b) in alone.iter().zip(&got) {
             assert_eq!(
                 a.outcome_key(),

@@ -8,12 +8,14 @@
 //!
 //! * [`records`]: per-episode records as polars frames and Parquet files;
 //! * [`tables`]: Tables I and II (Markdown, CSV, LaTeX) with the paper's numbers beside ours.
+//! * [`traces`]: per-step traces as polars frames and Parquet files.
 //!
 //! The polars side is kept out of the engine so that the engine builds and tests quickly.
 
 pub use polars;
 pub mod records;
 pub mod tables;
+pub mod traces;
 
 use std::f64::consts::SQRT_2;
 

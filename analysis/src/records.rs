@@ -1,8 +1,12 @@
 //! Per-episode records as polars frames and Parquet files.
 //!
-//! One row per episode, the columns of [`EpisodeRecord`] (`final_belief` and `belief_intents`
-//! are list columns). Files are written atomically (a temporary sibling, then a rename), so a
-//! reader never sees half a file; Python's polars and pandas (with pyarrow) read them.
+//! One row per episode, the columns of [`EpisodeRecord`], except that the final belief is one
+//! column per intent (`belief_aggressive`, `belief_neutral`, `belief_cooperative`: null for a
+//! planner without a belief), not two list columns: pandas cannot convert a list of polars'
+//! strings (`string_view`), and a column per intent is what an analysis wants anyway. Files
+//! are written atomically (a temporary sibling, then a rename), so a reader never sees half a
+//! file; Python's polars and pandas (with pyarrow) read them. Files of the first format (the
+//! belief as the list columns `final_belief` and `belief_intents`) are still read.
 
 use beliefsteer::experiment::runner::EpisodeRecord;
 use polars::prelude::*;
@@ -16,6 +20,9 @@ pub enum RecordsError {
     #[error("{path}: not a records file: {message}")]
     Format { path: String, message: String },
 }
+
+/// The prefix of the final-belief columns (`belief_cooperative`, ...).
+pub const BELIEF_PREFIX: &str = "belief_";
 
 /// The records as a frame (one row per record, in order).
 pub fn to_frame(records: &[EpisodeRecord]) -> PolarsResult<DataFrame> {
@@ -47,19 +54,26 @@ pub fn to_frame(records: &[EpisodeRecord]) -> PolarsResult<DataFrame> {
         "final_entropy" => floats(|r| r.final_entropy),
         "backend" => strings(|r| &r.backend),
     )?;
-    let belief: ListChunked = records
-        .iter()
-        .map(|r| Some(Series::new("".into(), r.final_belief.as_slice())))
-        .collect();
-    let intents: ListChunked = records
-        .iter()
-        .map(|r| {
-            let names: Vec<&str> = r.belief_intents.iter().map(String::as_str).collect();
-            Some(Series::new("".into(), names))
-        })
-        .collect();
-    df.with_column(belief.into_series().with_name("final_belief".into()).into())?;
-    df.with_column(intents.into_series().with_name("belief_intents".into()).into())?;
+    // The final belief, one column per intent (`belief_<intent>`, null where the planner has no
+    // belief over it), the intents in the order first met.
+    let mut intents: Vec<&str> = Vec::new();
+    for r in records {
+        for n in &r.belief_intents {
+            if !intents.contains(&n.as_str()) {
+                intents.push(n);
+            }
+        }
+    }
+    for name in intents {
+        let v: Vec<Option<f64>> = records
+            .iter()
+            .map(|r| {
+                let k = r.belief_intents.iter().position(|n| n == name)?;
+                r.final_belief.get(k).copied()
+            })
+            .collect();
+        df.with_column(Column::new(format!("{BELIEF_PREFIX}{name}").into(), v))?;
+    }
     Ok(df)
 }
 
@@ -70,14 +84,28 @@ pub fn write_parquet(path: &Path, records: &[EpisodeRecord]) -> Result<(), Recor
         message,
     };
     let mut df = to_frame(records).map_err(|e| io(e.to_string()))?;
+    write_frame(path, &mut df, "per-episode records")
+}
+
+/// Writes a frame to `path` as Parquet, atomically, with a `beliefsteer` key in the file's
+/// metadata saying `what` it holds.
+pub fn write_frame(path: &Path, df: &mut DataFrame, what: &str) -> Result<(), RecordsError> {
+    let meta = polars::io::parquet::write::KeyValueMetadata::from_static(vec![(
+        "beliefsteer".to_string(),
+        format!("{what} (beliefsteer {})", env!("CARGO_PKG_VERSION")),
+    )]);
     beliefsteer::output::commit_with(path, |tmp| -> Result<(), String> {
         let file = std::fs::File::create(tmp).map_err(|e| e.to_string())?;
         ParquetWriter::new(file)
-            .finish(&mut df)
+            .with_key_value_metadata(Some(meta))
+            .finish(df)
             .map_err(|e| e.to_string())?;
         Ok(())
     })
-    .map_err(|e| io(e.to_string()))
+    .map_err(|e| RecordsError::Io {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    })
 }
 
 /// Writes a frame as CSV, atomically (list columns are left out: CSV has no lists).
@@ -177,15 +205,25 @@ pub fn recorded_trials(df: &DataFrame) -> PolarsResult<Vec<(u64, u32)>> {
 
 /// The rows of experiment `seed` with trial < `trials`, sorted by planner and trial.
 pub fn keep_trials(df: DataFrame, seed: u64, trials: u32) -> PolarsResult<DataFrame> {
-    df
-        .lazy()
+    df.lazy()
         .filter(col("seed").eq(lit(seed)).and(col("trial").lt(lit(trials))))
         .sort(["planner", "trial"], SortMultipleOptions::default())
         .collect()
 }
 
+/// The final-belief columns of a frame: `(intent, values)` in column order.
+fn belief_columns(df: &DataFrame) -> PolarsResult<Vec<(String, Float64Chunked)>> {
+    df.columns()
+        .iter()
+        .filter_map(|c| {
+            let name = c.name().strip_prefix(BELIEF_PREFIX)?;
+            Some(c.f64().map(|v| (name.to_string(), v.clone())))
+        })
+        .collect()
+}
 
-/// Records back from a frame written by [`write_parquet`] (or read from such a file).
+/// Records back from a frame written by [`write_parquet`] (or read from such a file). A
+/// record's intents come back in the frame's column order.
 pub fn from_frame(df: &DataFrame) -> PolarsResult<Vec<EpisodeRecord>> {
     let s = |c: &str| -> PolarsResult<Vec<String>> {
         Ok(df
@@ -203,9 +241,8 @@ pub fn from_frame(df: &DataFrame) -> PolarsResult<Vec<EpisodeRecord>> {
             .map(|x| x.unwrap_or(f64::NAN))
             .collect())
     };
-    let o = |c: &str| -> PolarsResult<Vec<Option<f64>>> {
-        Ok(df.column(c)?.f64()?.iter().collect())
-    };
+    let o =
+        |c: &str| -> PolarsResult<Vec<Option<f64>>> { Ok(df.column(c)?.f64()?.iter().collect()) };
     let u = |c: &str| -> PolarsResult<Vec<u32>> {
         Ok(df
             .column(c)?
@@ -244,23 +281,30 @@ pub fn from_frame(df: &DataFrame) -> PolarsResult<Vec<EpisodeRecord>> {
     let dur = f("duration")?;
     let ent = f("final_entropy")?;
     let backend = s("backend")?;
-    let belief = df.column("final_belief")?.list()?.clone();
-    let intents = df.column("belief_intents")?.list()?.clone();
+    let beliefs = belief_columns(df)?;
+    // Files of the first format held the belief as two list columns.
+    let lists = match (df.column("final_belief"), df.column("belief_intents")) {
+        (Ok(b), Ok(n)) => Some((b.list()?.clone(), n.list()?.clone())),
+        _ => None,
+    };
     let mut out = Vec::with_capacity(df.height());
     for i in 0..df.height() {
-        let (b, n) = (belief.get_as_series(i), intents.get_as_series(i));
-        let b: Vec<f64> = match b {
-            Some(s) => s.f64()?.iter().map(|x| x.unwrap_or(f64::NAN)).collect(),
-            None => Vec::new(),
-        };
-        let n: Vec<String> = match n {
-            Some(s) => s
-                .str()?
-                .iter()
-                .map(|x| x.unwrap_or("").to_string())
-                .collect(),
-            None => Vec::new(),
-        };
+        let mut b = Vec::new();
+        let mut n = Vec::new();
+        for (name, col) in &beliefs {
+            if let Some(x) = col.get(i) {
+                n.push(name.clone());
+                b.push(x);
+            }
+        }
+        if let Some((bl, nl)) = &lists {
+            if let Some(s) = bl.get_as_series(i) {
+                b.extend(s.f64()?.iter().map(|x| x.unwrap_or(f64::NAN)));
+            }
+            if let Some(s) = nl.get_as_series(i) {
+                n.extend(s.str()?.iter().map(|x| x.unwrap_or("").to_string()));
+            }
+        }
         out.push(EpisodeRecord {
             scenario: scenario[i].clone(),
             planner: planner[i].clone(),
@@ -287,4 +331,20 @@ pub fn from_frame(df: &DataFrame) -> PolarsResult<Vec<EpisodeRecord>> {
         });
     }
     Ok(out)
+}
+
+/// The frame without its belief columns (both formats): what frames of planners with and
+/// without a belief share, so that they stack.
+pub fn without_beliefs(df: DataFrame) -> DataFrame {
+    let drop: Vec<PlSmallStr> = df
+        .get_column_names()
+        .into_iter()
+        .filter(|c| {
+            c.starts_with(BELIEF_PREFIX)
+                || c.as_str() == "final_belief"
+                || c.as_str() == "belief_intents"
+        })
+        .cloned()
+        .collect();
+    df.drop_many(drop)
 }

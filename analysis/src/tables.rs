@@ -20,8 +20,18 @@ pub const METRICS: [(&str, &str, &str, &str); 5] = [
     ("time_to_complete", "Time to merge", "Time to cross", "s"),
     ("min_gap", "Gap to vehicle", "Gap to vehicle", "m"),
     ("mean_velocity", "Velocity", "Velocity", "m/s"),
-    ("mean_abs_long_jerk", "Longitudinal jerk", "Longitudinal jerk", "m/s^3"),
-    ("mean_abs_angular_jerk", "Angular jerk", "Angular jerk", "rad/s^3"),
+    (
+        "mean_abs_long_jerk",
+        "Longitudinal jerk",
+        "Longitudinal jerk",
+        "m/s^3",
+    ),
+    (
+        "mean_abs_angular_jerk",
+        "Angular jerk",
+        "Angular jerk",
+        "rad/s^3",
+    ),
 ];
 
 /// The column order: the baselines, ours, the ablations, the reference.
@@ -71,7 +81,12 @@ pub const PAPER_MERGE: PaperTable = PaperTable {
         [(9.54, 3.60), (9.84, 2.10), (8.10, 2.20), (7.60, 2.29)],
         [(8.35, 1.06), (7.90, 1.08), (8.01, 1.17), (8.88, 1.02)],
         [(0.31, 0.18), (0.28, 0.19), (0.21, 0.22), (0.22, 0.16)],
-        [(0.0152, 0.0121), (0.0184, 0.0110), (0.0176, 0.0105), (0.0149, 0.0098)],
+        [
+            (0.0152, 0.0121),
+            (0.0184, 0.0110),
+            (0.0176, 0.0105),
+            (0.0149, 0.0098),
+        ],
     ],
 };
 
@@ -92,7 +107,10 @@ pub const PAPER_INTERSECTION: PaperTable = PaperTable {
 pub fn planner_stats(df: &DataFrame) -> PolarsResult<Vec<PlannerStats>> {
     let mut aggs = vec![
         len().alias("episodes"),
-        col("success").cast(DataType::UInt64).sum().alias("successes"),
+        col("success")
+            .cast(DataType::UInt64)
+            .sum()
+            .alias("successes"),
     ];
     for (m, ..) in METRICS {
         // Undefined metrics are null; NaN would poison the means.

@@ -8,6 +8,7 @@ use beliefsteer::scenario::{ConfigError, Scenario, ScenarioConfig, ScenarioKind}
 use beliefsteer::sim::{TraceRecorder, run_episode};
 use clap::{Args, Parser, Subcommand};
 
+mod figures;
 mod reproduce;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -146,6 +147,13 @@ struct ReproduceArgs {
     /// A planner parameter file (experiments/planner.toml's form).
     #[arg(long, value_name = "FILE")]
     planner_config: Option<PathBuf>,
+    /// Also keep every episode's per-step trace, as Parquet under OUT/traces/ (one file per
+    /// scenario and planner; large: about 100 rows per episode).
+    #[arg(long)]
+    traces: bool,
+    /// Skip the figures (OUT/figures/).
+    #[arg(long)]
+    no_figures: bool,
 }
 
 #[derive(Args)]
@@ -481,6 +489,8 @@ fn reproduce_cmd(args: ReproduceArgs) -> anyhow::Result<()> {
         seed: args.seed,
         batch,
         config: planner_config,
+        traces: args.traces,
+        figures: !args.no_figures,
     };
     let tables = reproduce::reproduce(&plan, &backend)?;
     for t in &tables {
@@ -494,12 +504,21 @@ fn reproduce_cmd(args: ReproduceArgs) -> anyhow::Result<()> {
         );
     }
     err!(
-        "reproduce: {} in {:.1} s ({}; B = {batch}); records in {}, tables in {}",
-        if evaluates { "done" } else { "done (no planner evaluates)" },
+        "reproduce: {} in {:.1} s ({}; B = {batch}); records in {}, tables in {}{}",
+        if evaluates {
+            "done"
+        } else {
+            "done (no planner evaluates)"
+        },
         started.elapsed().as_secs_f64(),
         backend.describe(),
         args.out.join("records").display(),
-        args.out.join("tables").display()
+        args.out.join("tables").display(),
+        if args.no_figures {
+            String::new()
+        } else {
+            format!(", figures in {}", args.out.join("figures").display())
+        }
     );
     Ok(())
 }

@@ -8,13 +8,23 @@
 //! recorded trial. When every trial of a scenario and planner is recorded, its parts are
 //! consolidated into `OUT/records/SCENARIO-PLANNER.parquet` (sorted by trial), and the tables
 //! are built from those files only, so an interrupted-and-resumed run ends with exactly the
-//! tables of an uninterrupted one.
+//! tables of an uninterrupted one. The figures follow, from those records (see
+//! [`crate::figures`]).
+//!
+//! With `--traces`, each episode's per-step trace is kept too: trace parts under
+//! `OUT/trace-parts/SCENARIO-PLANNER/` (each committed before the records of the same episodes,
+//! so a recorded episode never lacks its trace), consolidated into
+//! `OUT/traces/SCENARIO-PLANNER.parquet` (one row per state, sorted by trial and step). Traces
+//! are recorded for the episodes an invocation runs: resuming with `--traces` a run that was
+//! started without it keeps traces of the remaining episodes only (the command says how many
+//! are missing).
 
 use anyhow::Context as _;
 use beliefsteer::backend::Backend;
 use beliefsteer::experiment::runner::{EpisodeRecord, Job, RunOptions, run_jobs};
 use beliefsteer::planner::{PlannerConfig, PlannerKind};
 use beliefsteer::scenario::ScenarioKind;
+use beliefsteer::sim::Trace;
 use beliefsteer_analysis::records;
 use beliefsteer_analysis::tables::ScenarioTable;
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
@@ -38,6 +48,10 @@ pub struct Plan {
     pub seed: u64,
     pub batch: usize,
     pub config: PlannerConfig,
+    /// Keep each episode's per-step trace (`OUT/traces/`).
+    pub traces: bool,
+    /// Draw the figures (`OUT/figures/`).
+    pub figures: bool,
 }
 
 fn group_name(s: ScenarioKind, p: PlannerKind) -> String {
@@ -45,7 +59,12 @@ fn group_name(s: ScenarioKind, p: PlannerKind) -> String {
 }
 
 /// The recorded trials of each group, read from its parts and consolidated file.
-fn recorded(out: &Path, s: ScenarioKind, p: PlannerKind, seed: u64) -> anyhow::Result<BTreeSet<u32>> {
+fn recorded(
+    out: &Path,
+    s: ScenarioKind,
+    p: PlannerKind,
+    seed: u64,
+) -> anyhow::Result<BTreeSet<u32>> {
     let mut done = BTreeSet::new();
     let name = group_name(s, p);
     let mut files = Vec::new();
@@ -71,12 +90,28 @@ fn recorded(out: &Path, s: ScenarioKind, p: PlannerKind, seed: u64) -> anyhow::R
 /// Pending records of one group, committed as parts.
 struct Parts {
     pending: BTreeMap<String, Vec<EpisodeRecord>>,
+    pending_traces: BTreeMap<String, Vec<(Job, Trace)>>,
     last_flush: Instant,
     written: usize,
 }
 
 impl Parts {
     fn flush(&mut self, out: &Path) -> anyhow::Result<()> {
+        // Traces first: a record committed without its trace would never get one.
+        for (group, traces) in std::mem::take(&mut self.pending_traces) {
+            if traces.is_empty() {
+                continue;
+            }
+            let dir = out.join("trace-parts").join(&group);
+            std::fs::create_dir_all(&dir).with_context(|| dir.display().to_string())?;
+            let first = traces.iter().map(|(j, _)| j.trial).min().unwrap_or(0);
+            let path = dir.join(format!(
+                "part-{first:06}-{:06}-{}.parquet",
+                self.written,
+                std::process::id()
+            ));
+            beliefsteer_analysis::traces::write_parquet(&path, &traces)?;
+        }
         for (group, recs) in std::mem::take(&mut self.pending) {
             if recs.is_empty() {
                 continue;
@@ -140,6 +175,7 @@ pub fn reproduce(plan: &Plan, backend: &Backend) -> anyhow::Result<Vec<ScenarioT
     }
     let parts = Mutex::new(Parts {
         pending: BTreeMap::new(),
+        pending_traces: BTreeMap::new(),
         last_flush: Instant::now(),
         written: 0,
     });
@@ -151,8 +187,9 @@ pub fn reproduce(plan: &Plan, backend: &Backend) -> anyhow::Result<Vec<ScenarioT
         &RunOptions {
             batch: plan.batch,
             config: plan.config,
+            traces: plan.traces,
         },
-        |i, record| {
+        |i, record, trace| {
             let job = &jobs[i];
             {
                 let mut bars = bar_of.lock().unwrap_or_else(|e| e.into_inner());
@@ -164,14 +201,23 @@ pub fn reproduce(plan: &Plan, backend: &Backend) -> anyhow::Result<Vec<ScenarioT
                 }
             }
             let mut p = parts.lock().unwrap_or_else(|e| e.into_inner());
+            if let Some(trace) = trace {
+                p.pending_traces
+                    .entry(group_name(job.scenario, job.planner))
+                    .or_default()
+                    .push((*job, trace));
+            }
             p.pending
                 .entry(group_name(job.scenario, job.planner))
                 .or_default()
                 .push(record);
-            if p.last_flush.elapsed() >= Duration::from_secs(2) {
-                if let Err(e) = p.flush(&plan.out) {
-                    failure.lock().unwrap_or_else(|e| e.into_inner()).get_or_insert(e);
-                }
+            if p.last_flush.elapsed() >= Duration::from_secs(2)
+                && let Err(e) = p.flush(&plan.out)
+            {
+                failure
+                    .lock()
+                    .unwrap_or_else(|e| e.into_inner())
+                    .get_or_insert(e);
             }
         },
     );
@@ -189,6 +235,7 @@ pub fn reproduce(plan: &Plan, backend: &Backend) -> anyhow::Result<Vec<ScenarioT
     let records_dir = plan.out.join("records");
     std::fs::create_dir_all(&records_dir)?;
     let mut frames: BTreeMap<&'static str, Vec<PathBuf>> = BTreeMap::new();
+    let mut by_scenario: BTreeMap<ScenarioKind, Vec<EpisodeRecord>> = BTreeMap::new();
     for &s in &plan.scenarios {
         for &p in &plan.planners {
             let name = group_name(s, p);
@@ -221,10 +268,8 @@ pub fn reproduce(plan: &Plan, backend: &Backend) -> anyhow::Result<Vec<ScenarioT
                 plan.trials
             );
             // Keep records of trials beyond this run's count (an earlier, larger run).
-            let extra: Vec<EpisodeRecord> = recs
-                .range(plan.trials..)
-                .map(|(_, r)| r.clone())
-                .collect();
+            let extra: Vec<EpisodeRecord> =
+                recs.range(plan.trials..).map(|(_, r)| r.clone()).collect();
             let mut all = want;
             all.extend(extra);
             records::write_parquet(&whole, &all)?;
@@ -232,7 +277,18 @@ pub fn reproduce(plan: &Plan, backend: &Backend) -> anyhow::Result<Vec<ScenarioT
                 std::fs::remove_dir_all(&parts_dir)
                     .with_context(|| parts_dir.display().to_string())?;
             }
+            let traced = consolidate_traces(&plan.out, &name)?;
+            if plan.traces && traced < plan.trials as usize {
+                eprintln!(
+                    "{name}: traces of {traced} of {} trials (the others ran without --traces)",
+                    plan.trials
+                );
+            }
             frames.entry(s.name()).or_default().push(whole);
+            by_scenario
+                .entry(s)
+                .or_default()
+                .extend(all.into_iter().filter(|r| r.trial < plan.trials));
         }
     }
     let _ = std::fs::remove_dir(plan.out.join("parts"));
@@ -243,7 +299,7 @@ pub fn reproduce(plan: &Plan, backend: &Backend) -> anyhow::Result<Vec<ScenarioT
     for (scenario, files) in frames {
         let mut df: Option<beliefsteer_analysis::polars::prelude::DataFrame> = None;
         for f in files {
-            let part = records::read_parquet(&f)?;
+            let part = records::without_beliefs(records::read_parquet(&f)?);
             df = Some(match df {
                 None => part,
                 Some(mut a) => {
@@ -269,6 +325,40 @@ pub fn reproduce(plan: &Plan, backend: &Backend) -> anyhow::Result<Vec<ScenarioT
         w(format!("{stem}.tex"), table.latex())?;
         tables.push(table);
     }
+    if plan.figures {
+        crate::figures::figures(&crate::figures::FigureInputs {
+            out: &plan.out,
+            seed: plan.seed,
+            config: &plan.config,
+            backend,
+            records: &by_scenario,
+        })?;
+    }
     Ok(tables)
 }
 
+/// Merges a group's trace parts into `OUT/traces/GROUP.parquet`; returns the number of this
+/// group's episodes with a trace (0 when it has none).
+fn consolidate_traces(out: &Path, name: &str) -> anyhow::Result<usize> {
+    let whole = out.join("traces").join(format!("{name}.parquet"));
+    let parts_dir = out.join("trace-parts").join(name);
+    let mut files = Vec::new();
+    if whole.is_file() {
+        files.push(whole.clone());
+    }
+    let has_parts = parts_dir.is_dir();
+    if has_parts {
+        files.extend(records::parquet_files(&parts_dir)?);
+    }
+    let Some(mut df) = beliefsteer_analysis::traces::merge_files(&files)? else {
+        return Ok(0);
+    };
+    if has_parts {
+        std::fs::create_dir_all(out.join("traces"))?;
+        beliefsteer_analysis::traces::write_frame(&whole, &mut df)?;
+        std::fs::remove_dir_all(&parts_dir).with_context(|| parts_dir.display().to_string())?;
+        let _ = std::fs::remove_dir(out.join("trace-parts"));
+    }
+    let episodes: BTreeSet<(u64, u32)> = records::recorded_trials(&df)?.into_iter().collect();
+    Ok(episodes.len())
+}

@@ -21,6 +21,7 @@ use crate::planner::{PlannerConfig, PlannerKind};
 use crate::risk::{CpuEvaluator, Evaluation, Evaluator, Request, RequestKey, Snapshot};
 use crate::scenario::{Scenario, ScenarioKind};
 use crate::sim::episode::{FinalRecord, StepRecord};
+use crate::sim::trace::{Trace, TraceRecorder};
 use crate::sim::vehicle::PathControl;
 use crate::sim::{EpisodeSummary, Recorder, run_episode};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -414,16 +415,19 @@ pub struct RunOptions {
     /// B, episodes in lockstep (episode threads).
     pub batch: usize,
     pub config: PlannerConfig,
+    /// Also record each episode's per-step [`Trace`] and hand it to `done`.
+    pub traces: bool,
 }
 
-/// Runs `jobs` with B episodes in lockstep on `backend`, calling `done(index, record)` (from
-/// the episode threads, one at a time) as each finishes. Records arrive in completion order;
-/// each carries its job's identity.
+/// Runs `jobs` with B episodes in lockstep on `backend`, calling `done(index, record, trace)`
+/// (from the episode threads, one at a time) as each finishes; `trace` is the episode's
+/// per-step trace when [`RunOptions::traces`] is set, else `None`. Records arrive in completion
+/// order; each carries its job's identity.
 pub fn run_jobs(
     jobs: &[Job],
     backend: &Backend,
     options: &RunOptions,
-    done: impl FnMut(usize, EpisodeRecord) + Send,
+    done: impl FnMut(usize, EpisodeRecord, Option<Trace>) + Send,
 ) {
     let scenarios: Vec<(ScenarioKind, Scenario)> =
         [ScenarioKind::Merge, ScenarioKind::Intersection]
@@ -455,12 +459,18 @@ pub fn run_jobs(
                     if evaluates {
                         batcher.enter();
                     }
-                    let record = run_job(job, scenario, &options.config, &lockstep, &mut []);
+                    let mut tracer = TraceRecorder::default();
+                    let mut extra: Vec<&mut dyn Recorder> = Vec::new();
+                    if options.traces {
+                        extra.push(&mut tracer);
+                    }
+                    let record = run_job(job, scenario, &options.config, &lockstep, &mut extra);
                     if evaluates {
                         batcher.leave();
                     }
+                    let trace = options.traces.then_some(tracer.trace);
                     let mut f = done.lock().unwrap_or_else(|e| e.into_inner());
-                    (*f)(i, record);
+                    (*f)(i, record, trace);
                 }
             });
         }

@@ -8,5 +8,5 @@ pub mod world;
 
 pub use episode::{EpisodeSummary, FinalRecord, Recorder, StepRecord, run_episode};
 pub use metrics::{EpisodeMetrics, MetricsAccumulator, Outcome};
-pub use trace::{Trace, TraceRecorder};
+pub use trace::{Trace, TraceColumns, TraceRecorder};
 pub use world::World;

@@ -99,16 +99,47 @@ fn num(out: &mut String, x: f64) {
     }
 }
 
+/// A trace as columns: every numeric column (NaN where a cell does not apply) and the fallback
+/// reasons. The CSV form and the Parquet traces of `beliefsteer reproduce --traces` are both
+/// written from this, so they have the same columns.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TraceColumns {
+    /// Names and values of the numeric columns, in the CSV's order (without `fallback`).
+    pub numeric: Vec<(String, Vec<f64>)>,
+    /// The planner's fallback reason per row (`None` on nominal steps and the final row).
+    pub fallback: Vec<Option<String>>,
+}
+
+impl TraceColumns {
+    /// Where `fallback` sits among the CSV's columns (after `planner_ms`).
+    pub const FALLBACK_POSITION: usize = 16;
+}
+
 impl Trace {
-    /// The trace as CSV: one row per state, columns documented in the header; cells that do
-    /// not apply (the final row's controls, NaN diagnostics) are empty.
-    pub fn to_csv(&self) -> String {
-        let nh = self.lanes.len();
-        let mut out = String::from(
-            "step,t,ego_x,ego_y,ego_heading,ego_v,ego_s,ego_s_dot,ego_d,ego_d_dot,\
-             nu_a_s,nu_a_d,cmd_accel,cmd_yaw_rate,gap,planner_ms,fallback",
-        );
-        for i in 0..nh {
+    /// The trace as columns (see [`TraceColumns`]).
+    pub fn columns(&self) -> TraceColumns {
+        let mut names: Vec<String> = [
+            "step",
+            "t",
+            "ego_x",
+            "ego_y",
+            "ego_heading",
+            "ego_v",
+            "ego_s",
+            "ego_s_dot",
+            "ego_d",
+            "ego_d_dot",
+            "nu_a_s",
+            "nu_a_d",
+            "cmd_accel",
+            "cmd_yaw_rate",
+            "gap",
+            "planner_ms",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        for i in 0..self.lanes.len() {
             for c in [
                 "s",
                 "v",
@@ -120,56 +151,106 @@ impl Trace {
                 "obs_s",
                 "obs_v",
             ] {
-                let _ = write!(out, ",h{i}_{c}");
+                names.push(format!("h{i}_{c}"));
             }
         }
-        for d in &self.diagnostic_names {
-            let _ = write!(out, ",{d}");
-        }
-        out.push('\n');
+        names.extend(self.diagnostic_names.iter().cloned());
+        let mut values: Vec<Vec<f64>> = vec![Vec::with_capacity(self.rows.len()); names.len()];
+        let mut fallback = Vec::with_capacity(self.rows.len());
+        let nan = f64::NAN;
         for r in &self.rows {
-            let _ = write!(out, "{}", r.step);
-            for x in [r.t, r.ego.x, r.ego.y, r.ego.heading, r.ego.v] {
-                num(&mut out, x);
-            }
-            let p = r.ego_path;
-            for x in [p.s, p.s_dot, p.d, p.d_dot] {
-                num(&mut out, x);
-            }
             let a = r.action.as_ref();
-            let nan = f64::NAN;
-            num(&mut out, a.map_or(nan, |a| a.control.a_s));
-            num(&mut out, a.map_or(nan, |a| a.control.a_d));
-            num(&mut out, a.map_or(nan, |a| a.command.accel));
-            num(&mut out, a.map_or(nan, |a| a.command.yaw_rate));
-            num(&mut out, r.gap.unwrap_or(nan));
-            num(&mut out, a.map_or(nan, |a| 1e3 * a.planner_seconds));
-            out.push(',');
-            if let Some(why) = a.and_then(|a| a.fallback.as_deref()) {
-                // Reasons are planner-written text: quote them.
-                let _ = write!(out, "\"{}\"", why.replace('"', "\"\""));
-            }
-            for (i, (h, lane)) in r.humans.iter().zip(&self.lanes).enumerate() {
-                let pos = lane.point(h.s);
-                for x in [h.s, h.v, pos.x, pos.y] {
-                    num(&mut out, x);
-                }
+            let p = r.ego_path;
+            let mut row = vec![
+                f64::from(r.step),
+                r.t,
+                r.ego.x,
+                r.ego.y,
+                r.ego.heading,
+                r.ego.v,
+                p.s,
+                p.s_dot,
+                p.d,
+                p.d_dot,
+                a.map_or(nan, |a| a.control.a_s),
+                a.map_or(nan, |a| a.control.a_d),
+                a.map_or(nan, |a| a.command.accel),
+                a.map_or(nan, |a| a.command.yaw_rate),
+                r.gap.unwrap_or(nan),
+                a.map_or(nan, |a| 1e3 * a.planner_seconds),
+            ];
+            for (i, lane) in self.lanes.iter().enumerate() {
+                let (hs, hv, x, y) = match r.humans.get(i) {
+                    Some(h) => {
+                        let pos = lane.point(h.s);
+                        (h.s, h.v, pos.x, pos.y)
+                    }
+                    None => (nan, nan, nan, nan),
+                };
                 let d = a.and_then(|a| a.decisions.get(i));
-                num(&mut out, d.map_or(nan, |d| d.accel));
-                num(&mut out, d.map_or(nan, |d| d.plan_accel));
-                num(&mut out, d.map_or(nan, |d| d.perceived_risk));
                 let o = a.and_then(|a| a.observed.get(i));
-                num(&mut out, o.map_or(nan, |o| o.0));
-                num(&mut out, o.map_or(nan, |o| o.1));
+                row.extend([
+                    hs,
+                    hv,
+                    x,
+                    y,
+                    d.map_or(nan, |d| d.accel),
+                    d.map_or(nan, |d| d.plan_accel),
+                    d.map_or(nan, |d| d.perceived_risk),
+                    o.map_or(nan, |o| o.0),
+                    o.map_or(nan, |o| o.1),
+                ]);
             }
             for k in 0..self.diagnostic_names.len() {
-                num(
-                    &mut out,
-                    a.and_then(|a| a.diagnostics.get(k).copied()).unwrap_or(nan),
-                );
+                row.push(a.and_then(|a| a.diagnostics.get(k).copied()).unwrap_or(nan));
             }
+            for (col, x) in values.iter_mut().zip(row) {
+                col.push(x);
+            }
+            fallback.push(a.and_then(|a| a.fallback.clone()));
+        }
+        TraceColumns {
+            numeric: names.into_iter().zip(values).collect(),
+            fallback,
+        }
+    }
+
+    /// The trace as CSV: one row per state, columns documented in the header; cells that do
+    /// not apply (the final row's controls, NaN diagnostics) are empty.
+    pub fn to_csv(&self) -> String {
+        let cols = self.columns();
+        let at = TraceColumns::FALLBACK_POSITION.min(cols.numeric.len());
+        let mut header: Vec<&str> = cols.numeric.iter().map(|(n, _)| n.as_str()).collect();
+        header.insert(at, "fallback");
+        let mut out = header.join(",");
+        out.push('\n');
+        for (i, why) in cols.fallback.iter().enumerate() {
+            let mut line = String::new();
+            for (j, (_, col)) in cols.numeric.iter().enumerate() {
+                if j == at {
+                    fallback_cell(&mut line, why.as_deref());
+                }
+                if j == 0 {
+                    // The step, an integer.
+                    let _ = write!(line, "{}", col[i]);
+                } else {
+                    num(&mut line, col[i]);
+                }
+            }
+            if at == cols.numeric.len() {
+                fallback_cell(&mut line, why.as_deref());
+            }
+            out.push_str(&line);
             out.push('\n');
         }
         out
+    }
+}
+
+fn fallback_cell(out: &mut String, why: Option<&str>) {
+    out.push(',');
+    if let Some(why) = why {
+        // Reasons are planner-written text: quote them.
+        let _ = write!(out, "\"{}\"", why.replace('"', "\"\""));
     }
 }
