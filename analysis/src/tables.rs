@@ -194,10 +194,18 @@ pub struct ScenarioTable {
     pub stats: Vec<PlannerStats>,
 }
 
-/// `x` with as many decimals as its size needs (2 at 1 and above, down to 4 below 0.1).
+/// `x` with as many decimals as its size needs (2 at 1 and above, 3 above 0.1, 4 above 0.01),
+/// in scientific notation below that (a metric that is nearly zero, such as the angular jerk of
+/// a straight crossing, keeps its digits instead of printing as 0.0000).
 fn num(x: f64, scale: f64) -> String {
     if !x.is_finite() {
         return "-".into();
+    }
+    if scale == 0.0 {
+        return "0".into();
+    }
+    if scale < 0.01 {
+        return format!("{x:.2e}");
     }
     let d = if scale >= 1.0 {
         2
@@ -444,4 +452,20 @@ fn markdown(rows: &[Vec<String>]) -> String {
         s.push_str(&format!("| {} |\n", r.join(" | ")));
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn numbers_keep_their_digits_at_every_scale() {
+        assert_eq!(num(6.8, 6.8), "6.80");
+        assert_eq!(num(0.31, 0.31), "0.310");
+        assert_eq!(num(0.0152, 0.0152), "0.0152");
+        assert_eq!(num(3.4e-6, 3.4e-6), "3.40e-6");
+        assert_eq!(num(0.0, 0.0), "0");
+        assert_eq!(num(f64::NAN, 1.0), "-");
+        assert_eq!(mean_std(2.5e-5, 1.25e-5), "2.50e-5 ± 1.25e-5");
+    }
 }

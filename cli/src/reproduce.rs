@@ -137,11 +137,11 @@ pub fn reproduce(plan: &Plan, backend: &Backend) -> anyhow::Result<Vec<ScenarioT
     std::fs::create_dir_all(&plan.out)
         .with_context(|| format!("cannot create {}", plan.out.display()))?;
     let mut jobs = Vec::new();
-    let mut per_scenario: BTreeMap<&'static str, (u64, u64)> = BTreeMap::new();
+    let mut per_scenario: BTreeMap<ScenarioKind, (u64, u64)> = BTreeMap::new();
     for &s in &plan.scenarios {
         for &p in &plan.planners {
             let done = recorded(&plan.out, s, p, plan.seed)?;
-            let e = per_scenario.entry(s.name()).or_default();
+            let e = per_scenario.entry(s).or_default();
             e.0 += u64::from(plan.trials);
             e.1 += (0..plan.trials).filter(|t| done.contains(t)).count() as u64;
             for trial in 0..plan.trials {
@@ -157,21 +157,21 @@ pub fn reproduce(plan: &Plan, backend: &Backend) -> anyhow::Result<Vec<ScenarioT
         }
     }
     // Interleave the planners of a scenario so that the batches mix them and every bar moves.
-    jobs.sort_by_key(|j| (j.scenario.name(), j.trial, j.planner.name()));
+    jobs.sort_by_key(|j| (j.scenario, j.trial, j.planner.name()));
     let bars = MultiProgress::new();
     let style = ProgressStyle::with_template(
         "{prefix:>12} [{bar:30}] {pos}/{len} episodes, {msg}, {elapsed} elapsed, ETA {eta}",
     )
     .expect("a valid template")
     .progress_chars("=> ");
-    let mut bar_of: BTreeMap<&'static str, (ProgressBar, u64, u64)> = BTreeMap::new();
-    for (name, (total, done)) in &per_scenario {
+    let mut bar_of: BTreeMap<ScenarioKind, (ProgressBar, u64, u64)> = BTreeMap::new();
+    for (kind, (total, done)) in &per_scenario {
         let pb = bars.add(ProgressBar::new(*total));
         pb.set_style(style.clone());
-        pb.set_prefix(name.to_string());
+        pb.set_prefix(kind.name());
         pb.set_position(*done);
         pb.set_message("success -");
-        bar_of.insert(name, (pb, 0, 0));
+        bar_of.insert(*kind, (pb, 0, 0));
     }
     let parts = Mutex::new(Parts {
         pending: BTreeMap::new(),
@@ -193,7 +193,7 @@ pub fn reproduce(plan: &Plan, backend: &Backend) -> anyhow::Result<Vec<ScenarioT
             let job = &jobs[i];
             {
                 let mut bars = bar_of.lock().unwrap_or_else(|e| e.into_inner());
-                if let Some((pb, n, ok)) = bars.get_mut(job.scenario.name()) {
+                if let Some((pb, n, ok)) = bars.get_mut(&job.scenario) {
                     *n += 1;
                     *ok += u64::from(record.success);
                     pb.inc(1);
@@ -234,7 +234,8 @@ pub fn reproduce(plan: &Plan, backend: &Backend) -> anyhow::Result<Vec<ScenarioT
     // Consolidate each complete group.
     let records_dir = plan.out.join("records");
     std::fs::create_dir_all(&records_dir)?;
-    let mut frames: BTreeMap<&'static str, Vec<PathBuf>> = BTreeMap::new();
+    // Keyed by the scenario kind: Table I (merge) comes before Table II (intersection).
+    let mut frames: BTreeMap<ScenarioKind, Vec<PathBuf>> = BTreeMap::new();
     let mut by_scenario: BTreeMap<ScenarioKind, Vec<EpisodeRecord>> = BTreeMap::new();
     for &s in &plan.scenarios {
         for &p in &plan.planners {
@@ -284,7 +285,7 @@ pub fn reproduce(plan: &Plan, backend: &Backend) -> anyhow::Result<Vec<ScenarioT
                     plan.trials
                 );
             }
-            frames.entry(s.name()).or_default().push(whole);
+            frames.entry(s).or_default().push(whole);
             by_scenario
                 .entry(s)
                 .or_default()
@@ -310,10 +311,10 @@ pub fn reproduce(plan: &Plan, backend: &Backend) -> anyhow::Result<Vec<ScenarioT
         }
         let df = df.expect("at least one planner");
         let df = records::keep_trials(df, plan.seed, plan.trials)?;
-        let table = ScenarioTable::new(scenario, &df)?;
+        let table = ScenarioTable::new(scenario.name(), &df)?;
         let stem = match scenario {
-            "merge" => "table1_merge",
-            _ => "table2_intersection",
+            ScenarioKind::Merge => "table1_merge",
+            ScenarioKind::Intersection => "table2_intersection",
         };
         let w = |name: String, text: String| -> anyhow::Result<()> {
             beliefsteer::output::write_atomic(&tables_dir.join(name), text.as_bytes())?;

@@ -8,6 +8,9 @@
 //! (one batch per distinct evaluator model: one GPU dispatch for all the episodes of a scenario
 //! and planner), and wakes the others with their results. Between evaluations the episodes'
 //! own work (belief updates, steering QPs, the world step) runs in parallel on their threads.
+//! On the CPU backend batching gains nothing, so there the episodes run as tasks of the rayon
+//! pool instead, as many at once as it has threads, each evaluating on its own (see
+//! [`run_jobs`]).
 //!
 //! **Determinism.** Each trial's initial condition and noise derive from the experiment seed and
 //! the trial index only, and each request's evaluation depends on the request only (never on the
@@ -435,44 +438,64 @@ pub fn run_jobs(
             .filter(|k| jobs.iter().any(|j| j.scenario == *k))
             .map(|k| (k, Scenario::builtin(k)))
             .collect();
+    let lockstep_pays = matches!(backend, Backend::Wgpu(_));
     let batcher = Lockstep::new(backend.clone());
     let lockstep = Backend::Lockstep(batcher.clone());
     let next = AtomicUsize::new(0);
     let done = Mutex::new(done);
     let threads = options.batch.clamp(1, jobs.len().max(1));
-    std::thread::scope(|scope| {
-        for _ in 0..threads {
-            scope.spawn(|| {
-                loop {
-                    let i = next.fetch_add(1, Ordering::Relaxed);
-                    let Some(job) = jobs.get(i) else {
-                        break;
-                    };
-                    let scenario = &scenarios
-                        .iter()
-                        .find(|(k, _)| *k == job.scenario)
-                        .expect("every job's scenario is built")
-                        .1;
-                    // Planners that never evaluate stay out of the lockstep: the others would
-                    // otherwise wait for their episodes to end before every batch.
-                    let evaluates = job.planner.evaluates();
-                    if evaluates {
-                        batcher.enter();
-                    }
-                    let mut tracer = TraceRecorder::default();
-                    let mut extra: Vec<&mut dyn Recorder> = Vec::new();
-                    if options.traces {
-                        extra.push(&mut tracer);
-                    }
-                    let record = run_job(job, scenario, &options.config, &lockstep, &mut extra);
-                    if evaluates {
-                        batcher.leave();
-                    }
-                    let trace = options.traces.then_some(tracer.trace);
-                    let mut f = done.lock().unwrap_or_else(|e| e.into_inner());
-                    (*f)(i, record, trace);
-                }
-            });
+    let work = || {
+        loop {
+            let i = next.fetch_add(1, Ordering::Relaxed);
+            let Some(job) = jobs.get(i) else {
+                break;
+            };
+            let scenario = &scenarios
+                .iter()
+                .find(|(k, _)| *k == job.scenario)
+                .expect("every job's scenario is built")
+                .1;
+            // Planners that never evaluate stay out of the lockstep: the others would otherwise
+            // wait for their episodes to end before every batch.
+            let evaluates = job.planner.evaluates() && lockstep_pays;
+            if evaluates {
+                batcher.enter();
+            }
+            let mut tracer = TraceRecorder::default();
+            let mut extra: Vec<&mut dyn Recorder> = Vec::new();
+            if options.traces {
+                extra.push(&mut tracer);
+            }
+            let on = if evaluates { &lockstep } else { backend };
+            let record = run_job(job, scenario, &options.config, on, &mut extra);
+            if evaluates {
+                batcher.leave();
+            }
+            let trace = options.traces.then_some(tracer.trace);
+            let mut f = done.lock().unwrap_or_else(|e| e.into_inner());
+            (*f)(i, record, trace);
         }
-    });
+    };
+    if lockstep_pays {
+        // B episode threads, blocking in the batcher until each batch is evaluated.
+        std::thread::scope(|scope| {
+            for _ in 0..threads {
+                scope.spawn(work);
+            }
+        });
+    } else {
+        // On the CPU nothing is gained by batching (the evaluator's cost is linear in the
+        // requests), so every episode evaluates on its own, without a barrier. The episode
+        // loops run as tasks of the current rayon pool, so that the evaluator's parallel
+        // loops run on the worker that asked for them (and on idle ones) instead of being
+        // queued to the pool from outside while the episode's thread waits: measured on the
+        // 2-core machine, 16 merge episodes of `ours` took 6.8 s from outside threads and
+        // 4.9 s as pool tasks (9.9 s on one thread).
+        let loops = threads.min(rayon::current_num_threads()).max(1);
+        rayon::scope(|scope| {
+            for _ in 0..loops {
+                scope.spawn(|_| work());
+            }
+        });
+    }
 }
