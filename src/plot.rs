@@ -26,11 +26,13 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 mod figures;
+mod sweep;
 
 pub use figures::{
     COMPARISON_SIZE, FIG1_SIZE, HISTOGRAM_SIZE, render_comparison, render_fig1, render_histograms,
     render_snapshot, snapshot_size,
 };
+pub use sweep::{Heatmap, Line, LinePlot, SWEEP_FIGURE_SIZE, render_heatmap, render_lines};
 
 /// Why a figure could not be drawn.
 #[derive(Debug, thiserror::Error)]

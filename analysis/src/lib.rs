@@ -14,6 +14,7 @@
 
 pub use polars;
 pub mod records;
+pub mod sweeps;
 pub mod tables;
 pub mod traces;
 

@@ -81,6 +81,7 @@ fn rerun(
         planner,
         seed: inputs.seed,
         trial,
+        point: 0,
     };
     let mut rec = TraceRecorder::default();
     let record = run_job(

@@ -10,6 +10,7 @@ use clap::{Args, Parser, Subcommand};
 
 mod figures;
 mod reproduce;
+mod sweep;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -31,6 +32,14 @@ enum Command {
     /// numbers beside ours. Interrupted and started again with the same arguments, it resumes
     /// from the episodes already recorded.
     Reproduce(ReproduceArgs),
+    /// Run a parameter sweep (a TOML file: a base experiment and a grid over dotted planner
+    /// keys, e.g. `planner.ours.alpha = [0.05, 0.1]`); per-episode records with the point's
+    /// parameters as columns (Parquet). Killed and started again, it resumes; `--shard i/n`
+    /// runs a deterministic share, so machines or Slurm array tasks can split a sweep.
+    Sweep(SweepArgs),
+    /// Aggregate a sweep directory (every shard and partial result under it): print the
+    /// per-point table (Markdown), write its CSV and the heatmaps or line plots to DIR/report/.
+    Report(ReportArgs),
     /// Measure throughput.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -154,6 +163,35 @@ struct ReproduceArgs {
     /// Skip the figures (OUT/figures/).
     #[arg(long)]
     no_figures: bool,
+}
+
+#[derive(Args)]
+struct SweepArgs {
+    /// The sweep file (see experiments/sweeps/).
+    #[arg(value_name = "FILE")]
+    file: PathBuf,
+    /// Output directory (default: results/sweeps/NAME).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Trials per point, scenario and planner, overriding the file's (a quick look).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    trials: Option<u32>,
+    /// Run share i of n of the work (0-based: 0/2 and 1/2 split a sweep in two).
+    #[arg(long, value_name = "I/N", default_value = "0/1")]
+    shard: sweep::Shard,
+    /// Where the Monte Carlo evaluator runs (see `run --help`).
+    #[arg(long, value_enum, value_name = "BACKEND")]
+    backend: Option<BackendChoice>,
+    /// B, episodes in lockstep (default: 256 on wgpu, the threads on the CPU).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=4096))]
+    jobs: Option<u32>,
+}
+
+#[derive(Args)]
+struct ReportArgs {
+    /// A sweep's output directory.
+    #[arg(value_name = "DIR")]
+    dir: PathBuf,
 }
 
 #[derive(Args)]
@@ -361,6 +399,8 @@ fn main() -> ExitCode {
         }),
         Some(Command::Run(args)) => run(args),
         Some(Command::Reproduce(args)) => reproduce_cmd(args),
+        Some(Command::Sweep(args)) => sweep_cmd(args),
+        Some(Command::Report(args)) => report_cmd(args),
         Some(Command::Bench(BenchCommand::World(args))) => bench_world(args),
         Some(Command::Bench(BenchCommand::Planner(args))) => bench_planner(args),
         Some(Command::Bench(BenchCommand::Evaluator(args))) => bench_evaluator(args),
@@ -519,6 +559,66 @@ fn reproduce_cmd(args: ReproduceArgs) -> anyhow::Result<()> {
         } else {
             format!(", figures in {}", args.out.join("figures").display())
         }
+    );
+    Ok(())
+}
+
+fn sweep_cmd(args: SweepArgs) -> anyhow::Result<()> {
+    let mut sw = beliefsteer::experiment::sweep::Sweep::from_path(&args.file)
+        .map_err(|e| UsageError(e.0))?;
+    if let Some(t) = args.trials {
+        sw.trials = t;
+    }
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("results/sweeps").join(&sw.name));
+    output::prepare_dir(&out)?;
+    let backend = match sw.planners.iter().find(|p| p.evaluates()) {
+        Some(p) => planner_backend(*p, args.backend, &sw.points[0].config, None)?,
+        None => Backend::Cpu,
+    };
+    let batch = match (args.jobs, &backend) {
+        (Some(b), _) => b as usize,
+        (None, Backend::Wgpu(_)) => 256,
+        (None, _) => rayon::current_num_threads(),
+    };
+    err!(
+        "sweep `{}`: {} points x {} scenarios x {} planners x {} trials = {} episodes; {}",
+        sw.name,
+        sw.points.len(),
+        sw.scenarios.len(),
+        sw.planners.len(),
+        sw.trials,
+        sw.episodes(),
+        if args.shard == sweep::Shard::WHOLE {
+            "all of them here".to_string()
+        } else {
+            format!("shard {}/{} here", args.shard.index, args.shard.count)
+        }
+    );
+    let r = sweep::sweep(&sw, &out, args.shard, &backend, batch)?;
+    let rate = r.episodes_run as f64 / r.seconds.max(1e-9);
+    err!(
+        "sweep: {} of this shard's {} episodes run in {:.1} s ({:.2} episodes/s, {:.1} points/h); records in {}",
+        r.episodes_run,
+        r.episodes_in_shard,
+        r.seconds,
+        rate,
+        3600.0 * rate / (sw.scenarios.len() * sw.planners.len()) as f64 / f64::from(sw.trials),
+        out.join("records").display()
+    );
+    Ok(())
+}
+
+fn report_cmd(args: ReportArgs) -> anyhow::Result<()> {
+    let (md, figs, episodes) = sweep::report(&args.dir)?;
+    out!("{md}");
+    err!(
+        "report: {episodes} episodes; {} and {} figures (PNG and SVG) in {}",
+        "points.md, points.csv",
+        figs.len(),
+        args.dir.join("report").display()
     );
     Ok(())
 }

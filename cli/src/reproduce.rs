@@ -151,6 +151,7 @@ pub fn reproduce(plan: &Plan, backend: &Backend) -> anyhow::Result<Vec<ScenarioT
                         planner: p,
                         seed: plan.seed,
                         trial,
+                        point: 0,
                     });
                 }
             }
@@ -186,7 +187,7 @@ pub fn reproduce(plan: &Plan, backend: &Backend) -> anyhow::Result<Vec<ScenarioT
         backend,
         &RunOptions {
             batch: plan.batch,
-            config: plan.config,
+            configs: vec![plan.config],
             traces: plan.traces,
         },
         |i, record, trace| {

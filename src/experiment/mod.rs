@@ -1,5 +1,6 @@
-//! Experiments over many episodes: checks of the models, the batched runner, and (later)
+//! Experiments over many episodes: checks of the models, the batched runner, and parameter
 //! sweeps.
 
 pub mod confusion;
 pub mod runner;
+pub mod sweep;

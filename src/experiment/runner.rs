@@ -37,6 +37,9 @@ pub struct Job {
     pub planner: PlannerKind,
     pub seed: u64,
     pub trial: u32,
+    /// Which of [`RunOptions::configs`] the planner is built from (a sweep's point; 0 when
+    /// there is one configuration).
+    pub point: u32,
 }
 
 /// Everything recorded about one episode: one row of the per-episode records.
@@ -417,7 +420,9 @@ impl Evaluator for Client {
 pub struct RunOptions {
     /// B, episodes in lockstep (episode threads).
     pub batch: usize,
-    pub config: PlannerConfig,
+    /// The planner configurations the jobs' `point`s index (one for a reproduction, one per
+    /// point for a sweep). Episodes of every configuration advance together.
+    pub configs: Vec<PlannerConfig>,
     /// Also record each episode's per-step [`Trace`] and hand it to `done`.
     pub traces: bool,
 }
@@ -467,7 +472,11 @@ pub fn run_jobs(
                 extra.push(&mut tracer);
             }
             let on = if evaluates { &lockstep } else { backend };
-            let record = run_job(job, scenario, &options.config, on, &mut extra);
+            let config = options
+                .configs
+                .get(job.point as usize)
+                .expect("every job's point has a configuration");
+            let record = run_job(job, scenario, config, on, &mut extra);
             if evaluates {
                 batcher.leave();
             }

@@ -21,7 +21,7 @@ pub use apih::{ApIhParams, ApIhPlanner};
 pub use apmp::{ApMpParams, ApMpPlanner};
 pub use ccmpc::{CcMpcParams, CcMpcPlanner};
 pub use idm::{IdmPlanner, IdmPlannerParams};
-pub use ours::{OursParams, OursPlanner, PlannerConfig};
+pub use ours::{OursParams, OursPlanner, PLANNER_TOML, PlannerConfig};
 
 /// What the planner is told once per episode.
 #[derive(Debug, Clone, Copy)]

@@ -69,7 +69,11 @@ fn with_ext(stem: &Path, ext: &str) -> PathBuf {
 }
 
 /// Draws `drawing` into `{stem}.png` and `{stem}.svg`, both or neither.
-fn write_pair(drawing: &impl Drawing, size: (u32, u32), stem: &Path) -> Result<(), PlotError> {
+pub(super) fn write_pair(
+    drawing: &impl Drawing,
+    size: (u32, u32),
+    stem: &Path,
+) -> Result<(), PlotError> {
     let fail = |p: &Path, message: String| PlotError::Draw {
         path: p.display().to_string(),
         message,
@@ -111,7 +115,7 @@ fn write_pair(drawing: &impl Drawing, size: (u32, u32), stem: &Path) -> Result<(
 }
 
 /// The error for `{stem}.png` (the first file written) with `message`.
-fn refuse(stem: &Path, message: impl Into<String>) -> PlotError {
+pub(super) fn refuse(stem: &Path, message: impl Into<String>) -> PlotError {
     PlotError::Draw {
         path: with_ext(stem, "png").display().to_string(),
         message: message.into(),

@@ -1,0 +1,623 @@
+//! `beliefsteer sweep` and `beliefsteer report`: parameter sweeps and their per-point tables and
+//! plots.
+//!
+//! **Work and shards.** A sweep's work is every (point, scenario, planner, trial), in a canonical
+//! order (point, scenario, planner, trial); `--shard i/n` takes the items whose position is
+//! `i` modulo `n` (0-based `i`), so `n` machines or array tasks share a sweep with nothing in
+//! common but the output directory, and together do each item exactly once. Within a shard the
+//! episodes of all points advance together (one evaluator batch per step across them on wgpu;
+//! every core busy on the CPU).
+//!
+//! **Files.** `OUT/sweep.json` names the sweep (its points, scenarios, planners and seed; the
+//! first invocation writes it, later ones refuse a different sweep in the same directory). A
+//! shard commits its finished episodes as Parquet parts under `OUT/parts/shard-I-of-N/` (atomic,
+//! at most every two seconds) and, when its work is done, consolidates them into
+//! `OUT/records/shard-I-of-N.parquet`. Killed and started again with the same arguments, a
+//! shard skips every episode recorded anywhere under `OUT` (so nothing finished is redone, and
+//! a one-process run after a sharded one reuses the shards' work). Records are a pure function
+//! of the episode, so a resumed or sharded sweep ends with exactly the records of an
+//! uninterrupted one-process run.
+//!
+//! **Report.** `beliefsteer report DIR` scans every record file under `DIR` (consolidated
+//! shards and the parts of unfinished ones, polars lazy scans) and prints the per-point table.
+
+use anyhow::Context as _;
+use beliefsteer::backend::Backend;
+use beliefsteer::experiment::runner::{EpisodeRecord, Job, RunOptions, run_jobs};
+use beliefsteer::experiment::sweep::Sweep;
+use beliefsteer::plot::{Heatmap, Line, LinePlot, render_heatmap, render_lines};
+use beliefsteer_analysis::records;
+use beliefsteer_analysis::sweeps::{self, PointRow};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::collections::{BTreeMap, BTreeSet};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+/// `--shard i/n`: this invocation's share of the work.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shard {
+    pub index: u32,
+    pub count: u32,
+}
+
+impl Shard {
+    pub const WHOLE: Shard = Shard { index: 0, count: 1 };
+
+    pub fn name(&self) -> String {
+        format!("shard-{}-of-{}", self.index, self.count)
+    }
+}
+
+impl std::str::FromStr for Shard {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        let bad =
+            || format!("`{s}`: expected i/n with 0 <= i < n <= 100000 (for example 0/4), 0-based");
+        let (i, n) = s.split_once('/').ok_or_else(bad)?;
+        let index: u32 = i.trim().parse().map_err(|_| bad())?;
+        let count: u32 = n.trim().parse().map_err(|_| bad())?;
+        if count == 0 || index >= count || count > 100_000 {
+            return Err(bad());
+        }
+        Ok(Self { index, count })
+    }
+}
+
+/// Identity of one episode of a sweep.
+type Key = (u32, String, String, u64, u32);
+
+/// The manifest: what makes two invocations the same sweep.
+fn manifest(sweep: &Sweep) -> serde_json::Value {
+    serde_json::json!({
+        "name": sweep.name,
+        "scenarios": sweep.scenarios.iter().map(|s| s.name()).collect::<Vec<_>>(),
+        "planners": sweep.planners.iter().map(|p| p.name()).collect::<Vec<_>>(),
+        "seed": sweep.seed,
+        "keys": sweep.keys,
+        "points": sweep.points.iter().map(|p| serde_json::json!({
+            "name": p.name(),
+            "values": p.values.iter().map(|(k, v)| (k.clone(), v.to_string())).collect::<BTreeMap<_, _>>(),
+        })).collect::<Vec<_>>(),
+    })
+}
+
+/// Writes `OUT/sweep.json`, or checks that the one there is this sweep's.
+fn check_manifest(out: &Path, sweep: &Sweep) -> anyhow::Result<()> {
+    let path = out.join("sweep.json");
+    let want = manifest(sweep);
+    if path.is_file() {
+        let text = std::fs::read_to_string(&path).with_context(|| path.display().to_string())?;
+        let have: serde_json::Value = serde_json::from_str(&text)
+            .with_context(|| format!("{}: not a sweep manifest", path.display()))?;
+        if have != want {
+            return Err(crate::UsageError(format!(
+                "{} holds another sweep (`{}`, {} points): give this one its own --out",
+                out.display(),
+                have["name"].as_str().unwrap_or("?"),
+                have["points"].as_array().map_or(0, |p| p.len())
+            ))
+            .into());
+        }
+        return Ok(());
+    }
+    let text = serde_json::to_string_pretty(&want)? + "\n";
+    beliefsteer::output::write_atomic(&path, text.as_bytes())?;
+    Ok(())
+}
+
+fn recorded(out: &Path) -> anyhow::Result<BTreeSet<Key>> {
+    let mut done = BTreeSet::new();
+    for f in sweeps::record_files(out)? {
+        let df = records::read_parquet(&f)?;
+        let point = df.column("point")?.u32()?.clone();
+        for (i, r) in records::from_frame(&df)
+            .with_context(|| f.display().to_string())?
+            .into_iter()
+            .enumerate()
+        {
+            if let Some(p) = point.get(i) {
+                done.insert((p, r.scenario, r.planner, r.seed, r.trial));
+            }
+        }
+    }
+    Ok(done)
+}
+
+/// What a sweep invocation did.
+pub struct SweepRun {
+    pub episodes_run: usize,
+    pub episodes_in_shard: usize,
+    pub seconds: f64,
+}
+
+/// Runs this shard's unrecorded work of `sweep` into `out`.
+pub fn sweep(
+    sweep: &Sweep,
+    out: &Path,
+    shard: Shard,
+    backend: &Backend,
+    batch: usize,
+) -> anyhow::Result<SweepRun> {
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    check_manifest(out, sweep)?;
+    let done = recorded(out)?;
+    let mut mine: Vec<Job> = Vec::new();
+    let mut k: u64 = 0;
+    for p in &sweep.points {
+        for &s in &sweep.scenarios {
+            for &pl in &sweep.planners {
+                for trial in 0..sweep.trials {
+                    if k % u64::from(shard.count) == u64::from(shard.index) {
+                        mine.push(Job {
+                            scenario: s,
+                            planner: pl,
+                            seed: sweep.seed,
+                            trial,
+                            point: p.index as u32,
+                        });
+                    }
+                    k += 1;
+                }
+            }
+        }
+    }
+    let in_shard = mine.len();
+    let key = |j: &Job| -> Key {
+        (
+            j.point,
+            j.scenario.name().to_string(),
+            j.planner.name().to_string(),
+            j.seed,
+            j.trial,
+        )
+    };
+    let mut jobs: Vec<Job> = mine
+        .iter()
+        .filter(|j| !done.contains(&key(j)))
+        .copied()
+        .collect();
+    // All points advance together: trial-major.
+    jobs.sort_by_key(|j| (j.trial, j.point, j.scenario, j.planner.name()));
+    // Points of this shard and how many of their episodes are still to run.
+    let mut left: BTreeMap<u32, usize> = BTreeMap::new();
+    for j in &mine {
+        left.entry(j.point).or_insert(0);
+    }
+    for j in &jobs {
+        *left.entry(j.point).or_insert(0) += 1;
+    }
+    let points_total = left.len();
+    let points_done0 = left.values().filter(|&&n| n == 0).count();
+    let bar = ProgressBar::new(in_shard as u64);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{prefix} [{bar:30}] {pos}/{len} episodes, {msg}, {elapsed} elapsed, ETA {eta}",
+        )
+        .expect("a valid template")
+        .progress_chars("=> "),
+    );
+    bar.set_prefix(format!("{} {}", sweep.name, shard.name()));
+    bar.set_position((in_shard - jobs.len()) as u64);
+    bar.set_message(format!("points {points_done0}/{points_total}"));
+    let started = Instant::now();
+    let parts_dir = out.join("parts").join(shard.name());
+    struct State {
+        pending: Vec<(u32, EpisodeRecord)>,
+        last: Instant,
+        written: usize,
+        left: BTreeMap<u32, usize>,
+        ran: usize,
+        failure: Option<anyhow::Error>,
+    }
+    let state = Mutex::new(State {
+        pending: Vec::new(),
+        last: Instant::now(),
+        written: 0,
+        left,
+        ran: 0,
+        failure: None,
+    });
+    let flush = |s: &mut State| -> anyhow::Result<()> {
+        if s.pending.is_empty() {
+            return Ok(());
+        }
+        std::fs::create_dir_all(&parts_dir).with_context(|| parts_dir.display().to_string())?;
+        let path = parts_dir.join(format!(
+            "part-{:06}-{}.parquet",
+            s.written,
+            std::process::id()
+        ));
+        sweeps::write_parquet(&path, sweep, &s.pending)?;
+        s.pending.clear();
+        s.written += 1;
+        s.last = Instant::now();
+        Ok(())
+    };
+    let configs: Vec<_> = sweep.points.iter().map(|p| p.config).collect();
+    run_jobs(
+        &jobs,
+        backend,
+        &RunOptions {
+            batch,
+            configs,
+            traces: false,
+        },
+        |i, record, _| {
+            let job = jobs[i];
+            let mut s = state.lock().unwrap_or_else(|e| e.into_inner());
+            s.pending.push((job.point, record));
+            s.ran += 1;
+            if let Some(n) = s.left.get_mut(&job.point) {
+                *n -= 1;
+            }
+            let points_done = s.left.values().filter(|&&n| n == 0).count();
+            let rate = s.ran as f64 / started.elapsed().as_secs_f64().max(1e-9);
+            bar.inc(1);
+            bar.set_message(format!(
+                "points {points_done}/{points_total}, {rate:.1} episodes/s"
+            ));
+            if s.last.elapsed() >= Duration::from_secs(2)
+                && let Err(e) = flush(&mut s)
+            {
+                s.failure.get_or_insert(e);
+            }
+        },
+    );
+    let mut s = state.into_inner().unwrap_or_else(|e| e.into_inner());
+    flush(&mut s)?;
+    if let Some(e) = s.failure {
+        return Err(e);
+    }
+    bar.finish();
+    consolidate(out, sweep, shard)?;
+    Ok(SweepRun {
+        episodes_run: s.ran,
+        episodes_in_shard: in_shard,
+        seconds: started.elapsed().as_secs_f64(),
+    })
+}
+
+/// Merges a shard's parts (and its earlier consolidated file) into
+/// `OUT/records/shard-I-of-N.parquet`, sorted, each episode once.
+fn consolidate(out: &Path, sweep: &Sweep, shard: Shard) -> anyhow::Result<()> {
+    let whole = out
+        .join("records")
+        .join(format!("{}.parquet", shard.name()));
+    let parts_dir = out.join("parts").join(shard.name());
+    let mut files = Vec::new();
+    if whole.is_file() {
+        files.push(whole.clone());
+    }
+    if parts_dir.is_dir() {
+        files.extend(records::parquet_files(&parts_dir)?);
+    }
+    let mut all: BTreeMap<Key, (u32, EpisodeRecord)> = BTreeMap::new();
+    for f in &files {
+        let df = records::read_parquet(f)?;
+        let point = df.column("point")?.u32()?.clone();
+        for (i, r) in records::from_frame(&df)
+            .with_context(|| f.display().to_string())?
+            .into_iter()
+            .enumerate()
+        {
+            let p = point.get(i).unwrap_or(0);
+            let k = (p, r.scenario.clone(), r.planner.clone(), r.seed, r.trial);
+            all.entry(k).or_insert((p, r));
+        }
+    }
+    if !all.is_empty() {
+        std::fs::create_dir_all(out.join("records"))?;
+        let recs: Vec<(u32, EpisodeRecord)> = all.into_values().collect();
+        sweeps::write_parquet(&whole, sweep, &recs)?;
+    }
+    if parts_dir.is_dir() {
+        std::fs::remove_dir_all(&parts_dir).with_context(|| parts_dir.display().to_string())?;
+    }
+    let _ = std::fs::remove_dir(out.join("parts"));
+    Ok(())
+}
+
+/// The keys of a sweep directory's manifest.
+fn manifest_keys(dir: &Path) -> anyhow::Result<(String, Vec<String>)> {
+    let path = dir.join("sweep.json");
+    let text = std::fs::read_to_string(&path).map_err(|e| {
+        crate::UsageError(format!(
+            "{}: cannot read ({e}): not a sweep directory (`beliefsteer sweep FILE --out DIR` makes one)",
+            path.display()
+        ))
+    })?;
+    let v: serde_json::Value = serde_json::from_str(&text)
+        .with_context(|| format!("{}: not a sweep manifest", path.display()))?;
+    let keys = v["keys"]
+        .as_array()
+        .map(|a| {
+            a.iter()
+                .filter_map(|k| k.as_str().map(String::from))
+                .collect()
+        })
+        .unwrap_or_default();
+    Ok((v["name"].as_str().unwrap_or("sweep").to_string(), keys))
+}
+
+fn mean_std(s: &beliefsteer_analysis::Summary) -> String {
+    if s.n == 0 || !s.mean.is_finite() {
+        "-".into()
+    } else if s.std.is_finite() {
+        format!("{:.2} ± {:.2}", s.mean, s.std)
+    } else {
+        format!("{:.2}", s.mean)
+    }
+}
+
+/// The per-point table as Markdown and CSV.
+pub fn table(rows: &[PointRow], keys: &[String]) -> (String, String) {
+    let metrics = beliefsteer_analysis::tables::METRICS;
+    let mut md = String::from("| scenario | planner | point |");
+    let mut csv = String::from("scenario,planner,point");
+    for k in keys {
+        let _ = write!(md, " {k} |");
+        let _ = write!(csv, ",{k}");
+    }
+    md.push_str(" n | success (95% CI) |");
+    csv.push_str(",n,successes,success_rate,success_lo,success_hi");
+    for (c, label, _, unit) in metrics {
+        let _ = write!(md, " {label} ({unit}) |");
+        let _ = write!(csv, ",{c}_mean,{c}_std,{c}_n");
+    }
+    md.push('\n');
+    csv.push('\n');
+    md.push_str(&"|---".repeat(3 + keys.len()));
+    md.push_str("|---:|---:|");
+    md.push_str(&"---:|".repeat(metrics.len()));
+    md.push('\n');
+    for r in rows {
+        let _ = write!(md, "| {} | {} | {} |", r.scenario, r.planner, r.point_name);
+        let _ = write!(csv, "{},{},{}", r.scenario, r.planner, r.point_name);
+        for v in &r.values {
+            let _ = write!(md, " {v} |");
+            let _ = write!(csv, ",{v}");
+        }
+        let _ = write!(
+            md,
+            " {} | {:.1}% [{:.1}, {:.1}] |",
+            r.n,
+            100.0 * r.success_rate(),
+            100.0 * r.success_ci.0,
+            100.0 * r.success_ci.1
+        );
+        let _ = write!(
+            csv,
+            ",{},{},{},{},{}",
+            r.n,
+            r.successes,
+            r.success_rate(),
+            r.success_ci.0,
+            r.success_ci.1
+        );
+        for m in &r.metrics {
+            let _ = write!(md, " {} |", mean_std(m));
+            let _ = write!(csv, ",{},{},{}", m.mean, m.std, m.n);
+        }
+        md.push('\n');
+        csv.push('\n');
+    }
+    (md, csv)
+}
+
+/// The plots of `beliefsteer report`: for each scenario and planner, heatmaps over the first two
+/// keys that vary (one set per combination of the others' values) or, with one varying key,
+/// lines against it. Returns the stems written.
+pub fn plots(rows: &[PointRow], keys: &[String], dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
+    let mut written = Vec::new();
+    // Keys that take more than one value.
+    let varying: Vec<usize> = (0..keys.len())
+        .filter(|&k| {
+            let vals: BTreeSet<&str> = rows.iter().map(|r| r.values[k].as_str()).collect();
+            vals.len() > 1
+        })
+        .collect();
+    let metrics: [(&str, &str, bool, bool); 3] = [
+        ("success", "success rate", true, true),
+        ("time", "time to complete (s)", false, false),
+        ("gap", "minimum gap (m)", false, true),
+    ];
+    let value = |r: &PointRow, m: &str| -> Option<f64> {
+        match m {
+            "success" => Some(r.success_rate()),
+            "time" => Some(r.metrics[0].mean).filter(|v| v.is_finite()),
+            _ => Some(r.metrics[1].mean).filter(|v| v.is_finite()),
+        }
+    };
+    let mut groups: BTreeMap<(String, String), Vec<&PointRow>> = BTreeMap::new();
+    for r in rows {
+        groups
+            .entry((r.scenario.clone(), r.planner.clone()))
+            .or_default()
+            .push(r);
+    }
+    match varying.len() {
+        0 => {}
+        1 => {
+            let k = varying[0];
+            for (m, label, percent, _) in metrics {
+                let lines: Vec<Line> = groups
+                    .iter()
+                    .map(|((s, p), rs)| Line {
+                        name: format!("{s} · {p}"),
+                        points: rs
+                            .iter()
+                            .filter_map(|r| {
+                                let x = r.numbers[k]?;
+                                let y = value(r, m)?;
+                                let ci = if m == "success" {
+                                    Some(r.success_ci)
+                                } else {
+                                    let s = &r.metrics[if m == "time" { 0 } else { 1 }];
+                                    (s.n > 1).then(|| {
+                                        let h = 1.96 * s.std / (s.n as f64).sqrt();
+                                        (s.mean - h, s.mean + h)
+                                    })
+                                };
+                                Some((x, y, ci))
+                            })
+                            .collect(),
+                    })
+                    .collect();
+                if lines.iter().all(|l| l.points.is_empty()) {
+                    continue;
+                }
+                let stem = dir.join(format!("{m}_vs_{}", file_key(&keys[k])));
+                render_lines(
+                    &LinePlot {
+                        title: format!("{label} against {} (95% intervals)", keys[k]),
+                        x_key: keys[k].clone(),
+                        y_label: label.to_string(),
+                        lines,
+                        percent,
+                    },
+                    &stem,
+                )?;
+                written.push(stem);
+            }
+        }
+        _ => {
+            let (kx, ky) = (varying[1], varying[0]);
+            let rest: Vec<usize> = varying[2..].to_vec();
+            for ((s, p), rs) in &groups {
+                // One set of heatmaps per combination of the other varying keys.
+                let mut slices: BTreeMap<Vec<String>, Vec<&PointRow>> = BTreeMap::new();
+                for r in rs {
+                    let c: Vec<String> = rest.iter().map(|&k| r.values[k].clone()).collect();
+                    slices.entry(c).or_default().push(r);
+                }
+                for (combo, rs) in slices {
+                    let xs = sorted_labels(
+                        rs.iter()
+                            .map(|r| (OrderedValue::of(r, kx), r.values[kx].clone()))
+                            .collect(),
+                    );
+                    let ys = sorted_labels(
+                        rs.iter()
+                            .map(|r| (OrderedValue::of(r, ky), r.values[ky].clone()))
+                            .collect(),
+                    );
+                    let suffix: String = rest
+                        .iter()
+                        .zip(&combo)
+                        .map(|(&k, v)| format!("_{}-{}", file_key(&keys[k]), v))
+                        .collect();
+                    let fixed: String = rest
+                        .iter()
+                        .zip(&combo)
+                        .map(|(&k, v)| format!(", {} = {v}", keys[k]))
+                        .collect();
+                    for (m, label, percent, higher) in metrics {
+                        let values: Vec<Vec<Option<f64>>> = ys
+                            .iter()
+                            .map(|y| {
+                                xs.iter()
+                                    .map(|x| {
+                                        rs.iter()
+                                            .find(|r| &r.values[kx] == x && &r.values[ky] == y)
+                                            .and_then(|r| value(r, m))
+                                    })
+                                    .collect()
+                            })
+                            .collect();
+                        let stem = dir.join(format!("{m}_{s}_{p}{suffix}"));
+                        render_heatmap(
+                            &Heatmap {
+                                title: format!("{s} · {p} · {label}{fixed}"),
+                                x_key: keys[kx].clone(),
+                                x_labels: xs.clone(),
+                                y_key: keys[ky].clone(),
+                                y_labels: ys.clone(),
+                                values,
+                                percent,
+                                higher_is_better: higher,
+                            },
+                            &stem,
+                        )?;
+                        written.push(stem);
+                    }
+                }
+            }
+        }
+    }
+    Ok(written)
+}
+
+/// A key's distinct values, numerically ordered where they are numbers, else as text.
+fn sorted_labels(labels: BTreeSet<(OrderedValue, String)>) -> Vec<String> {
+    labels.into_iter().map(|(_, s)| s).collect()
+}
+
+/// Orders a key's values numerically where they are numbers, else as text.
+#[derive(Debug, Clone)]
+struct OrderedValue(f64);
+
+impl PartialEq for OrderedValue {
+    fn eq(&self, other: &Self) -> bool {
+        self.cmp(other).is_eq()
+    }
+}
+
+impl Eq for OrderedValue {}
+
+impl PartialOrd for OrderedValue {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl Ord for OrderedValue {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        self.0.total_cmp(&other.0)
+    }
+}
+
+impl OrderedValue {
+    fn of(r: &PointRow, k: usize) -> Self {
+        Self(r.numbers[k].unwrap_or(f64::NAN))
+    }
+}
+
+/// A key as a file-name part: `planner.ours.alpha` -> `ours.alpha`.
+fn file_key(key: &str) -> String {
+    key.strip_prefix("planner.")
+        .unwrap_or(key)
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '.' || c == '_' || c == '-' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
+
+/// `beliefsteer report DIR`: the per-point table (returned as Markdown), its CSV and Markdown
+/// in `DIR/report/`, and the plots there.
+pub fn report(dir: &Path) -> anyhow::Result<(String, Vec<PathBuf>, usize)> {
+    let (name, keys) = manifest_keys(dir)?;
+    let Some(df) = sweeps::scan(dir)? else {
+        return Err(crate::UsageError(format!(
+            "{}: no records yet (sweep `{name}` has not finished an episode)",
+            dir.display()
+        ))
+        .into());
+    };
+    let episodes = df.height();
+    let rows = sweeps::point_rows(&df, &keys)?;
+    let (md, csv) = table(&rows, &keys);
+    let out = dir.join("report");
+    std::fs::create_dir_all(&out).with_context(|| out.display().to_string())?;
+    beliefsteer::output::write_atomic(&out.join("points.md"), md.as_bytes())?;
+    beliefsteer::output::write_atomic(&out.join("points.csv"), csv.as_bytes())?;
+    let figs = plots(&rows, &keys, &out)?;
+    Ok((md, figs, episodes))
+}

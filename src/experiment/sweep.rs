@@ -1,0 +1,527 @@
+//! Parameter sweeps: a sweep file names a base experiment (scenarios, planners, trials per point,
+//! the experiment seed, optionally a base planner file) and a grid over dotted planner keys,
+//! as a cartesian product (`[grid]`) or an explicit list of points (`[[points]]`).
+//!
+//! ```toml
+//! name = "alpha_lambda"
+//! scenarios = ["merge", "intersection"]
+//! planners = ["ours"]
+//! trials = 500
+//! seed = 2026
+//!
+//! [grid]
+//! "planner.ours.alpha" = [0.05, 0.1, 0.15, 0.2]
+//! "planner.ours.lambda_h" = [0.0, 0.25, 0.5, 1.0, 2.0]
+//! ```
+//!
+//! A key is `planner.` and then a path into the planner file (`experiments/planner.toml`):
+//! `planner.ours.alpha`, `planner.ours.cost.safe_gap`, `planner.cc-mpc.epsilon`. Every point is
+//! the base planner file with its values set, parsed and validated exactly as a planner file is,
+//! so an unknown key, a value of the wrong type or one out of range is refused before anything
+//! runs, with the key, the value and what is allowed. Points of a cartesian grid are ordered with
+//! the last key varying fastest. Every point runs the same trials of the same seed (paired).
+
+use crate::planner::{PLANNER_TOML, PlannerConfig, PlannerKind};
+use crate::scenario::ScenarioKind;
+use serde::Deserialize;
+use std::path::Path;
+
+/// Why a sweep file was refused (one line, naming the file and the key).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{0}")]
+pub struct SweepError(pub String);
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Raw {
+    name: Option<String>,
+    #[serde(default = "both")]
+    scenarios: Vec<ScenarioKind>,
+    #[serde(default = "ours")]
+    planners: Vec<PlannerKind>,
+    trials: u32,
+    #[serde(default = "evaluation_seed")]
+    seed: u64,
+    /// A planner file (relative to the sweep file) the points start from.
+    planner_config: Option<String>,
+    grid: Option<toml::Table>,
+    points: Option<Vec<toml::Table>>,
+}
+
+fn both() -> Vec<ScenarioKind> {
+    vec![ScenarioKind::Merge, ScenarioKind::Intersection]
+}
+
+fn ours() -> Vec<PlannerKind> {
+    vec![PlannerKind::Ours]
+}
+
+fn evaluation_seed() -> u64 {
+    2026
+}
+
+/// One value of a swept key.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Value {
+    Number(f64),
+    Bool(bool),
+    Text(String),
+}
+
+impl Value {
+    fn from_toml(v: &toml::Value) -> Option<Self> {
+        match v {
+            toml::Value::Float(x) => Some(Self::Number(*x)),
+            toml::Value::Integer(i) => Some(Self::Number(*i as f64)),
+            toml::Value::Boolean(b) => Some(Self::Bool(*b)),
+            toml::Value::String(s) => Some(Self::Text(s.clone())),
+            _ => None,
+        }
+    }
+
+    /// The value as a number (`true` is 1), for tables and plots; `None` for text.
+    pub fn as_f64(&self) -> Option<f64> {
+        match self {
+            Self::Number(x) => Some(*x),
+            Self::Bool(b) => Some(f64::from(u8::from(*b))),
+            Self::Text(_) => None,
+        }
+    }
+}
+
+impl std::fmt::Display for Value {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Number(x) => write!(f, "{x}"),
+            Self::Bool(b) => write!(f, "{b}"),
+            Self::Text(s) => write!(f, "{s}"),
+        }
+    }
+}
+
+/// One point of a sweep: its values of the swept keys and the planner parameters they make.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Point {
+    /// Position in the sweep (0-based); also its name, `p000`, `p001`, ...
+    pub index: usize,
+    /// `(key, value)` in the sweep's key order.
+    pub values: Vec<(String, Value)>,
+    pub config: PlannerConfig,
+}
+
+impl Point {
+    pub fn name(&self) -> String {
+        format!("p{:03}", self.index)
+    }
+
+    /// `planner.ours.alpha = 0.1, planner.ours.lambda_h = 0.5`.
+    pub fn label(&self) -> String {
+        self.values
+            .iter()
+            .map(|(k, v)| format!("{k} = {v}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+}
+
+/// A parsed, validated sweep.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sweep {
+    pub name: String,
+    pub scenarios: Vec<ScenarioKind>,
+    pub planners: Vec<PlannerKind>,
+    pub trials: u32,
+    pub seed: u64,
+    /// The swept keys, in order.
+    pub keys: Vec<String>,
+    pub points: Vec<Point>,
+}
+
+/// Sweeps larger than this are refused (a typo in a grid should not start a year of work).
+pub const MAX_POINTS: usize = 10_000;
+
+impl Sweep {
+    /// Reads and validates a sweep file.
+    pub fn from_path(path: &Path) -> Result<Self, SweepError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| SweepError(format!("{}: cannot read: {e}", path.display())))?;
+        let base_dir = path.parent().unwrap_or(Path::new("."));
+        let stem = path
+            .file_stem()
+            .map_or("sweep".to_string(), |s| s.to_string_lossy().into_owned());
+        Self::from_toml_str(&text, &path.display().to_string(), base_dir, &stem)
+    }
+
+    /// Parses and validates a sweep file's text; `base_dir` resolves its `planner_config`, and
+    /// `default_name` names a sweep without `name`.
+    pub fn from_toml_str(
+        text: &str,
+        source: &str,
+        base_dir: &Path,
+        default_name: &str,
+    ) -> Result<Self, SweepError> {
+        let fail = |m: String| SweepError(format!("{source}: {m}"));
+        let de = toml::Deserializer::parse(text).map_err(|e| {
+            fail(format!(
+                "not valid TOML: {}",
+                e.message().replace('\n', " ")
+            ))
+        })?;
+        let raw: Raw = serde_path_to_error::deserialize(de).map_err(|e| {
+            fail(format!(
+                "field `{}`: {}",
+                e.path(),
+                e.inner().message().replace('\n', " ")
+            ))
+        })?;
+        if raw.trials == 0 {
+            return Err(fail("field `trials` = 0: must be at least 1".into()));
+        }
+        if raw.scenarios.is_empty() {
+            return Err(fail("field `scenarios` is empty: name at least one".into()));
+        }
+        if raw.planners.is_empty() {
+            return Err(fail("field `planners` is empty: name at least one".into()));
+        }
+        let base_text = match &raw.planner_config {
+            None => PLANNER_TOML.to_string(),
+            Some(p) => {
+                let path = base_dir.join(p);
+                std::fs::read_to_string(&path).map_err(|e| {
+                    fail(format!(
+                        "field `planner_config` = {p:?}: cannot read {}: {e}",
+                        path.display()
+                    ))
+                })?
+            }
+        };
+        let base: toml::Table = base_text
+            .parse()
+            .map_err(|e: toml::de::Error| fail(format!("planner_config: {}", e.message())))?;
+        let combos: Vec<Vec<(String, toml::Value)>> = match (&raw.grid, &raw.points) {
+            (Some(_), Some(_)) => {
+                return Err(fail(
+                    "both `[grid]` and `[[points]]`: give one (a cartesian grid or a list)".into(),
+                ));
+            }
+            (None, None) => {
+                return Err(fail("no `[grid]` or `[[points]]`: nothing to sweep".into()));
+            }
+            (Some(grid), None) => cartesian(grid).map_err(fail)?,
+            (None, Some(points)) => {
+                if points.is_empty() {
+                    return Err(fail("`[[points]]` is empty".into()));
+                }
+                points
+                    .iter()
+                    .map(|p| p.iter().map(|(k, v)| (k.clone(), v.clone())).collect())
+                    .collect()
+            }
+        };
+        if combos.len() > MAX_POINTS {
+            return Err(fail(format!(
+                "{} points: at most {MAX_POINTS} per sweep",
+                combos.len()
+            )));
+        }
+        // The keys, in order of first appearance.
+        let mut keys: Vec<String> = Vec::new();
+        for c in &combos {
+            for (k, _) in c {
+                if !keys.contains(k) {
+                    keys.push(k.clone());
+                }
+            }
+        }
+        let mut points = Vec::with_capacity(combos.len());
+        for (index, combo) in combos.into_iter().enumerate() {
+            let mut table = base.clone();
+            let mut values = Vec::new();
+            for (key, v) in combo {
+                let shown = v.to_string();
+                let value = Value::from_toml(&v).ok_or_else(|| {
+                    fail(format!(
+                        "point {index}: `{key}` = {shown}: a swept value must be a number, a \
+                         boolean or a string"
+                    ))
+                })?;
+                set_key(&mut table, &key, v).map_err(|m| fail(format!("point {index}: {m}")))?;
+                values.push((key, value));
+            }
+            let text = toml::to_string(&table)
+                .map_err(|e| fail(format!("point {index}: cannot write its planner file: {e}")))?;
+            let label = values
+                .iter()
+                .map(|(k, v)| format!("{k} = {v}"))
+                .collect::<Vec<_>>()
+                .join(", ");
+            let config = PlannerConfig::from_toml_str(&text, &format!("point {index} ({label})"))
+                .map_err(fail)?;
+            points.push(Point {
+                index,
+                values,
+                config,
+            });
+        }
+        Ok(Self {
+            name: raw.name.unwrap_or_else(|| default_name.to_string()),
+            scenarios: dedup(raw.scenarios),
+            planners: dedup(raw.planners),
+            trials: raw.trials,
+            seed: raw.seed,
+            keys,
+            points,
+        })
+    }
+
+    /// Episodes in the whole sweep.
+    pub fn episodes(&self) -> u64 {
+        self.points.len() as u64
+            * self.scenarios.len() as u64
+            * self.planners.len() as u64
+            * u64::from(self.trials)
+    }
+}
+
+fn dedup<T: PartialEq + Copy>(v: Vec<T>) -> Vec<T> {
+    let mut out: Vec<T> = Vec::new();
+    for x in v {
+        if !out.contains(&x) {
+            out.push(x);
+        }
+    }
+    out
+}
+
+/// The cartesian product of a `[grid]` table, the last key varying fastest.
+#[allow(clippy::type_complexity)]
+fn cartesian(grid: &toml::Table) -> Result<Vec<Vec<(String, toml::Value)>>, String> {
+    if grid.is_empty() {
+        return Err("`[grid]` is empty: give at least one key".into());
+    }
+    let mut axes: Vec<(String, Vec<toml::Value>)> = Vec::new();
+    for (key, v) in grid {
+        match v {
+            toml::Value::Array(values) if !values.is_empty() => {
+                axes.push((key.clone(), values.clone()));
+            }
+            toml::Value::Array(_) => {
+                return Err(format!("grid `{key}` = []: give at least one value"));
+            }
+            other => {
+                return Err(format!(
+                    "grid `{key}` = {other}: must be an array of values (write [{other}] for one)"
+                ));
+            }
+        }
+    }
+    // The keys in the file's order (toml's `preserve_order`).
+    let mut combos: Vec<Vec<(String, toml::Value)>> = vec![Vec::new()];
+    for (key, values) in &axes {
+        let mut next = Vec::with_capacity(combos.len() * values.len());
+        for c in &combos {
+            for v in values {
+                let mut c = c.clone();
+                c.push((key.clone(), v.clone()));
+                next.push(c);
+            }
+        }
+        combos = next;
+        if combos.len() > MAX_POINTS {
+            return Err(format!("the grid has over {MAX_POINTS} points"));
+        }
+    }
+    Ok(combos)
+}
+
+/// Sets `planner.a.b.c` = `v` in a planner file's table.
+fn set_key(table: &mut toml::Table, key: &str, v: toml::Value) -> Result<(), String> {
+    let Some(path) = key.strip_prefix("planner.") else {
+        return Err(format!(
+            "key `{key}`: a swept key is `planner.` and a path into the planner file (for \
+             example `planner.ours.alpha`)"
+        ));
+    };
+    let parts: Vec<&str> = path.split('.').collect();
+    if parts.iter().any(|p| p.is_empty()) {
+        return Err(format!("key `{key}`: an empty part"));
+    }
+    let (last, tables) = parts.split_last().expect("split gives at least one part");
+    let mut t = table;
+    for (i, p) in tables.iter().enumerate() {
+        let entry = t
+            .entry(p.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        t = match entry {
+            toml::Value::Table(inner) => inner,
+            _ => {
+                return Err(format!(
+                    "key `{key}`: `planner.{}` is a value, not a table",
+                    parts[..=i].join(".")
+                ));
+            }
+        };
+    }
+    t.insert(last.to_string(), v);
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str) -> Result<Sweep, SweepError> {
+        Sweep::from_toml_str(text, "s.toml", Path::new("."), "s")
+    }
+
+    #[test]
+    fn a_grid_is_the_cartesian_product_in_file_order() {
+        let s = parse(
+            r#"
+            trials = 3
+            [grid]
+            "planner.ours.lambda_h" = [0.0, 0.5, 1]
+            "planner.ours.alpha" = [0.05, 0.1]
+            "#,
+        )
+        .unwrap();
+        assert_eq!(s.name, "s");
+        assert_eq!(s.keys, ["planner.ours.lambda_h", "planner.ours.alpha"]);
+        assert_eq!(s.points.len(), 6);
+        assert_eq!(
+            s.scenarios,
+            [ScenarioKind::Merge, ScenarioKind::Intersection]
+        );
+        assert_eq!(s.planners, [PlannerKind::Ours]);
+        assert_eq!(s.seed, 2026);
+        assert_eq!(s.episodes(), 6 * 2 * 3);
+        // The last key varies fastest; every point is a validated planner file.
+        let got: Vec<(f64, f64)> = s
+            .points
+            .iter()
+            .map(|p| (p.config.ours.lambda_h, p.config.ours.alpha))
+            .collect();
+        assert_eq!(
+            got,
+            [
+                (0.0, 0.05),
+                (0.0, 0.1),
+                (0.5, 0.05),
+                (0.5, 0.1),
+                (1.0, 0.05),
+                (1.0, 0.1)
+            ]
+        );
+        assert_eq!(s.points[3].name(), "p003");
+        assert_eq!(
+            s.points[3].label(),
+            "planner.ours.lambda_h = 0.5, planner.ours.alpha = 0.1"
+        );
+        // Everything else keeps the shipped defaults.
+        let d = PlannerConfig::default();
+        assert_eq!(s.points[0].config.ours.samples, d.ours.samples);
+        assert_eq!(s.points[0].config.cc_mpc, d.cc_mpc);
+    }
+
+    #[test]
+    fn explicit_points_and_nested_keys() {
+        let s = parse(
+            r#"
+            trials = 2
+            scenarios = ["merge"]
+            planners = ["ours", "cc-mpc", "ours"]
+            seed = 7
+            [[points]]
+            "planner.ours.cost.safe_gap" = 3.0
+            [[points]]
+            "planner.ours.cost.safe_gap" = 1.5
+            "planner.ours.use_cvar" = false
+            "#,
+        )
+        .unwrap();
+        assert_eq!(s.planners, [PlannerKind::Ours, PlannerKind::CcMpc]);
+        assert_eq!(s.points.len(), 2);
+        assert_eq!(s.points[0].config.ours.cost.safe_gap, 3.0);
+        assert!(s.points[0].config.ours.use_cvar);
+        assert!(!s.points[1].config.ours.use_cvar);
+        assert_eq!(
+            s.keys,
+            ["planner.ours.cost.safe_gap", "planner.ours.use_cvar"]
+        );
+        assert_eq!(s.points[1].values[1].1, Value::Bool(false));
+        assert_eq!(s.points[1].values[1].1.as_f64(), Some(0.0));
+    }
+
+    #[test]
+    fn bad_sweeps_are_refused_naming_the_key() {
+        let cases: &[(&str, &[&str])] = &[
+            (
+                "trials = 2\n[grid]\n\"planner.ours.alhpa\" = [0.1]",
+                &["s.toml", "alhpa", "unknown field"],
+            ),
+            (
+                "trials = 2\n[grid]\n\"planner.ours.alpha\" = [\"high\"]",
+                &["s.toml", "ours.alpha", "high"],
+            ),
+            (
+                "trials = 2\n[grid]\n\"planner.ours.alpha\" = [1.5]",
+                &["s.toml", "alpha", "1.5"],
+            ),
+            (
+                "trials = 2\n[grid]\n\"ours.alpha\" = [0.1]",
+                &["key `ours.alpha`", "planner."],
+            ),
+            (
+                "trials = 2\n[grid]\n\"planner.ours.alpha\" = 0.1",
+                &["grid `planner.ours.alpha` = 0.1", "array"],
+            ),
+            (
+                "trials = 2\n[grid]\n\"planner.ours.alpha\" = []",
+                &["at least one value"],
+            ),
+            (
+                "trials = 2\n[grid]\n\"planner.ours.alpha.x\" = [1]",
+                &["`planner.ours.alpha` is a value, not a table"],
+            ),
+            ("trials = 2", &["nothing to sweep"]),
+            (
+                "trials = 0\n[grid]\n\"planner.ours.alpha\" = [0.1]",
+                &["`trials` = 0"],
+            ),
+            (
+                "trials = 2\nscenario = [\"merge\"]\n[grid]\n\"planner.ours.alpha\" = [0.1]",
+                &["unknown field `scenario`"],
+            ),
+            (
+                "trials = 2\nplanners = [\"mine\"]\n[grid]\n\"planner.ours.alpha\" = [0.1]",
+                &["field `planners", "mine"],
+            ),
+            (
+                "trials = 2\n[grid]\n\"planner.ours.alpha\" = [0.1]\n[[points]]\n\"planner.ours.alpha\" = 0.1",
+                &["both `[grid]` and `[[points]]`"],
+            ),
+            (
+                "trials = 2\nplanner_config = \"no/such.toml\"\n[grid]\n\"planner.ours.alpha\" = [0.1]",
+                &["`planner_config`", "no/such.toml", "cannot read"],
+            ),
+            ("trials = [", &["not valid TOML"]),
+        ];
+        for (text, needles) in cases {
+            let e = parse(text).expect_err(text).to_string();
+            assert!(!e.contains('\n'), "one line: {e}");
+            for n in *needles {
+                assert!(e.contains(n), "{text:?}: expected {n:?} in {e:?}");
+            }
+        }
+        let e = parse(
+            "trials = 1\n[grid]\n\"planner.ours.horizon\" = [1,2,3,4,5,6,7,8,9,10]\n\
+             \"planner.ours.lookahead\" = [1,2,3,4,5,6,7,8,9,10]\n\
+             \"planner.ours.samples\" = [1,2,3,4,5,6,7,8,9,10]\n\
+             \"planner.ours.block\" = [1,2,3,4,5,6,7,8,9,10]\n\
+             \"planner.ours.gamma\" = [0.1,0.2]",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("over 10000 points"), "{e}");
+    }
+}
