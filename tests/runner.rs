@@ -16,6 +16,7 @@ fn jobs() -> Vec<Job> {
             planner: PlannerKind::Ours,
             seed: 11,
             trial,
+            point: 0,
         });
     }
     for trial in 0..2 {
@@ -24,12 +25,14 @@ fn jobs() -> Vec<Job> {
             planner: PlannerKind::Ours,
             seed: 11,
             trial,
+            point: 0,
         });
         v.push(Job {
             scenario: ScenarioKind::Intersection,
             planner: PlannerKind::Idm,
             seed: 11,
             trial,
+            point: 0,
         });
     }
     v
@@ -48,7 +51,7 @@ fn run(batch: usize, threads: usize, traces: bool) -> Vec<EpisodeRecord> {
             &Backend::Cpu,
             &RunOptions {
                 batch,
-                config: PlannerConfig::default(),
+                configs: vec![PlannerConfig::default()],
                 traces,
             },
             |i, r, trace| {
@@ -117,6 +120,7 @@ fn the_batcher_batches_across_episodes() {
             planner: PlannerKind::Ours,
             seed: 11,
             trial,
+            point: 0,
         })
         .collect();
     let batcher = Lockstep::new(Backend::Cpu);
