@@ -158,3 +158,44 @@ fn the_batcher_batches_across_episodes() {
         "{batches} batches vs {alone_batches}"
     );
 }
+
+/// Jobs of different configurations (a sweep's points) run together, each built from its own.
+#[test]
+fn each_job_runs_with_its_points_configuration() {
+    let mut other = PlannerConfig::default();
+    other.ours.alpha = 0.2;
+    other.ours.lambda_h = 2.0;
+    let configs = vec![PlannerConfig::default(), other];
+    let jobs: Vec<Job> = (0..4)
+        .map(|i| Job {
+            scenario: ScenarioKind::Merge,
+            planner: PlannerKind::Ours,
+            seed: 3,
+            trial: i / 2,
+            point: i % 2,
+        })
+        .collect();
+    let mut got: Vec<Option<EpisodeRecord>> = vec![None; jobs.len()];
+    run_jobs(
+        &jobs,
+        &Backend::Cpu,
+        &RunOptions {
+            batch: 4,
+            configs: configs.clone(),
+            traces: false,
+        },
+        |i, r, _| got[i] = Some(r),
+    );
+    let sc = Scenario::builtin(ScenarioKind::Merge);
+    for (j, r) in jobs.iter().zip(&got) {
+        let alone = run_job(j, &sc, &configs[j.point as usize], &Backend::Cpu, &mut []);
+        assert_eq!(
+            alone.outcome_key(),
+            r.as_ref().unwrap().outcome_key(),
+            "{j:?}"
+        );
+    }
+    // The two configurations really differ on these trials.
+    let (a, b) = (got[0].as_ref().unwrap(), got[1].as_ref().unwrap());
+    assert_ne!(a.outcome_key(), b.outcome_key());
+}

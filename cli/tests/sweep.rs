@@ -379,3 +379,31 @@ fn a_slurm_job_array_makes_the_same_records() {
     assert!(report.contains("| merge | ours | p003 |"), "{report}");
     drop(cluster);
 }
+
+/// With one varying key the report draws lines against it.
+#[test]
+fn one_varying_key_gives_line_plots() {
+    let d = tempfile::tempdir().unwrap();
+    let f = d.path().join("one.toml");
+    std::fs::write(
+        &f,
+        "trials = 2\nscenarios = [\"merge\"]\nplanners = [\"idm\"]\n\
+         [grid]\n\"planner.ours.alpha\" = [0.05, 0.1, 0.2]\n",
+    )
+    .unwrap();
+    let out = d.path().join("out");
+    ok(&beliefsteer(&sweep_args(
+        f.to_str().unwrap(),
+        out.to_str().unwrap(),
+    )));
+    let r = beliefsteer(&["report", out.to_str().unwrap()]);
+    ok(&r);
+    let md = String::from_utf8_lossy(&r.stdout);
+    assert_eq!(md.matches("| merge | idm |").count(), 3, "{md}");
+    for m in ["success", "time", "gap"] {
+        for ext in ["png", "svg"] {
+            let p = out.join(format!("report/{m}_vs_ours.alpha.{ext}"));
+            assert!(p.is_file(), "{}", p.display());
+        }
+    }
+}

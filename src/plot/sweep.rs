@@ -113,30 +113,35 @@ impl Drawing for Heatmap {
             .disable_mesh()
             .x_labels(nx)
             .y_labels(ny)
-            .x_label_formatter(&|x| {
-                let i = (x - 0.5).round();
-                if (x - 0.5 - i).abs() < 1e-6 && i >= 0.0 {
-                    xl.get(i as usize).cloned().unwrap_or_default()
-                } else {
-                    String::new()
-                }
-            })
-            .y_label_formatter(&|y| {
-                let i = (y - 0.5).round();
-                if (y - 0.5 - i).abs() < 1e-6 && i >= 0.0 {
-                    yl.get(i as usize).cloned().unwrap_or_default()
-                } else {
-                    String::new()
-                }
-            })
+            // The values are drawn at the cells' centres below, not at the mesh's ticks.
+            .x_label_formatter(&|_| String::new())
+            .y_label_formatter(&|_| String::new())
             .x_desc(self.x_key.as_str())
             .y_desc(self.y_key.as_str())
             .label_style((FONT, 16))
             .axis_desc_style((FONT, 17))
             .draw()
             .map_err(err)?;
-        // Tick positions at the cell centres: redraw labels there (the mesh puts ticks on its
-        // own grid, which need not hit the centres).
+        // The keys' values under and beside the cells' centres.
+        let label_style = (FONT, 16).into_font().color(&BLACK);
+        for (c, l) in xl.iter().enumerate() {
+            let (px, py) = chart.backend_coord(&(c as f64 + 0.5, 0.0));
+            root.draw(&Text::new(
+                l.clone(),
+                (px, py + 8),
+                label_style.pos(Pos::new(HPos::Center, VPos::Top)),
+            ))
+            .map_err(err)?;
+        }
+        for (r, l) in yl.iter().enumerate() {
+            let (px, py) = chart.backend_coord(&(0.0, r as f64 + 0.5));
+            root.draw(&Text::new(
+                l.clone(),
+                (px - 8, py),
+                label_style.pos(Pos::new(HPos::Right, VPos::Center)),
+            ))
+            .map_err(err)?;
+        }
         let span = (hi - lo).max(1e-12);
         for (r, row) in self.values.iter().enumerate() {
             for (c, v) in row.iter().enumerate() {
