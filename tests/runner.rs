@@ -52,6 +52,7 @@ fn run(batch: usize, threads: usize, traces: bool) -> Vec<EpisodeRecord> {
             &RunOptions {
                 batch,
                 configs: vec![PlannerConfig::default()],
+                scenarios: Vec::new(),
                 traces,
             },
             |i, r, trace| {
@@ -182,6 +183,7 @@ fn each_job_runs_with_its_points_configuration() {
         &RunOptions {
             batch: 4,
             configs: configs.clone(),
+            scenarios: Vec::new(),
             traces: false,
         },
         |i, r, _| got[i] = Some(r),

@@ -188,6 +188,7 @@ pub fn reproduce(plan: &Plan, backend: &Backend) -> anyhow::Result<Vec<ScenarioT
         &RunOptions {
             batch: plan.batch,
             configs: vec![plan.config],
+            scenarios: Vec::new(),
             traces: plan.traces,
         },
         |i, record, trace| {

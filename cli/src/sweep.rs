@@ -243,6 +243,15 @@ pub fn sweep(
         &RunOptions {
             batch,
             configs,
+            scenarios: sweep
+                .points
+                .iter()
+                .flat_map(|p| {
+                    p.scenario_files
+                        .iter()
+                        .map(move |(kind, _)| (p.index as u32, p.scenario(*kind)))
+                })
+                .collect(),
             traces: false,
         },
         |i, record, _| {

@@ -407,3 +407,68 @@ fn one_varying_key_gives_line_plots() {
         }
     }
 }
+
+/// A scenario key changes that scenario at that point: each record equals `beliefsteer run` on
+/// the built-in scenario file with the same value set.
+#[test]
+fn scenario_keys_sweep_the_scenario() {
+    let d = tempfile::tempdir().unwrap();
+    let f = d.path().join("speeds.toml");
+    std::fs::write(
+        &f,
+        "trials = 3\nseed = 9\nscenarios = [\"merge\"]\nplanners = [\"idm\"]\n\
+         [grid]\n\"scenario.merge.initial.ego_speed\" = [[7.0, 7.5], [9.5, 10.0]]\n",
+    )
+    .unwrap();
+    let out = d.path().join("out");
+    ok(&beliefsteer(&sweep_args(
+        f.to_str().unwrap(),
+        out.to_str().unwrap(),
+    )));
+    let df = records(&out);
+    let point = df.column("point").unwrap().u32().unwrap().clone();
+    let trial = df.column("trial").unwrap().u32().unwrap().clone();
+    let v = df.column("mean_velocity").unwrap().f64().unwrap().clone();
+    let key = df
+        .column("scenario.merge.initial.ego_speed")
+        .unwrap()
+        .str()
+        .unwrap()
+        .clone();
+    assert_eq!(key.get(0), Some("[7.0, 7.5]"));
+    let builtin = std::fs::read_to_string(root().join("experiments/paper_merge.toml")).unwrap();
+    for (p, speeds) in [(0u32, "[7.0, 7.5]"), (1, "[9.5, 10.0]")] {
+        let text = builtin.replace("ego_speed = [7.0, 10.0]", &format!("ego_speed = {speeds}"));
+        assert_ne!(text, builtin);
+        let cfg = d.path().join(format!("merge{p}.toml"));
+        std::fs::write(&cfg, text).unwrap();
+        for t in 0..3u32 {
+            let run_dir = d.path().join(format!("run{p}{t}"));
+            let o = beliefsteer(&[
+                "run",
+                "--planner",
+                "idm",
+                "--config",
+                cfg.to_str().unwrap(),
+                "--seed",
+                "9",
+                "--trial",
+                &t.to_string(),
+                "--no-plot",
+                "--out",
+                run_dir.to_str().unwrap(),
+            ]);
+            ok(&o);
+            let json: serde_json::Value = serde_json::from_str(
+                &std::fs::read_to_string(run_dir.join(format!("merge-idm-s9-t{t}.metrics.json")))
+                    .unwrap(),
+            )
+            .unwrap();
+            let want = json["metrics"]["mean_velocity"].as_f64().unwrap();
+            let i = (0..df.height())
+                .find(|&i| point.get(i) == Some(p) && trial.get(i) == Some(t))
+                .unwrap();
+            assert_eq!(v.get(i), Some(want), "point {p} trial {t}");
+        }
+    }
+}

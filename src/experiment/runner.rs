@@ -423,6 +423,10 @@ pub struct RunOptions {
     /// The planner configurations the jobs' `point`s index (one for a reproduction, one per
     /// point for a sweep). Episodes of every configuration advance together.
     pub configs: Vec<PlannerConfig>,
+    /// Scenarios that replace the built-in one of their kind for the jobs of one point
+    /// (`(point, scenario)`; a sweep over scenario keys). Empty: every job runs the built-in
+    /// scenario of its kind.
+    pub scenarios: Vec<(u32, Scenario)>,
     /// Also record each episode's per-step [`Trace`] and hand it to `done`.
     pub traces: bool,
 }
@@ -455,11 +459,20 @@ pub fn run_jobs(
             let Some(job) = jobs.get(i) else {
                 break;
             };
-            let scenario = &scenarios
+            let scenario = match options
+                .scenarios
                 .iter()
-                .find(|(k, _)| *k == job.scenario)
-                .expect("every job's scenario is built")
-                .1;
+                .find(|(p, sc)| *p == job.point && sc.kind() == job.scenario)
+            {
+                Some((_, sc)) => sc,
+                None => {
+                    &scenarios
+                        .iter()
+                        .find(|(k, _)| *k == job.scenario)
+                        .expect("every job's scenario is built")
+                        .1
+                }
+            };
             // Planners that never evaluate stay out of the lockstep: the others would otherwise
             // wait for their episodes to end before every batch.
             let evaluates = job.planner.evaluates() && lockstep_pays;

@@ -15,14 +15,17 @@
 //! ```
 //!
 //! A key is `planner.` and then a path into the planner file (`experiments/planner.toml`):
-//! `planner.ours.alpha`, `planner.ours.cost.safe_gap`, `planner.cc-mpc.epsilon`. Every point is
-//! the base planner file with its values set, parsed and validated exactly as a planner file is,
+//! `planner.ours.alpha`, `planner.ours.cost.safe_gap`, `planner.cc-mpc.epsilon`; or
+//! `scenario.merge.` / `scenario.intersection.` and a path into that built-in scenario file:
+//! `scenario.merge.initial.ego_speed` (values may be arrays of numbers, such as intervals).
+//! Every point is the base planner file (and the scenario files it touches) with its values set,
+//! parsed and validated exactly as those files are,
 //! so an unknown key, a value of the wrong type or one out of range is refused before anything
 //! runs, with the key, the value and what is allowed. Points of a cartesian grid are ordered with
 //! the last key varying fastest. Every point runs the same trials of the same seed (paired).
 
 use crate::planner::{PLANNER_TOML, PlannerConfig, PlannerKind};
-use crate::scenario::ScenarioKind;
+use crate::scenario::{PAPER, Scenario, ScenarioConfig, ScenarioKind};
 use serde::Deserialize;
 use std::path::Path;
 
@@ -75,6 +78,13 @@ impl Value {
             toml::Value::Integer(i) => Some(Self::Number(*i as f64)),
             toml::Value::Boolean(b) => Some(Self::Bool(*b)),
             toml::Value::String(s) => Some(Self::Text(s.clone())),
+            // An array of numbers (an interval such as `initial.ego_speed`): kept as its text.
+            toml::Value::Array(a)
+                if a.iter()
+                    .all(|x| matches!(x, toml::Value::Float(_) | toml::Value::Integer(_))) =>
+            {
+                Some(Self::Text(v.to_string()))
+            }
             _ => None,
         }
     }
@@ -107,9 +117,24 @@ pub struct Point {
     /// `(key, value)` in the sweep's key order.
     pub values: Vec<(String, Value)>,
     pub config: PlannerConfig,
+    /// The scenario files this point changes (`scenario.*` keys), validated: the built-in file
+    /// of that kind with the point's values set, as TOML text. Scenarios not listed are the
+    /// built-in ones.
+    pub scenario_files: Vec<(ScenarioKind, String)>,
 }
 
 impl Point {
+    /// The scenario of `kind` at this point.
+    pub fn scenario(&self, kind: ScenarioKind) -> Scenario {
+        match self.scenario_files.iter().find(|(k, _)| *k == kind) {
+            Some((_, text)) => Scenario::new(
+                ScenarioConfig::from_toml_str(text, "a sweep point")
+                    .expect("validated when the sweep was read"),
+            ),
+            None => Scenario::builtin(kind),
+        }
+    }
+
     pub fn name(&self) -> String {
         format!("p{:03}", self.index)
     }
@@ -233,19 +258,44 @@ impl Sweep {
                 }
             }
         }
+        let scenarios = dedup(raw.scenarios);
         let mut points = Vec::with_capacity(combos.len());
         for (index, combo) in combos.into_iter().enumerate() {
             let mut table = base.clone();
+            // Scenario files this point changes, as TOML tables (the built-in file first).
+            let mut scenario_tables: Vec<(ScenarioKind, toml::Table)> = Vec::new();
             let mut values = Vec::new();
             for (key, v) in combo {
                 let shown = v.to_string();
                 let value = Value::from_toml(&v).ok_or_else(|| {
                     fail(format!(
                         "point {index}: `{key}` = {shown}: a swept value must be a number, a \
-                         boolean or a string"
+                         boolean, a string or an array of numbers"
                     ))
                 })?;
-                set_key(&mut table, &key, v).map_err(|m| fail(format!("point {index}: {m}")))?;
+                if let Some(rest) = key.strip_prefix("scenario.") {
+                    let (kind, path) = scenario_key(rest, &scenarios)
+                        .map_err(|m| fail(format!("point {index}: key `{key}`: {m}")))?;
+                    let at = match scenario_tables.iter().position(|(k, _)| *k == kind) {
+                        Some(i) => i,
+                        None => {
+                            let text = match kind {
+                                ScenarioKind::Merge => PAPER.merge,
+                                ScenarioKind::Intersection => PAPER.intersection,
+                            };
+                            let t: toml::Table = text
+                                .parse()
+                                .expect("the built-in scenario files are valid TOML (tested)");
+                            scenario_tables.push((kind, t));
+                            scenario_tables.len() - 1
+                        }
+                    };
+                    set_path(&mut scenario_tables[at].1, &key, path, v)
+                        .map_err(|m| fail(format!("point {index}: {m}")))?;
+                } else {
+                    set_key(&mut table, &key, v)
+                        .map_err(|m| fail(format!("point {index}: {m}")))?;
+                }
                 values.push((key, value));
             }
             let text = toml::to_string(&table)
@@ -257,15 +307,27 @@ impl Sweep {
                 .join(", ");
             let config = PlannerConfig::from_toml_str(&text, &format!("point {index} ({label})"))
                 .map_err(fail)?;
+            let mut scenario_files = Vec::new();
+            for (kind, t) in scenario_tables {
+                let text = toml::to_string(&t).map_err(|e| {
+                    fail(format!(
+                        "point {index}: cannot write its scenario file: {e}"
+                    ))
+                })?;
+                ScenarioConfig::from_toml_str(&text, &format!("point {index} ({label})"))
+                    .map_err(|e| fail(e.to_string()))?;
+                scenario_files.push((kind, text));
+            }
             points.push(Point {
                 index,
                 values,
                 config,
+                scenario_files,
             });
         }
         Ok(Self {
             name: raw.name.unwrap_or_else(|| default_name.to_string()),
-            scenarios: dedup(raw.scenarios),
+            scenarios,
             planners: dedup(raw.planners),
             trials: raw.trials,
             seed: raw.seed,
@@ -334,14 +396,45 @@ fn cartesian(grid: &toml::Table) -> Result<Vec<Vec<(String, toml::Value)>>, Stri
     Ok(combos)
 }
 
+/// `merge.initial.ego_speed` -> (merge, `initial.ego_speed`), for a scenario the sweep runs.
+fn scenario_key<'a>(
+    rest: &'a str,
+    scenarios: &[ScenarioKind],
+) -> Result<(ScenarioKind, &'a str), String> {
+    let (name, path) = rest.split_once('.').ok_or_else(|| {
+        "a scenario key is `scenario.merge.` or `scenario.intersection.` and a path into that \
+         scenario file (for example `scenario.merge.initial.ego_speed`)"
+            .to_string()
+    })?;
+    let kind = match name {
+        "merge" => ScenarioKind::Merge,
+        "intersection" => ScenarioKind::Intersection,
+        other => {
+            return Err(format!(
+                "no scenario `{other}` (scenarios: `merge`, `intersection`)"
+            ));
+        }
+    };
+    if !scenarios.contains(&kind) {
+        return Err(format!("the sweep does not run the {name} scenario"));
+    }
+    Ok((kind, path))
+}
+
 /// Sets `planner.a.b.c` = `v` in a planner file's table.
 fn set_key(table: &mut toml::Table, key: &str, v: toml::Value) -> Result<(), String> {
     let Some(path) = key.strip_prefix("planner.") else {
         return Err(format!(
-            "key `{key}`: a swept key is `planner.` and a path into the planner file (for \
-             example `planner.ours.alpha`)"
+            "key `{key}`: a swept key is `planner.` or `scenario.` and a path into the planner \
+             or a scenario file (for example `planner.ours.alpha`)"
         ));
     };
+    set_path(table, key, path, v)
+}
+
+/// Sets `path` (`a.b.c`, from `key`) = `v` in a file's table, creating tables on the way.
+fn set_path(table: &mut toml::Table, key: &str, path: &str, v: toml::Value) -> Result<(), String> {
+    let prefix = &key[..key.len() - path.len()];
     let parts: Vec<&str> = path.split('.').collect();
     if parts.iter().any(|p| p.is_empty()) {
         return Err(format!("key `{key}`: an empty part"));
@@ -356,7 +449,7 @@ fn set_key(table: &mut toml::Table, key: &str, v: toml::Value) -> Result<(), Str
             toml::Value::Table(inner) => inner,
             _ => {
                 return Err(format!(
-                    "key `{key}`: `planner.{}` is a value, not a table",
+                    "key `{key}`: `{prefix}{}` is a value, not a table",
                     parts[..=i].join(".")
                 ));
             }
@@ -365,7 +458,6 @@ fn set_key(table: &mut toml::Table, key: &str, v: toml::Value) -> Result<(), Str
     t.insert(last.to_string(), v);
     Ok(())
 }
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -453,6 +545,38 @@ mod tests {
     }
 
     #[test]
+    fn scenario_keys_change_that_scenario_only() {
+        let s = parse(
+            r#"
+            trials = 2
+            [grid]
+            "scenario.merge.initial.ego_speed" = [[7.0, 8.0], [9.0, 10.0]]
+            "planner.ours.alpha" = [0.1]
+            "#,
+        )
+        .unwrap();
+        assert_eq!(s.points.len(), 2);
+        let p = &s.points[1];
+        assert_eq!(p.scenario_files.len(), 1);
+        assert_eq!(p.scenario_files[0].0, ScenarioKind::Merge);
+        let merge = p.scenario(ScenarioKind::Merge);
+        let v = merge.config.initial().ego_speed;
+        assert_eq!((v.lo, v.hi), (9.0, 10.0));
+        // Everything else is the built-in file.
+        let builtin = Scenario::builtin(ScenarioKind::Merge);
+        assert_eq!(merge.dt, builtin.dt);
+        assert_eq!(
+            merge.config.initial().human_speed,
+            builtin.config.initial().human_speed
+        );
+        assert_eq!(
+            format!("{:?}", p.scenario(ScenarioKind::Intersection).config),
+            format!("{:?}", Scenario::builtin(ScenarioKind::Intersection).config)
+        );
+        assert_eq!(p.config.ours.alpha, 0.1);
+    }
+
+    #[test]
     fn bad_sweeps_are_refused_naming_the_key() {
         let cases: &[(&str, &[&str])] = &[
             (
@@ -470,6 +594,22 @@ mod tests {
             (
                 "trials = 2\n[grid]\n\"ours.alpha\" = [0.1]",
                 &["key `ours.alpha`", "planner."],
+            ),
+            (
+                "trials = 2\n[grid]\n\"scenario.merge.initial.ego_sped\" = [[7.0, 9.0]]",
+                &["point 0", "ego_sped"],
+            ),
+            (
+                "trials = 2\n[grid]\n\"scenario.merge.initial.ego_speed\" = [[9.0, 7.0]]",
+                &["point 0", "initial.ego_speed"],
+            ),
+            (
+                "trials = 2\n[grid]\n\"scenario.highway.initial.ego_speed\" = [[7.0, 9.0]]",
+                &["no scenario `highway`"],
+            ),
+            (
+                "trials = 2\nscenarios = [\"merge\"]\n[grid]\n\"scenario.intersection.initial.ego_speed\" = [[4.0, 5.0]]",
+                &["does not run the intersection scenario"],
             ),
             (
                 "trials = 2\n[grid]\n\"planner.ours.alpha\" = 0.1",
