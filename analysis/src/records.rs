@@ -348,3 +348,17 @@ pub fn without_beliefs(df: DataFrame) -> DataFrame {
         .collect();
     df.drop_many(drop)
 }
+
+/// The files of one group of records: its consolidated file `whole` (when there is one) first,
+/// then the parts under `parts` (when that folder exists), so that a reader keeping the first
+/// copy of each episode prefers the consolidated one.
+pub fn whole_then_parts(whole: &Path, parts: &Path) -> Result<Vec<PathBuf>, RecordsError> {
+    let mut files = Vec::new();
+    if whole.is_file() {
+        files.push(whole.to_path_buf());
+    }
+    if parts.is_dir() {
+        files.extend(parquet_files(parts)?);
+    }
+    Ok(files)
+}

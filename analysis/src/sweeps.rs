@@ -251,3 +251,22 @@ pub fn point_rows(df: &DataFrame, keys: &[String]) -> PolarsResult<Vec<PointRow>
     }
     Ok(rows)
 }
+
+/// The records of one sweep file (written by [`write_parquet`]), each with its point's index.
+pub fn read_records(path: &Path) -> Result<Vec<(u32, EpisodeRecord)>, RecordsError> {
+    let df = crate::records::read_parquet(path)?;
+    let format = |e: PolarsError| RecordsError::Format {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    };
+    let point = df
+        .column("point")
+        .and_then(|c| c.u32().cloned())
+        .map_err(format)?;
+    let records = crate::records::from_frame(&df).map_err(format)?;
+    Ok(point
+        .iter()
+        .zip(records)
+        .filter_map(|(p, r)| Some((p?, r)))
+        .collect())
+}

@@ -147,7 +147,7 @@ struct ReproduceArgs {
     /// Where the Monte Carlo evaluator runs (see `run --help`); overrides the planner file.
     #[arg(long, value_enum, value_name = "BACKEND")]
     backend: Option<BackendChoice>,
-    /// B, episodes in lockstep (default: 256 on wgpu, twice the threads on the CPU).
+    /// B, episodes in lockstep (default: 256 on wgpu, the threads on the CPU).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=4096))]
     jobs: Option<u32>,
     /// Experiment seed of the evaluation trials (tuning used seed 0).
@@ -498,6 +498,27 @@ fn planner_backend(
     Ok(backend)
 }
 
+/// The backend of a many-episode run (that of its first evaluating planner, announced; the CPU
+/// when none evaluates) and B, its episodes in lockstep: `--jobs`, else 256 on wgpu and the
+/// threads on the CPU (where the runner runs at most that many at once anyway).
+fn experiment_backend(
+    planners: &[PlannerKind],
+    flag: Option<BackendChoice>,
+    config: &beliefsteer::planner::PlannerConfig,
+    jobs: Option<u32>,
+) -> anyhow::Result<(Backend, usize)> {
+    let backend = match planners.iter().find(|p| p.evaluates()) {
+        Some(p) => planner_backend(*p, flag, config, None)?,
+        None => Backend::Cpu,
+    };
+    let batch = match (jobs, &backend) {
+        (Some(b), _) => b as usize,
+        (None, Backend::Wgpu(_)) => 256,
+        (None, _) => rayon::current_num_threads(),
+    };
+    Ok((backend, batch))
+}
+
 fn reproduce_cmd(args: ReproduceArgs) -> anyhow::Result<()> {
     let started = std::time::Instant::now();
     let planner_config = load_planner_config(args.planner_config.as_ref())?;
@@ -511,15 +532,7 @@ fn reproduce_cmd(args: ReproduceArgs) -> anyhow::Result<()> {
     let mut planners = args.planners.clone();
     planners.dedup();
     let evaluates = planners.iter().any(|p| p.evaluates());
-    let backend = match planners.iter().find(|p| p.evaluates()) {
-        Some(p) => planner_backend(*p, args.backend, &planner_config, None)?,
-        None => Backend::Cpu,
-    };
-    let batch = match (args.jobs, &backend) {
-        (Some(b), _) => b as usize,
-        (None, Backend::Wgpu(_)) => 256,
-        (None, _) => 2 * rayon::current_num_threads(),
-    };
+    let (backend, batch) = experiment_backend(&planners, args.backend, &planner_config, args.jobs)?;
     output::prepare_dir(&args.out)?;
     let plan = reproduce::Plan {
         out: args.out.clone(),
@@ -574,15 +587,8 @@ fn sweep_cmd(args: SweepArgs) -> anyhow::Result<()> {
         .clone()
         .unwrap_or_else(|| PathBuf::from("results/sweeps").join(&sw.name));
     output::prepare_dir(&out)?;
-    let backend = match sw.planners.iter().find(|p| p.evaluates()) {
-        Some(p) => planner_backend(*p, args.backend, &sw.points[0].config, None)?,
-        None => Backend::Cpu,
-    };
-    let batch = match (args.jobs, &backend) {
-        (Some(b), _) => b as usize,
-        (None, Backend::Wgpu(_)) => 256,
-        (None, _) => rayon::current_num_threads(),
-    };
+    let (backend, batch) =
+        experiment_backend(&sw.planners, args.backend, &sw.points[0].config, args.jobs)?;
     err!(
         "sweep `{}`: {} points x {} scenarios x {} planners x {} trials = {} episodes; {}",
         sw.name,

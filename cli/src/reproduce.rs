@@ -67,15 +67,10 @@ fn recorded(
 ) -> anyhow::Result<BTreeSet<u32>> {
     let mut done = BTreeSet::new();
     let name = group_name(s, p);
-    let mut files = Vec::new();
-    let parts = out.join("parts").join(&name);
-    if parts.is_dir() {
-        files.extend(records::parquet_files(&parts)?);
-    }
-    let whole = out.join("records").join(format!("{name}.parquet"));
-    if whole.is_file() {
-        files.push(whole);
-    }
+    let files = records::whole_then_parts(
+        &out.join("records").join(format!("{name}.parquet")),
+        &out.join("parts").join(&name),
+    )?;
     for f in files {
         let df = records::read_parquet(&f)?;
         for (sd, t) in records::recorded_trials(&df).with_context(|| f.display().to_string())? {
@@ -96,36 +91,37 @@ struct Parts {
 }
 
 impl Parts {
+    /// The path of the next part of `group` under `out/kind/`, named by its first trial.
+    fn part_path(
+        &self,
+        out: &Path,
+        kind: &str,
+        group: &str,
+        first: u32,
+    ) -> anyhow::Result<PathBuf> {
+        let dir = out.join(kind).join(group);
+        std::fs::create_dir_all(&dir).with_context(|| dir.display().to_string())?;
+        Ok(dir.join(format!(
+            "part-{first:06}-{:06}-{}.parquet",
+            self.written,
+            std::process::id()
+        )))
+    }
+
     fn flush(&mut self, out: &Path) -> anyhow::Result<()> {
         // Traces first: a record committed without its trace would never get one.
         for (group, traces) in std::mem::take(&mut self.pending_traces) {
-            if traces.is_empty() {
-                continue;
+            if let Some(first) = traces.iter().map(|(j, _)| j.trial).min() {
+                let path = self.part_path(out, "trace-parts", &group, first)?;
+                beliefsteer_analysis::traces::write_parquet(&path, &traces)?;
             }
-            let dir = out.join("trace-parts").join(&group);
-            std::fs::create_dir_all(&dir).with_context(|| dir.display().to_string())?;
-            let first = traces.iter().map(|(j, _)| j.trial).min().unwrap_or(0);
-            let path = dir.join(format!(
-                "part-{first:06}-{:06}-{}.parquet",
-                self.written,
-                std::process::id()
-            ));
-            beliefsteer_analysis::traces::write_parquet(&path, &traces)?;
         }
         for (group, recs) in std::mem::take(&mut self.pending) {
-            if recs.is_empty() {
-                continue;
+            if let Some(first) = recs.iter().map(|r| r.trial).min() {
+                let path = self.part_path(out, "parts", &group, first)?;
+                records::write_parquet(&path, &recs)?;
+                self.written += 1;
             }
-            let dir = out.join("parts").join(&group);
-            std::fs::create_dir_all(&dir).with_context(|| dir.display().to_string())?;
-            let first = recs.iter().map(|r| r.trial).min().unwrap_or(0);
-            let path = dir.join(format!(
-                "part-{first:06}-{:06}-{}.parquet",
-                self.written,
-                std::process::id()
-            ));
-            records::write_parquet(&path, &recs)?;
-            self.written += 1;
         }
         self.last_flush = Instant::now();
         Ok(())
@@ -244,13 +240,7 @@ pub fn reproduce(plan: &Plan, backend: &Backend) -> anyhow::Result<Vec<ScenarioT
             let name = group_name(s, p);
             let whole = records_dir.join(format!("{name}.parquet"));
             let parts_dir = plan.out.join("parts").join(&name);
-            let mut files = Vec::new();
-            if whole.is_file() {
-                files.push(whole.clone());
-            }
-            if parts_dir.is_dir() {
-                files.extend(records::parquet_files(&parts_dir)?);
-            }
+            let files = records::whole_then_parts(&whole, &parts_dir)?;
             let mut recs: BTreeMap<u32, EpisodeRecord> = BTreeMap::new();
             for f in &files {
                 for r in records::from_frame(&records::read_parquet(f)?)
@@ -345,14 +335,8 @@ pub fn reproduce(plan: &Plan, backend: &Backend) -> anyhow::Result<Vec<ScenarioT
 fn consolidate_traces(out: &Path, name: &str) -> anyhow::Result<usize> {
     let whole = out.join("traces").join(format!("{name}.parquet"));
     let parts_dir = out.join("trace-parts").join(name);
-    let mut files = Vec::new();
-    if whole.is_file() {
-        files.push(whole.clone());
-    }
     let has_parts = parts_dir.is_dir();
-    if has_parts {
-        files.extend(records::parquet_files(&parts_dir)?);
-    }
+    let files = records::whole_then_parts(&whole, &parts_dir)?;
     let Some(mut df) = beliefsteer_analysis::traces::merge_files(&files)? else {
         return Ok(0);
     };

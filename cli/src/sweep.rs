@@ -108,19 +108,22 @@ fn check_manifest(out: &Path, sweep: &Sweep) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The identity of a recorded episode.
+fn key_of(point: u32, r: &EpisodeRecord) -> Key {
+    (
+        point,
+        r.scenario.clone(),
+        r.planner.clone(),
+        r.seed,
+        r.trial,
+    )
+}
+
 fn recorded(out: &Path) -> anyhow::Result<BTreeSet<Key>> {
     let mut done = BTreeSet::new();
     for f in sweeps::record_files(out)? {
-        let df = records::read_parquet(&f)?;
-        let point = df.column("point")?.u32()?.clone();
-        for (i, r) in records::from_frame(&df)
-            .with_context(|| f.display().to_string())?
-            .into_iter()
-            .enumerate()
-        {
-            if let Some(p) = point.get(i) {
-                done.insert((p, r.scenario, r.planner, r.seed, r.trial));
-            }
+        for (p, r) in sweeps::read_records(&f)? {
+            done.insert(key_of(p, &r));
         }
     }
     Ok(done)
@@ -296,25 +299,11 @@ fn consolidate(out: &Path, sweep: &Sweep, shard: Shard) -> anyhow::Result<()> {
         .join("records")
         .join(format!("{}.parquet", shard.name()));
     let parts_dir = out.join("parts").join(shard.name());
-    let mut files = Vec::new();
-    if whole.is_file() {
-        files.push(whole.clone());
-    }
-    if parts_dir.is_dir() {
-        files.extend(records::parquet_files(&parts_dir)?);
-    }
+    let files = records::whole_then_parts(&whole, &parts_dir)?;
     let mut all: BTreeMap<Key, (u32, EpisodeRecord)> = BTreeMap::new();
     for f in &files {
-        let df = records::read_parquet(f)?;
-        let point = df.column("point")?.u32()?.clone();
-        for (i, r) in records::from_frame(&df)
-            .with_context(|| f.display().to_string())?
-            .into_iter()
-            .enumerate()
-        {
-            let p = point.get(i).unwrap_or(0);
-            let k = (p, r.scenario.clone(), r.planner.clone(), r.seed, r.trial);
-            all.entry(k).or_insert((p, r));
+        for (p, r) in sweeps::read_records(f)? {
+            all.entry(key_of(p, &r)).or_insert((p, r));
         }
     }
     if !all.is_empty() {
