@@ -7,10 +7,10 @@
 //!
 //! `cargo bench --bench evaluator`. For the headline figures use `beliefsteer bench planner`.
 
-use beliefsteer::human::modes::ModeLibrary;
+use beliefsteer::belief::modes::ModeLibrary;
 use beliefsteer::risk::{CpuEvaluator, Evaluator, Request, RequestKey, RiskParams, Snapshot};
 use beliefsteer::scenario::{Scenario, ScenarioKind};
-use beliefsteer::sim::vehicle::{PathControl, PathState};
+use beliefsteer::vehicle::{PathControl, PathState};
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 

@@ -3,10 +3,11 @@
 //! `cargo bench --bench world`. For the headline figure (episodes per second over 500 trials and
 //! the peak memory) use `beliefsteer bench world`.
 
+use beliefsteer::episode::run_episode;
 use beliefsteer::planner::PlannerKind;
 use beliefsteer::scenario::{Scenario, ScenarioKind};
-use beliefsteer::sim::vehicle::PathControl;
-use beliefsteer::sim::{World, run_episode};
+use beliefsteer::sim::World;
+use beliefsteer::vehicle::PathControl;
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 

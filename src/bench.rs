@@ -10,12 +10,12 @@
 //!   on all threads, wgpu on every adapter) over sample counts and batch sizes.
 
 use crate::backend::{Backend, BackendError};
-use crate::human::modes::ModeLibrary;
+use crate::belief::modes::ModeLibrary;
+use crate::episode::run_episode;
 use crate::planner::PlannerKind;
 use crate::risk::{CpuEvaluator, Evaluator, Request, RequestKey, RiskParams, Snapshot};
 use crate::scenario::{Scenario, ScenarioKind};
-use crate::sim::run_episode;
-use crate::sim::vehicle::{PathControl, PathState};
+use crate::vehicle::{PathControl, PathState};
 use serde::Serialize;
 use std::time::Instant;
 
@@ -112,8 +112,8 @@ struct StepTimes {
     qp_col: Option<usize>,
 }
 
-impl crate::sim::Recorder for StepTimes {
-    fn on_step(&mut self, s: &crate::sim::StepRecord<'_>) {
+impl crate::episode::Recorder for StepTimes {
+    fn on_step(&mut self, s: &crate::episode::StepRecord<'_>) {
         if self.eval_col.is_none() {
             self.eval_col = s.diagnostic_names.iter().position(|n| n == "eval_ms");
             self.qp_col = s.diagnostic_names.iter().position(|n| n == "qp_ms");

@@ -3,7 +3,8 @@
 //! The engine behind the `beliefsteer` command: the lane merge and unsignalled intersection of
 //! "Multimodal Belief-Space Covariance Steering with Active Probing and Influence for Interactive
 //! Driving", a reactive CEI human driver, the episode loop, the paper's metrics, and planners.
-//! See `DESIGN.md` of the project for the intended shape.
+//! The command line, the figures and the dataframe analysis live in crates of their own above
+//! this one; the engine builds and tests without them.
 //!
 //! ```no_run
 //! use beliefsteer::prelude::*;
@@ -12,6 +13,46 @@
 //! let summary = run_episode(&scenario, planner.as_mut(), 0, 0, &mut []);
 //! println!("{:?} after {:.1} s", summary.metrics.outcome, summary.metrics.duration);
 //! ```
+//!
+//! ## Layers
+//!
+//! Each module uses only modules of the layers listed before its own, never one of its own layer
+//! or above (`tests/layering.rs` reads this block and checks every `crate::` path in the code;
+//! it also checks that no two files of one module refer to each other in a circle):
+//!
+//! ```text
+//! ground:       math rng geometry autodiff output
+//! vehicle:      vehicle
+//! human:        human
+//! scenario:     scenario
+//! sim:          sim
+//! belief:       belief
+//! risk:         risk
+//! gpu:          gpu
+//! backend:      backend
+//! steering:     steering
+//! planner:      planner
+//! episode:      episode
+//! experiment:   experiment
+//! presentation: bench plot
+//! ```
+//!
+//! * ground: counter-based random numbers, road geometry, the normal distribution, dual numbers,
+//!   atomic file writes.
+//! * [`vehicle`]: the ego's unicycle and path frame, the humans' lane-bound point masses,
+//!   footprints.
+//! * [`human`]: the simulated human drivers (ground truth): the CEI driver and IDM traffic.
+//! * [`scenario`]: scenario files, geometry, the initial-condition sampler, success rules.
+//! * [`sim`]: the world step, collisions, the paper's metrics.
+//! * [`belief`]: the ego's side of the human: the mode library, the filters, Algorithm 1.
+//! * [`risk`]: rollouts, costs, CVaR, `E[H]` and their gradients: the CPU evaluator.
+//! * [`gpu`]: the same evaluator in WGSL compute shaders (wgpu).
+//! * [`backend`]: evaluator selection and the lockstep batcher.
+//! * [`steering`]: the per-mode steering QP and the feedback covariance-steering SDP.
+//! * [`planner`]: the `Planner` trait, `ours` (Algorithm 2), its ablations and the baselines.
+//! * [`episode`]: the executor that runs a planner in the world: the loop, recorders, traces.
+//! * [`experiment`]: the batched runner, sweeps, belief confusion.
+//! * presentation ([`bench`], [`plot`]): still in the engine, to move out.
 
 #![allow(clippy::too_many_arguments)]
 
@@ -19,6 +60,7 @@ pub mod autodiff;
 pub mod backend;
 pub mod belief;
 pub mod bench;
+pub mod episode;
 pub mod experiment;
 pub mod geometry;
 pub mod gpu;
@@ -32,12 +74,12 @@ pub mod rng;
 pub mod scenario;
 pub mod sim;
 pub mod steering;
+pub mod vehicle;
 
 /// The names most programs need.
 pub mod prelude {
+    pub use crate::episode::{EpisodeSummary, Recorder, Trace, TraceRecorder, run_episode};
     pub use crate::planner::{Observation, Plan, PlanStatus, Planner, PlannerContext, PlannerKind};
     pub use crate::scenario::{Scenario, ScenarioConfig, ScenarioKind};
-    pub use crate::sim::{
-        EpisodeMetrics, EpisodeSummary, Outcome, Recorder, Trace, TraceRecorder, run_episode,
-    };
+    pub use crate::sim::{EpisodeMetrics, Outcome};
 }

@@ -14,9 +14,10 @@
 //! A figure is written whole or not at all: it is drawn into a temporary sibling of its path and
 //! renamed into place once complete; on failure the temporary file is removed.
 
+use crate::episode::Trace;
 use crate::geometry::{OrientedRect, Vec2};
 use crate::scenario::{Geometry, IntersectionGeometry, MergeGeometry, Scenario, ScenarioKind};
-use crate::sim::{Outcome, Trace};
+use crate::sim::Outcome;
 use plotters::coord::Shift;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
@@ -273,7 +274,7 @@ impl<'a> Figure<'a> {
             .iter()
             .enumerate()
             .map(|(i, lane)| {
-                let state = |r: &crate::sim::trace::TraceRow| r.humans.get(i).copied();
+                let state = |r: &crate::episode::trace::TraceRow| r.humans.get(i).copied();
                 let (color, label) = if i == 0 {
                     let what = match human_type {
                         Some(t) => format!("human 0 (interacting, {t})"),
@@ -939,9 +940,9 @@ fn draw_intersection_road<DB: DrawingBackend>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::episode::{TraceRecorder, run_episode};
     use crate::planner::PlannerKind;
     use crate::scenario::ScenarioKind;
-    use crate::sim::{TraceRecorder, run_episode};
 
     fn episode(kind: ScenarioKind) -> (Trace, Scenario) {
         let scenario = Scenario::builtin(kind);

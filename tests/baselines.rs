@@ -19,14 +19,15 @@
 //! to complete; the grids, the results and the choices are recorded in
 //! `experiments/planner.toml`, whose tables hold the chosen values (the defaults in the code).
 
+use beliefsteer::episode::{TraceRecorder, run_episode};
+use beliefsteer::planner::PLANNER_TOML;
 use beliefsteer::planner::apmp::w2_gaussian;
 use beliefsteer::planner::baseline::gaussian_cvar_factor;
-use beliefsteer::planner::ours::PLANNER_TOML;
 use beliefsteer::planner::{
     ApIhParams, ApMpParams, CcMpcParams, Planner, PlannerConfig, PlannerKind,
 };
 use beliefsteer::scenario::{Scenario, ScenarioKind};
-use beliefsteer::sim::{Outcome, TraceRecorder, run_episode};
+use beliefsteer::sim::Outcome;
 
 /// One episode's record.
 struct Run {

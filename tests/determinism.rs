@@ -1,9 +1,9 @@
 //! Determinism is a contract: the same seed and trial give the same episode, bit for bit, in any
 //! thread, in any order; and the sensor noise depends only on (seed, trial, step).
 
+use beliefsteer::episode::{Recorder, StepRecord, TraceRecorder, run_episode};
 use beliefsteer::planner::{Observation, Plan, Planner, PlannerContext, PlannerKind};
 use beliefsteer::scenario::{Scenario, ScenarioKind};
-use beliefsteer::sim::{Recorder, StepRecord, TraceRecorder, run_episode};
 
 /// FNV-1a over the bits of every vehicle state of every row.
 fn trace_hash(scenario: &Scenario, trial: u32) -> u64 {

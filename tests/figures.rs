@@ -6,13 +6,13 @@
 //!
 //! With `FIGURES_OUT=DIR` set, the figures are also written into DIR for a look.
 
+use beliefsteer::episode::{Trace, TraceRecorder, run_episode};
 use beliefsteer::planner::PlannerKind;
 use beliefsteer::plot::{
     COMPARISON_SIZE, FIG1_SIZE, HISTOGRAM_SIZE, PlotError, render_comparison, render_fig1,
     render_histograms, render_snapshot, snapshot_size,
 };
 use beliefsteer::scenario::{Scenario, ScenarioKind};
-use beliefsteer::sim::{Trace, TraceRecorder, run_episode};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 

@@ -15,15 +15,15 @@
 //! be rare (at most 1 in 20 requests); E[H] within 1e-4 absolute and its gradient within 1e-3
 //! of its norm (+1e-6).
 
+use beliefsteer::belief::modes::ModeLibrary;
 use beliefsteer::gpu::{GpuContext, GpuEvaluator};
-use beliefsteer::human::modes::ModeLibrary;
 use beliefsteer::risk::rollout::sample_costs;
 use beliefsteer::risk::{
     CpuEvaluator, Evaluation, Evaluator, Request, RequestKey, RiskParams, Snapshot,
 };
 use beliefsteer::rng::{CounterRng, Stream, box_muller, philox4x32_10, u01};
 use beliefsteer::scenario::{Scenario, ScenarioKind};
-use beliefsteer::sim::vehicle::{PathControl, PathState};
+use beliefsteer::vehicle::{PathControl, PathState};
 use std::sync::{Arc, OnceLock};
 
 /// The shared context, or `None` (skipping) where there is no adapter outside CI.
@@ -594,8 +594,8 @@ fn a_hundred_thousand_requests_in_one_batch() {
 #[test]
 fn ours_runs_the_same_episodes_on_both_backends() {
     use beliefsteer::backend::Backend;
+    use beliefsteer::episode::{TraceRecorder, run_episode};
     use beliefsteer::planner::{PlannerConfig, PlannerKind};
-    use beliefsteer::sim::{TraceRecorder, run_episode};
     let Some(ctx) = context("ours_runs_the_same_episodes_on_both_backends") else {
         return;
     };

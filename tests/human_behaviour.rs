@@ -14,9 +14,10 @@
 
 mod common;
 
+use beliefsteer::episode::{Trace, TraceRecorder, run_episode};
 use beliefsteer::human::HumanType;
 use beliefsteer::scenario::{Scenario, ScenarioKind};
-use beliefsteer::sim::{Outcome, Trace, TraceRecorder, run_episode};
+use beliefsteer::sim::Outcome;
 use common::{Scripted, scenario_with};
 
 fn commit_early() -> Scripted {

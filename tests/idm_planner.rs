@@ -1,13 +1,14 @@
 //! The `idm` reference planner: its gap acceptance decides as specified on hand-made
 //! observations, and over many trials it never collides.
 
+use beliefsteer::episode::run_episode;
 use beliefsteer::planner::{
     IdmPlanner, IdmPlannerParams, Observation, ObservedVehicle, Planner, PlannerContext,
     PlannerKind,
 };
 use beliefsteer::scenario::{Geometry, Scenario, ScenarioKind};
-use beliefsteer::sim::vehicle::{EgoState, UnicycleCommand};
-use beliefsteer::sim::{Outcome, run_episode};
+use beliefsteer::sim::Outcome;
+use beliefsteer::vehicle::{EgoState, UnicycleCommand};
 
 fn observe<'a>(sc: &Scenario, ego: EgoState, others: &'a [ObservedVehicle]) -> Observation<'a> {
     Observation {

@@ -1,8 +1,8 @@
 //! The shipped mode library explains each CEI type better than the others: the right intent
 //! is the most likely one after 3 s of observation in most episodes (100 per type).
 
+use beliefsteer::belief::ModeLibrary;
 use beliefsteer::experiment::confusion::confusion_matrix;
-use beliefsteer::human::ModeLibrary;
 use beliefsteer::scenario::ScenarioKind;
 
 #[test]

@@ -5,9 +5,10 @@
 //! succeeds at least as often as `idm`, that probing lowers the belief's entropy, and that every
 //! step where the CVaR of the mixed plans exceeds J_bar records the excess.
 
+use beliefsteer::episode::{TraceRecorder, run_episode};
 use beliefsteer::planner::PlannerKind;
 use beliefsteer::scenario::{Scenario, ScenarioKind};
-use beliefsteer::sim::{Outcome, TraceRecorder, run_episode};
+use beliefsteer::sim::Outcome;
 
 const TRIALS: u32 = 30;
 

@@ -12,10 +12,10 @@
 //!   episode), so that two builds can be compared value by value when the pin moves.
 
 use beliefsteer::backend::Backend;
+use beliefsteer::episode::{Recorder, TraceRecorder};
 use beliefsteer::experiment::runner::{EpisodeRecord, Job, run_job};
 use beliefsteer::planner::{PlannerConfig, PlannerKind};
 use beliefsteer::scenario::{Scenario, ScenarioKind};
-use beliefsteer::sim::{Recorder, TraceRecorder};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;

@@ -1,13 +1,13 @@
 //! The CPU reference evaluator: CVaR exactly as Eq. 6, exact pathwise gradients, and results
 //! that do not depend on batching or threads.
 
-use beliefsteer::human::modes::ModeLibrary;
+use beliefsteer::belief::modes::ModeLibrary;
 use beliefsteer::risk::rollout::worst_indices;
 use beliefsteer::risk::{
     CpuEvaluator, Evaluation, Evaluator, Request, RequestKey, RiskParams, Snapshot, tail_size,
 };
 use beliefsteer::scenario::{Scenario, ScenarioKind};
-use beliefsteer::sim::vehicle::{PathControl, PathState};
+use beliefsteer::vehicle::{PathControl, PathState};
 
 fn evaluator(kind: ScenarioKind, params: RiskParams) -> CpuEvaluator {
     CpuEvaluator::for_scenario(

@@ -1,10 +1,8 @@
 //! The batched runner: a record never depends on B (episodes in lockstep), the thread count or
 //! which jobs ran together; the batcher really batches across episodes.
 
-use beliefsteer::backend::Backend;
-use beliefsteer::experiment::runner::{
-    EpisodeRecord, Job, Lockstep, RunOptions, run_job, run_jobs,
-};
+use beliefsteer::backend::{Backend, Lockstep};
+use beliefsteer::experiment::runner::{EpisodeRecord, Job, RunOptions, run_job, run_jobs};
 use beliefsteer::planner::{PlannerConfig, PlannerKind};
 use beliefsteer::scenario::{Scenario, ScenarioKind};
 

@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 
 /// The intents whose belief columns every sweep file carries.
 fn intents() -> Vec<String> {
-    beliefsteer::human::ModeLibrary::builtin()
+    beliefsteer::belief::ModeLibrary::builtin()
         .intents
         .iter()
         .map(|i| i.name.clone())

@@ -7,8 +7,8 @@
 //! share a schema, so their traces stack into one file.
 
 use crate::records::RecordsError;
+use beliefsteer::episode::Trace;
 use beliefsteer::experiment::runner::Job;
-use beliefsteer::sim::Trace;
 use polars::prelude::*;
 use std::path::Path;
 

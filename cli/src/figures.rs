@@ -21,11 +21,11 @@
 
 use anyhow::Context as _;
 use beliefsteer::backend::Backend;
+use beliefsteer::episode::{Trace, TraceRecorder};
 use beliefsteer::experiment::runner::{EpisodeRecord, Job, run_job};
 use beliefsteer::planner::{PlannerConfig, PlannerKind};
 use beliefsteer::plot::{render_comparison, render_fig1, render_histograms, render_snapshot};
 use beliefsteer::scenario::{Scenario, ScenarioKind};
-use beliefsteer::sim::{Trace, TraceRecorder};
 use beliefsteer_analysis::tables::PLANNER_ORDER;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;

@@ -2,10 +2,10 @@
 
 use anyhow::Context as _;
 use beliefsteer::backend::{Backend, BackendChoice, BackendError};
+use beliefsteer::episode::{TraceRecorder, run_episode};
 use beliefsteer::output::{self, OutputError};
 use beliefsteer::planner::PlannerKind;
 use beliefsteer::scenario::{ConfigError, Scenario, ScenarioConfig, ScenarioKind};
-use beliefsteer::sim::{TraceRecorder, run_episode};
 use clap::{Args, Parser, Subcommand};
 
 mod figures;
@@ -487,7 +487,7 @@ fn planner_backend(
     backend
         .check(
             &config.ours.risk(),
-            &beliefsteer::human::ModeLibrary::builtin(),
+            &beliefsteer::belief::ModeLibrary::builtin(),
         )
         .map_err(|e| UsageError(e.to_string()))?;
     let line = match pool {
@@ -974,9 +974,9 @@ fn confusion(args: ConfusionArgs) -> anyhow::Result<()> {
     }
     let library = match &args.modes {
         Some(p) => {
-            beliefsteer::human::ModeLibrary::from_path(p).map_err(|e| UsageError(e.to_string()))?
+            beliefsteer::belief::ModeLibrary::from_path(p).map_err(|e| UsageError(e.to_string()))?
         }
-        None => beliefsteer::human::ModeLibrary::builtin(),
+        None => beliefsteer::belief::ModeLibrary::builtin(),
     };
     let kinds: Vec<ScenarioKind> = match args.scenario {
         Some(k) => vec![k],

@@ -21,10 +21,10 @@
 
 use anyhow::Context as _;
 use beliefsteer::backend::Backend;
+use beliefsteer::episode::Trace;
 use beliefsteer::experiment::runner::{EpisodeRecord, Job, RunOptions, run_jobs};
 use beliefsteer::planner::{PlannerConfig, PlannerKind};
 use beliefsteer::scenario::ScenarioKind;
-use beliefsteer::sim::Trace;
 use beliefsteer_analysis::records;
 use beliefsteer_analysis::tables::ScenarioTable;
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};

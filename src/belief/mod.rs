@@ -88,8 +88,11 @@ mod error;
 mod hierarchical;
 mod tracker;
 
+pub mod modes;
+
 pub use error::{BeliefError, Distribution};
 pub use hierarchical::{HierarchicalBelief, NORMALISATION_TOLERANCE, UpdateInfo};
+pub use modes::{Interaction, ModeLibrary};
 pub use tracker::{BeliefTracker, TrackerError};
 
 #[cfg(test)]

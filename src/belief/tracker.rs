@@ -8,8 +8,8 @@
 //! the confusion-matrix check use the same tracker.
 
 use super::HierarchicalBelief;
-use crate::human::modes::{Interaction, ModeFilter, ModeLibrary};
-use crate::sim::vehicle::PathState;
+use crate::belief::modes::{Interaction, ModeFilter, ModeLibrary};
+use crate::vehicle::PathState;
 
 /// Why an observation was refused (the tracker is unchanged then).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -10,11 +10,11 @@
 //! with type i (aggressive, neutral, cooperative).
 
 use crate::belief::BeliefTracker;
+use crate::belief::modes::{Interaction, ModeLibrary};
+use crate::episode::{Recorder, StepRecord, run_episode};
 use crate::human::cei::HumanType;
-use crate::human::modes::{Interaction, ModeLibrary};
 use crate::planner::PlannerKind;
 use crate::scenario::{Scenario, ScenarioConfig, ScenarioKind};
-use crate::sim::{Recorder, StepRecord, run_episode};
 
 /// Counts of (true type, most likely intent).
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]

@@ -142,7 +142,7 @@ pub struct GpuContext {
     pub(crate) queue: wgpu::Queue,
     pub(crate) report: AdapterReport,
     pub(crate) limits: wgpu::Limits,
-    pub(crate) pipelines: super::evaluator::Pipelines,
+    pub(crate) pipelines: super::pipelines::Pipelines,
 }
 
 impl std::fmt::Debug for GpuContext {
@@ -194,7 +194,7 @@ impl GpuContext {
             trace: wgpu::Trace::Off,
         }))
         .map_err(|e| GpuError::Device(format!("{}: {e}", report.name)))?;
-        let pipelines = super::evaluator::Pipelines::new(&device)?;
+        let pipelines = super::pipelines::Pipelines::new(&device)?;
         Ok(Self {
             device,
             queue,

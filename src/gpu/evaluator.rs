@@ -21,130 +21,17 @@
 //! **Requests the shaders cannot take** (a control sequence of another length than the
 //! batch's first cvar request) are evaluated by the CPU reference, which is exact.
 
+use super::GpuError;
 use super::context::GpuContext;
 use super::layout::{
     GpuChunk, GpuDrawParams, GpuMode, GpuParams, GpuRequest, MAX_HORIZON, MAX_INTENTS, MAX_MODES,
 };
-use super::{GpuError, shaders};
-use crate::human::modes::Interaction;
+use crate::belief::modes::Interaction;
 use crate::risk::{CpuEvaluator, Evaluation, Evaluator, Request};
-use crate::sim::vehicle::PathControl;
+use crate::vehicle::PathControl;
 use std::num::NonZeroU64;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
-
-/// The compiled pipelines and their layouts.
-pub struct Pipelines {
-    eval0: wgpu::BindGroupLayout,
-    eval1: wgpu::BindGroupLayout,
-    cvar: wgpu::ComputePipeline,
-    entropy: wgpu::ComputePipeline,
-    draws_layout: wgpu::BindGroupLayout,
-    draws: wgpu::ComputePipeline,
-}
-
-fn storage(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
-    wgpu::BindGroupLayoutEntry {
-        binding,
-        visibility: wgpu::ShaderStages::COMPUTE,
-        ty: wgpu::BindingType::Buffer {
-            ty: wgpu::BufferBindingType::Storage { read_only },
-            has_dynamic_offset: false,
-            min_binding_size: None,
-        },
-        count: None,
-    }
-}
-
-fn uniform(binding: u32, dynamic: bool) -> wgpu::BindGroupLayoutEntry {
-    wgpu::BindGroupLayoutEntry {
-        binding,
-        visibility: wgpu::ShaderStages::COMPUTE,
-        ty: wgpu::BindingType::Buffer {
-            ty: wgpu::BufferBindingType::Uniform,
-            has_dynamic_offset: dynamic,
-            min_binding_size: None,
-        },
-        count: None,
-    }
-}
-
-impl Pipelines {
-    pub(crate) fn new(device: &wgpu::Device) -> Result<Self, GpuError> {
-        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let compile = |m: &shaders::ShaderModule| {
-            device.create_shader_module(wgpu::ShaderModuleDescriptor {
-                label: Some(m.name),
-                source: wgpu::ShaderSource::Wgsl(m.source.as_str().into()),
-            })
-        };
-        let eval_module = compile(&shaders::evaluator_module());
-        let draws_module = compile(&shaders::draws_module());
-        let eval0 = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("evaluator group 0"),
-            entries: &[
-                uniform(0, false),
-                storage(1, true),
-                storage(2, true),
-                storage(3, true),
-                storage(4, true),
-                storage(5, true),
-                storage(6, false),
-                storage(7, false),
-            ],
-        });
-        let eval1 = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("evaluator group 1"),
-            entries: &[uniform(0, true)],
-        });
-        let eval_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("evaluator"),
-            bind_group_layouts: &[Some(&eval0), Some(&eval1)],
-            immediate_size: 0,
-        });
-        let pipeline = |layout: &wgpu::PipelineLayout, module: &wgpu::ShaderModule, ep: &str| {
-            device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                label: Some(ep),
-                layout: Some(layout),
-                module,
-                entry_point: Some(ep),
-                compilation_options: wgpu::PipelineCompilationOptions::default(),
-                cache: None,
-            })
-        };
-        let cvar = pipeline(&eval_layout, &eval_module, "cvar_main");
-        let entropy = pipeline(&eval_layout, &eval_module, "entropy_main");
-        let draws_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("draws"),
-            entries: &[
-                uniform(0, false),
-                storage(1, true),
-                storage(2, false),
-                storage(3, false),
-            ],
-        });
-        let dl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("draws"),
-            bind_group_layouts: &[Some(&draws_layout)],
-            immediate_size: 0,
-        });
-        let draws = pipeline(&dl, &draws_module, "draws_main");
-        if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(GpuError::Shader {
-                module: "evaluator".into(),
-                message: e.to_string(),
-            });
-        }
-        Ok(Self {
-            eval0,
-            eval1,
-            cvar,
-            entropy,
-            draws_layout,
-            draws,
-        })
-    }
-}
 
 /// A storage buffer that grows (by powers of two) and is reused across batches.
 struct Grown {
@@ -268,7 +155,7 @@ impl GpuEvaluator {
     /// modes, 8 intents, a 64-step horizon); the error names the field. Needs no device.
     pub fn supports(
         p: &crate::risk::RiskParams,
-        library: &crate::human::ModeLibrary,
+        library: &crate::belief::ModeLibrary,
     ) -> Result<(), GpuError> {
         let unsupported = |field: &str, value: usize, allowed: &str| {
             Err(GpuError::Unsupported {

@@ -11,6 +11,7 @@
 pub mod context;
 pub mod evaluator;
 pub mod layout;
+mod pipelines;
 pub mod shaders;
 
 pub use context::{AdapterReport, GpuContext, adapters, pick};

@@ -37,9 +37,9 @@
 //! rather than a spline, a Gaussian rather than a particle belief, and no explicit communication
 //! channel beyond motion.
 
+use super::config::{HumanConfig, HumanTypeConfig};
 use super::idm::{IdmParams, Leader};
 use crate::math::{normal_cdf, normal_interval_probability};
-use crate::scenario::config::{HumanConfig, HumanTypeConfig};
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 

@@ -52,10 +52,10 @@ use super::baseline::{
 };
 use super::{Observation, Plan, PlanStatus, Planner, PlannerContext};
 use crate::belief::BeliefTracker;
-use crate::human::modes::ModeLibrary;
+use crate::belief::modes::ModeLibrary;
 use crate::scenario::Geometry;
-use crate::sim::vehicle::{PathControl, PathState};
 use crate::steering::qp::{LinearRow, QpData, SteeringQp};
+use crate::vehicle::{PathControl, PathState};
 use serde::{Deserialize, Serialize};
 
 /// Parameters of `ap-ih` (the tuned defaults, `experiments/planner.toml`).

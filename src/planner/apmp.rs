@@ -50,10 +50,10 @@ use super::baseline::{
 use super::{Observation, Plan, PlanStatus, Planner, PlannerContext};
 use crate::backend::Backend;
 use crate::belief::BeliefTracker;
-use crate::human::modes::{Interaction, ModeLibrary};
+use crate::belief::modes::{Interaction, ModeLibrary};
 use crate::risk::{CpuEvaluator, Evaluator, Request, RequestKey, RiskParams, Snapshot};
-use crate::sim::vehicle::{PathControl, PathState};
 use crate::steering::qp::{LinearRow, QpData, SteeringQp};
+use crate::vehicle::{PathControl, PathState};
 use serde::{Deserialize, Serialize};
 
 /// Parameters of `ap-mp` (the tuned defaults, `experiments/planner.toml`).

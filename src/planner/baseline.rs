@@ -7,7 +7,7 @@
 //! * the belief: [`crate::belief::BeliefTracker`] over the shipped mode library (`cc-mpc`) or
 //!   its flattened version, one mode per intent ([`ModeLibrary::flattened`]: `ap-ih`, `ap-mp`),
 //!   updated by Algorithm 1 from every mode's Kalman-filter likelihood;
-//! * the prediction: each mode's response model (`crate::human::modes`) run forward from the
+//! * the prediction: each mode's response model (`crate::belief::modes`) run forward from the
 //!   mode's filter along the ego's plan, as a Gaussian over the human's position and speed
 //!   ([`predict_human`]);
 //! * the plan: the steering QP of [`crate::steering::qp`] (J_influence toward a mode's ego
@@ -47,10 +47,10 @@
 //! does, and says why.
 
 use super::{Plan, PlanStatus};
-use crate::human::modes::{FeatureParams, Interaction, Mode, ModeFilter, ModeLibrary, Place};
+use crate::belief::modes::{FeatureParams, Interaction, Mode, ModeFilter, ModeLibrary, Place};
 use crate::scenario::{Geometry, Scenario};
-use crate::sim::vehicle::{EgoLimits, PathControl, PathState};
 use crate::steering::qp::{LinearRow, QpWeights, SteeringQp};
+use crate::vehicle::{EgoLimits, PathControl, PathState};
 
 /// Lateral margin (m) of the merge's "out of the lane" branch.
 pub const LATERAL_MARGIN: f64 = 0.2;

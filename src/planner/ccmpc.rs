@@ -44,9 +44,9 @@ use super::baseline::{
 };
 use super::{Observation, Plan, PlanStatus, Planner, PlannerContext};
 use crate::belief::BeliefTracker;
-use crate::human::modes::ModeLibrary;
-use crate::sim::vehicle::PathControl;
+use crate::belief::modes::ModeLibrary;
 use crate::steering::qp::{LinearRow, QpData, SteeringQp};
+use crate::vehicle::PathControl;
 use serde::{Deserialize, Serialize};
 
 /// Parameters of `cc-mpc` (the tuned defaults, `experiments/planner.toml`).

@@ -27,7 +27,7 @@
 use super::{Observation, Plan, Planner, PlannerContext};
 use crate::human::idm::{IdmParams, Leader};
 use crate::scenario::{Geometry, IntersectionGeometry, MergeGeometry};
-use crate::sim::vehicle::{EgoLimits, Footprint};
+use crate::vehicle::{EgoLimits, Footprint};
 use serde::{Deserialize, Serialize};
 
 /// Parameters of the `idm` planner (defaults in [`Default`]).
@@ -282,7 +282,7 @@ impl Planner for IdmPlanner {
             Some(Geometry::Merge(g)) => self.plan_merge(&g, obs, diag),
             Some(Geometry::Intersection(g)) => self.plan_intersection(&g, obs, diag),
             None => Plan {
-                control: crate::sim::vehicle::PathControl {
+                control: crate::vehicle::PathControl {
                     a_s: self.limits.accel_min,
                     a_d: 0.0,
                 },

@@ -11,17 +11,19 @@ pub mod apih;
 pub mod apmp;
 pub mod baseline;
 pub mod ccmpc;
+pub mod config;
 pub mod idm;
 pub mod ours;
 
 use crate::scenario::Scenario;
-use crate::sim::vehicle::{EgoState, Lane, PathControl, PathState, UnicycleCommand};
+use crate::vehicle::{EgoState, Lane, PathControl, PathState, UnicycleCommand};
 
 pub use apih::{ApIhParams, ApIhPlanner};
 pub use apmp::{ApMpParams, ApMpPlanner};
 pub use ccmpc::{CcMpcParams, CcMpcPlanner};
+pub use config::{PLANNER_TOML, PlannerConfig};
 pub use idm::{IdmPlanner, IdmPlannerParams};
-pub use ours::{OursParams, OursPlanner, PLANNER_TOML, PlannerConfig};
+pub use ours::{OursParams, OursPlanner};
 
 /// What the planner is told once per episode.
 #[derive(Debug, Clone, Copy)]
@@ -153,14 +155,14 @@ impl PlannerKind {
 
     /// A fresh planner of this kind with its default parameters, evaluating on the CPU.
     pub fn build(self) -> Box<dyn Planner> {
-        self.build_with(&ours::PlannerConfig::default())
+        self.build_with(&PlannerConfig::default())
     }
 
     /// A fresh planner of this kind with the parameters of a planner file (the ablations apply
     /// their one change on top of the file's `[ours]` table; the baselines read their own
     /// `[ap-ih]`, `[cc-mpc]` and `[ap-mp]` tables), evaluating on the CPU whatever the
     /// file's `backend` says (see [`PlannerKind::build_on`]).
-    pub fn build_with(self, config: &ours::PlannerConfig) -> Box<dyn Planner> {
+    pub fn build_with(self, config: &PlannerConfig) -> Box<dyn Planner> {
         self.build_on(config, &crate::backend::Backend::Cpu)
     }
 
@@ -170,10 +172,10 @@ impl PlannerKind {
     /// exactly [`PlannerKind::build_with`]; planners that do not evaluate ignore the backend.
     pub fn build_on(
         self,
-        config: &ours::PlannerConfig,
+        config: &PlannerConfig,
         backend: &crate::backend::Backend,
     ) -> Box<dyn Planner> {
-        let lib = crate::human::ModeLibrary::builtin;
+        let lib = crate::belief::ModeLibrary::builtin;
         let p = config.ours;
         let ours = |name: &str, p: OursParams| {
             Box::new(OursPlanner::new(name, p, lib()).with_backend(backend.clone()))

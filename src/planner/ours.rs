@@ -46,15 +46,15 @@
 //! K_i = 1).
 
 use super::{Observation, Plan, PlanStatus, Planner, PlannerContext};
-use crate::backend::{Backend, BackendChoice};
+use crate::backend::Backend;
+use crate::belief::modes::{Interaction, ModeLibrary, Place};
 use crate::belief::{BeliefTracker, HierarchicalBelief};
-use crate::human::modes::{Interaction, ModeLibrary, Place};
 use crate::risk::{
     CostParams, CpuEvaluator, Evaluation, Evaluator, Request, RequestKey, RiskParams, Snapshot,
 };
 use crate::scenario::Geometry;
-use crate::sim::vehicle::{PathControl, PathState};
 use crate::steering::qp::{QpData, QpWeights, SteeringQp};
+use crate::vehicle::{PathControl, PathState};
 use serde::{Deserialize, Serialize};
 
 /// Parameters of `ours` (paper defaults in [`Default`]).
@@ -254,68 +254,6 @@ impl OursParams {
     }
 }
 
-/// A planner parameter file (`experiments/planner.toml`): the evaluator `backend`, the
-/// `[ours]` table (the ablations apply their one change on top) and the baselines' `[ap-ih]`,
-/// `[cc-mpc]` and `[ap-mp]` tables, every table and key optional with its defaults (the paper's
-/// for `ours`, the tuned ones for the baselines).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct PlannerConfig {
-    /// Which evaluator backend the planner asks for (`auto`, `cpu` or `wgpu`; default `auto`).
-    /// The command line's `--backend` overrides it; whoever builds the planner resolves it
-    /// ([`Backend::resolve`]) and passes the result to
-    /// [`PlannerKind::build_on`](super::PlannerKind::build_on).
-    #[serde(default)]
-    pub backend: BackendChoice,
-    #[serde(default)]
-    pub ours: OursParams,
-    /// `ap-ih` ([`super::apih`]).
-    #[serde(default, rename = "ap-ih")]
-    pub ap_ih: super::apih::ApIhParams,
-    /// `cc-mpc` ([`super::ccmpc`]).
-    #[serde(default, rename = "cc-mpc")]
-    pub cc_mpc: super::ccmpc::CcMpcParams,
-    /// `ap-mp` ([`super::apmp`]).
-    #[serde(default, rename = "ap-mp")]
-    pub ap_mp: super::apmp::ApMpParams,
-}
-
-/// The shipped planner file (the defaults, documented).
-pub const PLANNER_TOML: &str = include_str!("../../experiments/planner.toml");
-
-impl PlannerConfig {
-    /// Parses and validates a planner file; errors are one line naming the file and the field.
-    pub fn from_toml_str(text: &str, source_name: &str) -> Result<Self, String> {
-        let de = toml::Deserializer::parse(text).map_err(|e| {
-            format!(
-                "{source_name}: not valid TOML: {}",
-                e.message().replace('\n', " ")
-            )
-        })?;
-        let c: PlannerConfig = serde_path_to_error::deserialize(de).map_err(|e| {
-            format!(
-                "{source_name}: field `{}`: {}",
-                e.path(),
-                e.inner().message().replace('\n', " ")
-            )
-        })?;
-        c.ours
-            .validate()
-            .and_then(|()| c.ap_ih.validate())
-            .and_then(|()| c.cc_mpc.validate())
-            .and_then(|()| c.ap_mp.validate())
-            .map_err(|m| format!("{source_name}: {m}"))?;
-        Ok(c)
-    }
-
-    /// Reads and validates a planner file.
-    pub fn from_path(path: &std::path::Path) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
-        Self::from_toml_str(&text, &path.display().to_string())
-    }
-}
-
 /// Per-step timing split (seconds), for `beliefsteer bench planner`.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct StepTiming {
@@ -346,7 +284,7 @@ pub struct OursPlanner {
     side: Option<Place>,
     places: Vec<Option<Place>>,
     cruise_speed: f64,
-    limits: crate::sim::vehicle::EgoLimits,
+    limits: crate::vehicle::EgoLimits,
     length: f64,
     seed: u64,
     trial: u32,
@@ -377,7 +315,7 @@ pub fn feedback_problem(
     terminal_sd: [f64; 4],
 ) -> crate::steering::covsteer::CovSteerProblem {
     use nalgebra::{DMatrix, DVector};
-    let model = crate::sim::vehicle::LinearPathModel::exact(dt);
+    let model = crate::vehicle::LinearPathModel::exact(dt);
     let a = DMatrix::from_fn(4, 4, |r, c| model.a[(r, c)]);
     let b = DMatrix::from_fn(4, 2, |r, c| model.b[(r, c)]);
     let pn = process_noise;
@@ -427,7 +365,7 @@ impl OursPlanner {
             side: None,
             places: Vec::new(),
             cruise_speed: 0.0,
-            limits: crate::sim::vehicle::EgoLimits {
+            limits: crate::vehicle::EgoLimits {
                 accel_min: -6.0,
                 accel_max: 3.0,
                 yaw_rate_max: 0.6,
@@ -1022,29 +960,6 @@ impl Planner for OursPlanner {
 mod tests {
     use super::*;
 
-    #[test]
-    fn the_shipped_planner_file_holds_the_defaults() {
-        let c = PlannerConfig::from_toml_str(PLANNER_TOML, "experiments/planner.toml").unwrap();
-        assert_eq!(c.ours, OursParams::default());
-        assert_eq!(c.backend, BackendChoice::Auto);
-        assert_eq!(OursParams::default().samples, 100);
-        assert_eq!(OursParams::default().alpha, 0.05);
-        assert_eq!(OursParams::default().beta, 5.0);
-        assert_eq!(OursParams::default().lambda_h, 0.5);
-        assert_eq!(OursParams::default().gamma, 0.95);
-        assert_eq!(OursParams::default().epsilon, 1e-5);
-        assert_eq!(OursParams::default().horizon, 30);
-        // Partial files keep the defaults for what they do not set.
-        let c = PlannerConfig::from_toml_str("[ours]\nalpha = 0.2\n", "p.toml").unwrap();
-        assert_eq!(
-            c.ours,
-            OursParams {
-                alpha: 0.2,
-                ..OursParams::default()
-            }
-        );
-    }
-
     /// `ours` whose evaluator could not be made (as on a backend that refuses the model).
     struct NoEvaluator(OursPlanner);
 
@@ -1071,55 +986,41 @@ mod tests {
         let p = OursPlanner::new("ours", OursParams::default(), ModeLibrary::builtin())
             .with_backend(Backend::Cpu);
         let mut planner = NoEvaluator(p);
-        let mut rec = crate::sim::TraceRecorder::default();
-        crate::sim::run_episode(&sc, &mut planner, 0, 0, &mut [&mut rec]);
-        let actions: Vec<_> = rec
-            .trace
-            .rows
+        // A few steps from the episode's start, observed exactly.
+        let world = crate::sim::World::new(&sc, &sc.initial_condition(0, 0));
+        planner.reset(&PlannerContext {
+            scenario: &sc,
+            seed: 0,
+            trial: 0,
+        });
+        let others: Vec<super::super::ObservedVehicle> = world
+            .humans
             .iter()
-            .filter_map(|r| r.action.as_ref())
+            .enumerate()
+            .map(|(id, h)| super::super::ObservedVehicle {
+                id,
+                lane: h.lane,
+                s: h.state.s,
+                v: h.state.v,
+            })
             .collect();
-        assert!(!actions.is_empty());
-        for a in actions {
-            let why = a.fallback.as_deref().expect("a fallback");
+        let mut diagnostics = vec![f64::NAN; planner.diagnostic_names().len()];
+        for step in 0..5 {
+            let obs = Observation {
+                step,
+                t: f64::from(step) * sc.dt,
+                ego: world.ego,
+                ego_path: sc.geometry.ego_path().path_state(&world.ego),
+                last_command: world.ego_command,
+                others: &others,
+            };
+            let plan = planner.plan(&obs, &mut diagnostics);
+            let PlanStatus::Fallback(why) = plan.status else {
+                panic!("step {step}: a nominal plan without an evaluator");
+            };
             assert!(
                 why.contains("no evaluator") && why.contains("horizon"),
                 "{why}"
-            );
-        }
-    }
-
-    #[test]
-    fn the_backend_key_is_read() {
-        for (text, want) in [
-            ("", BackendChoice::Auto),
-            ("backend = \"cpu\"\n", BackendChoice::Cpu),
-            (
-                "backend = \"wgpu\"\n[ours]\nalpha = 0.2\n",
-                BackendChoice::Wgpu,
-            ),
-        ] {
-            let c = PlannerConfig::from_toml_str(text, "p.toml").unwrap();
-            assert_eq!(c.backend, want, "{text:?}");
-        }
-    }
-
-    #[test]
-    fn bad_planner_files_are_rejected_naming_the_field() {
-        for (text, needle) in [
-            ("[ours]\nalpha = 1.5\n", "ours.alpha"),
-            ("[ours]\ngamma = -0.1\n", "ours.gamma"),
-            ("[ours]\nsamples = 0\n", "ours.samples"),
-            ("[ours]\nblock = 40\n", "ours.block"),
-            ("[ours]\nalphaa = 0.1\n", "alphaa"),
-            ("[ours]\nalpha = \"high\"\n", "ours.alpha"),
-            ("[ours.cost]\nscale = 0.0\n", "ours.cost.scale"),
-            ("backend = \"gpu\"\n", "backend"),
-        ] {
-            let e = PlannerConfig::from_toml_str(text, "p.toml").unwrap_err();
-            assert!(
-                e.contains(needle) && e.starts_with("p.toml"),
-                "{text:?}: {e}"
             );
         }
     }

@@ -24,10 +24,10 @@ use super::{
     episode_title, equal_aspect, err, legend_position, outcome_text, sample_rect, temp_for, tick,
     verbs,
 };
+use crate::episode::Trace;
+use crate::episode::trace::TraceRow;
 use crate::geometry::Vec2;
 use crate::scenario::{Geometry, Scenario, ScenarioKind};
-use crate::sim::Trace;
-use crate::sim::trace::TraceRow;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
@@ -747,7 +747,7 @@ impl<'a> Fig1<'a> {
             .collect();
         let cvar = diagnostic_index(trace, "cvar_mixed_max")
             .map(|k| rows.iter().map(|r| (r.t, diagnostic(r, k))).collect());
-        let control = |f: fn(&crate::sim::vehicle::PathControl) -> f64| -> Vec<(f64, f64)> {
+        let control = |f: fn(&crate::vehicle::PathControl) -> f64| -> Vec<(f64, f64)> {
             rows.iter()
                 .map(|r| {
                     let v = r.action.as_ref().map_or(f64::NAN, |a| f(&a.control).abs());

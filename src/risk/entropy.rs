@@ -5,7 +5,7 @@
 use super::{CpuEvaluator, MAX_LOOKAHEAD, Request, RiskStream};
 use crate::autodiff::{Dual, Real};
 use crate::rng::key_from_seed;
-use crate::sim::vehicle::PathControl;
+use crate::vehicle::PathControl;
 use rayon::prelude::*;
 
 /// Derivative slots: (a_s, a_d) of each lookahead step, at most.

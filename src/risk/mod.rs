@@ -17,7 +17,7 @@
 //! `xi_{t+1} = A xi_t + B u_t + w_t`, one standard normal disturbance per axis and step scaled
 //! by `process_noise` (so `w_t = (n_s z_1, n_sd z_1, n_d z_2, n_dd z_2)`, like an unmodelled
 //! acceleration); the human follows the
-//! mode's response model (`crate::human::modes`) with its target speed drawn once per sample,
+//! mode's response model (`crate::belief::modes`) with its target speed drawn once per sample,
 //! `v* ~ N(v_ref + mu_ik, Sigma_ik)`, and response noise `e_t ~ N(0, sa_ik^2)`:
 //! `a_t = kv (v* - v_t) + kp phi(xi_t, s_t, v_t) + e_t`, `v_{t+1} = max(0, v_t + a_t dt)`,
 //! `s_{t+1} = s_t + (v_t + v_{t+1}) dt / 2`. The ego's controls move the human through the
@@ -60,8 +60,8 @@ pub mod rollout;
 
 pub use rollout::{CostParams, Snapshot};
 
-use crate::human::modes::{Interaction, ModeLibrary};
-use crate::sim::vehicle::PathControl;
+use crate::belief::modes::{Interaction, ModeLibrary};
+use crate::vehicle::PathControl;
 use rayon::prelude::*;
 
 /// The evaluator's parameters (paper defaults in [`Default`]).
@@ -226,7 +226,7 @@ pub struct CpuEvaluator {
     pub library: ModeLibrary,
     pub interaction: Interaction,
     pub dt: f64,
-    pub footprint: crate::sim::vehicle::Footprint,
+    pub footprint: crate::vehicle::Footprint,
     pub sensor_velocity_sd: f64,
     pub gamma: f64,
     /// Affine feedback gains `K_t` (2 x 4, rows a_s and a_d over (s, s_dot, d, d_dot)) of the

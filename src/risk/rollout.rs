@@ -2,9 +2,9 @@
 
 use super::{CpuEvaluator, Evaluation, Request, RequestKey, RiskStream};
 use crate::autodiff::{Dual, Lanes, Real};
-use crate::human::modes::{Interaction, Mode};
+use crate::belief::modes::{Interaction, Mode};
 use crate::rng::{box_muller, key_from_seed, philox4x32_10, u01};
-use crate::sim::vehicle::{PathControl, PathState};
+use crate::vehicle::{PathControl, PathState};
 use rayon::prelude::*;
 use std::sync::{Arc, Mutex};
 
@@ -102,7 +102,7 @@ pub struct Snapshot {
     pub pi: Vec<f64>,
     pub w: Vec<f64>,
     /// Every mode's likelihood filter (intent-major), for the entropy lookahead.
-    pub filters: Vec<crate::human::modes::ModeFilter<f64>>,
+    pub filters: Vec<crate::belief::modes::ModeFilter<f64>>,
 }
 
 /// The Philox counter of block `block` of (sample, t) in a request's `stream`.

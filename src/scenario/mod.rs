@@ -34,7 +34,7 @@ pub use config::{ConfigError, PAPER, ScenarioConfig, ScenarioKind};
 use crate::geometry::{OrientedRect, Vec2, wrap_angle};
 use crate::human::cei::HumanType;
 use crate::rng::{CounterRng, Stream};
-use crate::sim::vehicle::{EgoLimits, EgoState, Footprint, HumanState, Lane, PathFrame};
+use crate::vehicle::{EgoLimits, EgoState, Footprint, HumanState, Lane, PathFrame};
 use serde::{Deserialize, Serialize};
 
 /// Merge geometry.

@@ -1,12 +1,9 @@
-//! Simulation: vehicle dynamics, the world step, the episode loop, metrics and traces.
+//! Simulation: the world step (the ego's unicycle, the human drivers, further traffic), collision
+//! checks and the paper's per-episode metrics. The loop that runs a planner in this world is
+//! [`crate::episode`], one layer up; the vehicles' dynamics are [`crate::vehicle`], below.
 
-pub mod episode;
 pub mod metrics;
-pub mod trace;
-pub mod vehicle;
 pub mod world;
 
-pub use episode::{EpisodeSummary, FinalRecord, Recorder, StepRecord, run_episode};
 pub use metrics::{EpisodeMetrics, MetricsAccumulator, Outcome};
-pub use trace::{Trace, TraceColumns, TraceRecorder};
 pub use world::World;

@@ -4,7 +4,7 @@
 use crate::human::cei::{CeiDecision, CeiDriver, CeiParams, ConflictModel, EgoView};
 use crate::human::idm::{IdmParams, Leader};
 use crate::scenario::{Geometry, HumanRole, InitialCondition, Scenario, ScenarioConfig};
-use crate::sim::vehicle::{
+use crate::vehicle::{
     EgoState, HumanState, Lane, PathControl, UnicycleCommand, command_from_path_control,
     step_unicycle,
 };

@@ -33,7 +33,7 @@
 //! [`SteeringQp::solve_with_rows`]; unused ones are zero rows with a loose bound. A QP built with
 //! [`SteeringQp::new`] has none, and its matrices and solves are exactly those described above.
 
-use crate::sim::vehicle::{PathControl, PathState};
+use crate::vehicle::{PathControl, PathState};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,

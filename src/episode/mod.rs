@@ -10,15 +10,21 @@
 //!     record   every recorder sees the step
 //! ```
 //!
-//! The executor owns the loop; planners and recorders never see each other.
+//! The executor owns the loop; planners and recorders never see each other. It sits above the
+//! planners it runs (it needs their trait and their observations) and below the experiment
+//! runner; the per-step trace recorder and its columns are [`trace`].
+
+pub mod trace;
+
+pub use trace::{Trace, TraceColumns, TraceRecorder};
 
 use crate::human::cei::{CeiDecision, HumanType};
 use crate::planner::{Observation, ObservedVehicle, PlanStatus, Planner, PlannerContext};
 use crate::rng::{CounterRng, Stream};
 use crate::scenario::Scenario;
 use crate::sim::metrics::{EpisodeMetrics, MetricsAccumulator, Outcome};
-use crate::sim::vehicle::{EgoState, HumanState, PathControl, PathState, UnicycleCommand};
 use crate::sim::world::World;
+use crate::vehicle::{EgoState, HumanState, PathControl, PathState, UnicycleCommand};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 

@@ -8,6 +8,10 @@
 //! `WGPU_BACKEND` (for example `vulkan` or `gl`) restricts the wgpu backends looked at, and
 //! `WGPU_ADAPTER_NAME` (a case-insensitive substring of an adapter's name) the adapters.
 
+pub mod lockstep;
+
+pub use lockstep::{Client, Lockstep};
+
 use crate::gpu::{GpuContext, GpuError, GpuEvaluator};
 use crate::risk::{CpuEvaluator, Evaluator};
 use std::sync::Arc;
@@ -72,9 +76,9 @@ pub enum Backend {
     Cpu,
     Wgpu(Arc<GpuContext>),
     /// The batched runner's lockstep batcher over a real backend
-    /// ([`crate::experiment::runner::Lockstep`]): evaluators made from it hand their requests to
+    /// ([`Lockstep`]): evaluators made from it hand their requests to
     /// the batcher, which evaluates every episode's requests together.
-    Lockstep(Arc<crate::experiment::runner::Lockstep>),
+    Lockstep(Arc<Lockstep>),
 }
 
 impl Backend {
@@ -126,7 +130,7 @@ impl Backend {
     pub fn check(
         &self,
         params: &crate::risk::RiskParams,
-        library: &crate::human::ModeLibrary,
+        library: &crate::belief::ModeLibrary,
     ) -> Result<(), BackendError> {
         match self {
             Self::Cpu => Ok(()),

@@ -1,9 +1,9 @@
 //! The per-step trace recorder and its CSV form.
 
+use crate::episode::{EpisodeSummary, FinalRecord, Recorder, StepRecord};
 use crate::human::cei::CeiDecision;
 use crate::planner::PlanStatus;
-use crate::sim::episode::{EpisodeSummary, FinalRecord, Recorder, StepRecord};
-use crate::sim::vehicle::{EgoState, HumanState, Lane, PathControl, PathState, UnicycleCommand};
+use crate::vehicle::{EgoState, HumanState, Lane, PathControl, PathState, UnicycleCommand};
 use std::fmt::Write as _;
 
 /// One row of a trace: the state at `t` and, except in the final row, the step taken from it.
