@@ -21,7 +21,7 @@
 //! it also checks that no two files of one module refer to each other in a circle):
 //!
 //! ```text
-//! ground:       math rng geometry autodiff output
+//! ground:       math rng geometry autodiff output config
 //! vehicle:      vehicle
 //! human:        human
 //! scenario:     scenario
@@ -38,7 +38,7 @@
 //! ```
 //!
 //! * ground: counter-based random numbers, road geometry, the normal distribution, dual numbers,
-//!   atomic file writes.
+//!   atomic file writes, the one configuration loader ([`config`]).
 //! * [`vehicle`]: the ego's unicycle and path frame, the humans' lane-bound point masses,
 //!   footprints.
 //! * [`human`]: the simulated human drivers (ground truth): the CEI driver and IDM traffic.
@@ -57,6 +57,7 @@
 #![allow(clippy::too_many_arguments)]
 
 pub mod autodiff;
+pub mod config;
 pub mod backend;
 pub mod belief;
 pub mod bench;

@@ -2,7 +2,7 @@
 //!
 //! **Ego.** Simulated as a kinematic unicycle with state `(x, y, theta, v)` and controls
 //! `(a, omega)` (longitudinal acceleration, yaw rate), integrated exactly for controls held over
-//! one step. Planners plan with the linear model of DESIGN.md in the ego's path frame,
+//! one step. Planners plan with a linear model in the ego's path frame,
 //! `xi = (s, s_dot, d, d_dot)`, `nu = (a_s, a_d)`:
 //!
 //! ```text

@@ -408,7 +408,7 @@ fn planner_file_tables_for_the_baselines() {
         ("[ap-mp]\nsqp_iterations = 0\n", "ap-mp.sqp_iterations"),
         ("[ap_mp]\nrisk_limit = 0.2\n", "ap_mp"),
     ] {
-        let e = PlannerConfig::from_toml_str(text, "p.toml").unwrap_err();
+        let e = PlannerConfig::from_toml_str(text, "p.toml").unwrap_err().to_string();
         assert!(
             e.contains(needle) && e.starts_with("p.toml"),
             "{text:?}: {e}"
@@ -457,7 +457,7 @@ fn grids() -> Vec<(PlannerKind, Vec<(String, PlannerConfig)>)> {
                     probe_accel,
                     ..base.ap_ih
                 },
-                ..base
+                ..base.clone()
             },
         )
     })
@@ -483,7 +483,7 @@ fn grids() -> Vec<(PlannerKind, Vec<(String, PlannerConfig)>)> {
                     margin,
                     ..base.cc_mpc
                 },
-                ..base
+                ..base.clone()
             },
         )
     })
@@ -509,7 +509,7 @@ fn grids() -> Vec<(PlannerKind, Vec<(String, PlannerConfig)>)> {
                     risk_scale,
                     ..base.ap_mp
                 },
-                ..base
+                ..base.clone()
             },
         )
     })
@@ -521,7 +521,7 @@ fn grids() -> Vec<(PlannerKind, Vec<(String, PlannerConfig)>)> {
         // References (not tuned here; run only when asked for by name).
         (
             PlannerKind::Ours,
-            vec![("paper defaults".to_string(), base)],
+            vec![("paper defaults".to_string(), base.clone())],
         ),
         (PlannerKind::Idm, vec![("defaults".to_string(), base)]),
     ]

@@ -1,4 +1,4 @@
-//! The CEI human reacts to the ego, and its type shows in how (DESIGN.md "The simulated human").
+//! The CEI human reacts to the ego, and its type shows in how (the simulated human of the README).
 //!
 //! Merge: every trial of seed 0 (traffic off) in which the ego starts with a real gap ahead of
 //! the human (its rear bumper at least 1 m ahead of the human's front) and the two reach the merge

@@ -5,7 +5,8 @@ use beliefsteer::backend::{Backend, BackendChoice, BackendError};
 use beliefsteer::episode::{TraceRecorder, run_episode};
 use beliefsteer::output::{self, OutputError};
 use beliefsteer::planner::PlannerKind;
-use beliefsteer::scenario::{ConfigError, Scenario, ScenarioConfig, ScenarioKind};
+use beliefsteer::config::ConfigError;
+use beliefsteer::scenario::{Scenario, ScenarioConfig, ScenarioKind};
 use clap::{Args, Parser, Subcommand};
 
 mod figures;
@@ -375,11 +376,8 @@ struct UsageError(String);
 
 fn is_usage_error(e: &anyhow::Error) -> bool {
     e.chain().any(|c| {
-        c.is::<ConfigError>()
-            || c.is::<OutputError>()
-            || c.is::<UsageError>()
-            // covsteer subcommand
-            || c.is::<beliefsteer::steering::covsteer::CovSteerError>()
+        // Every configuration file (scenarios, planner, modes, covsteer problems, sweeps).
+        c.is::<ConfigError>() || c.is::<OutputError>() || c.is::<UsageError>()
     })
 }
 
@@ -456,7 +454,7 @@ fn load_planner_config(
 ) -> anyhow::Result<beliefsteer::planner::PlannerConfig> {
     match path {
         None => Ok(beliefsteer::planner::PlannerConfig::default()),
-        Some(p) => Ok(beliefsteer::planner::PlannerConfig::from_path(p).map_err(UsageError)?),
+        Some(p) => Ok(beliefsteer::planner::PlannerConfig::from_path(p)?),
     }
 }
 
@@ -577,8 +575,7 @@ fn reproduce_cmd(args: ReproduceArgs) -> anyhow::Result<()> {
 }
 
 fn sweep_cmd(args: SweepArgs) -> anyhow::Result<()> {
-    let mut sw = beliefsteer::experiment::sweep::Sweep::from_path(&args.file)
-        .map_err(|e| UsageError(e.0))?;
+    let mut sw = beliefsteer::experiment::sweep::Sweep::from_path(&args.file)?;
     if let Some(t) = args.trials {
         sw.trials = t;
     }
@@ -974,7 +971,7 @@ fn confusion(args: ConfusionArgs) -> anyhow::Result<()> {
     }
     let library = match &args.modes {
         Some(p) => {
-            beliefsteer::belief::ModeLibrary::from_path(p).map_err(|e| UsageError(e.to_string()))?
+            beliefsteer::belief::ModeLibrary::from_path(p)?
         }
         None => beliefsteer::belief::ModeLibrary::builtin(),
     };

@@ -42,7 +42,7 @@
 //! # The persistence factor gamma (our reading)
 //!
 //! The paper lists `gamma = 0.95` (and `beta = 5`) among its best-performing parameters
-//! (Sec. IV-A) without defining them. Following DESIGN.md we read `gamma` as an
+//! (Sec. IV-A) without defining them. We read `gamma` as an
 //! *intent-persistence* (forgetting) factor applied to the prior before each update, so that the
 //! belief can follow a human whose behaviour changes and never locks onto exactly zero:
 //!

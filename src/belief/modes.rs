@@ -39,29 +39,9 @@
 //! the target of `J_influence` (Eq. 8).
 
 use crate::autodiff::Real;
+pub use crate::config::ConfigError;
+use crate::config::{ConfigFile, FieldError, Source};
 use serde::Deserialize;
-
-/// Why a mode library was rejected.
-#[derive(Debug, thiserror::Error)]
-pub enum ModeLibraryError {
-    #[error("{source_name}: cannot read: {message}")]
-    Io {
-        source_name: String,
-        message: String,
-    },
-    #[error("{source_name}: {message}")]
-    Parse {
-        source_name: String,
-        message: String,
-    },
-    #[error("{source_name}: field `{field}` = {value}: {allowed}")]
-    Invalid {
-        source_name: String,
-        field: String,
-        value: String,
-        allowed: String,
-    },
-}
 
 /// Where the ego should end up relative to the human under a mode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -289,6 +269,15 @@ impl FeatureParams {
     }
 }
 
+impl ConfigFile for ModeLibrary {
+    type Raw = ModeLibrary;
+
+    fn validate(raw: ModeLibrary, _source: &Source) -> Result<Self, FieldError> {
+        raw.check()?;
+        Ok(raw)
+    }
+}
+
 impl ModeLibrary {
     /// The shipped `experiments/modes.toml`.
     pub fn builtin() -> Self {
@@ -297,43 +286,17 @@ impl ModeLibrary {
     }
 
     /// Reads and validates a library file.
-    pub fn from_path(path: &std::path::Path) -> Result<Self, ModeLibraryError> {
-        let name = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ModeLibraryError::Io {
-            source_name: name.clone(),
-            message: e.to_string(),
-        })?;
-        Self::from_toml_str(&text, &name)
+    pub fn from_path(path: &std::path::Path) -> Result<Self, ConfigError> {
+        crate::config::read(path)
     }
 
     /// Parses and validates library text.
-    pub fn from_toml_str(text: &str, source_name: &str) -> Result<Self, ModeLibraryError> {
-        let de = toml::Deserializer::parse(text).map_err(|e| ModeLibraryError::Parse {
-            source_name: source_name.into(),
-            message: e.message().replace('\n', " "),
-        })?;
-        let lib: ModeLibrary =
-            serde_path_to_error::deserialize(de).map_err(|e| ModeLibraryError::Parse {
-                source_name: source_name.into(),
-                message: format!(
-                    "field `{}`: {}",
-                    e.path(),
-                    e.inner().message().replace('\n', " ")
-                ),
-            })?;
-        lib.validate(source_name)?;
-        Ok(lib)
+    pub fn from_toml_str(text: &str, source_name: &str) -> Result<Self, ConfigError> {
+        crate::config::parse_named(text, source_name)
     }
 
-    fn validate(&self, source_name: &str) -> Result<(), ModeLibraryError> {
-        let bad = |field: String, value: f64, allowed: &str| {
-            Err(ModeLibraryError::Invalid {
-                source_name: source_name.into(),
-                field,
-                value: value.to_string(),
-                allowed: allowed.into(),
-            })
-        };
+    fn check(&self) -> Result<(), FieldError> {
+        let bad = |field: String, value: f64, allowed: &str| Err(FieldError::new(field, value, allowed));
         let f = &self.features;
         for (k, v) in [
             ("lateral_scale", f.lateral_scale),
@@ -547,7 +510,7 @@ mod tests {
         assert!((n.target_speed[1] - var).abs() < 1e-12);
     }
 
-    fn edited(from: &str, to: &str) -> Result<ModeLibrary, ModeLibraryError> {
+    fn edited(from: &str, to: &str) -> Result<ModeLibrary, ConfigError> {
         assert!(MODES_TOML.contains(from));
         ModeLibrary::from_toml_str(&MODES_TOML.replacen(from, to, 1), "m.toml")
     }

@@ -29,14 +29,15 @@ use crate::scenario::{PAPER, Scenario, ScenarioConfig, ScenarioKind};
 use serde::Deserialize;
 use std::path::Path;
 
-/// Why a sweep file was refused (one line, naming the file and the key).
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{0}")]
-pub struct SweepError(pub String);
+/// Why a sweep file was refused (one line, naming the file and the key): the configuration
+/// loader's one error type.
+pub use crate::config::ConfigError as SweepError;
+use crate::config::{ConfigFile, FieldError, Source};
 
+/// A sweep file as written.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct Raw {
+pub struct RawSweep {
     name: Option<String>,
     #[serde(default = "both")]
     scenarios: Vec<ScenarioKind>,
@@ -166,15 +167,10 @@ pub struct Sweep {
 pub const MAX_POINTS: usize = 10_000;
 
 impl Sweep {
-    /// Reads and validates a sweep file.
+    /// Reads and validates a sweep file (its `planner_config` relative to its folder; its name,
+    /// unless it gives one, the file's stem).
     pub fn from_path(path: &Path) -> Result<Self, SweepError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| SweepError(format!("{}: cannot read: {e}", path.display())))?;
-        let base_dir = path.parent().unwrap_or(Path::new("."));
-        let stem = path
-            .file_stem()
-            .map_or("sweep".to_string(), |s| s.to_string_lossy().into_owned());
-        Self::from_toml_str(&text, &path.display().to_string(), base_dir, &stem)
+        crate::config::read(path)
     }
 
     /// Parses and validates a sweep file's text; `base_dir` resolves its `planner_config`, and
@@ -185,52 +181,68 @@ impl Sweep {
         base_dir: &Path,
         default_name: &str,
     ) -> Result<Self, SweepError> {
-        let fail = |m: String| SweepError(format!("{source}: {m}"));
-        let de = toml::Deserializer::parse(text).map_err(|e| {
-            fail(format!(
-                "not valid TOML: {}",
-                e.message().replace('\n', " ")
-            ))
-        })?;
-        let raw: Raw = serde_path_to_error::deserialize(de).map_err(|e| {
-            fail(format!(
-                "field `{}`: {}",
-                e.path(),
-                e.inner().message().replace('\n', " ")
-            ))
-        })?;
+        let table = crate::config::parse_table(text, source)?;
+        let mut raw: RawSweep =
+            crate::config::deserialize(toml::Value::Table(table)).map_err(|e| e.in_file(source))?;
+        raw.name = raw.name.or_else(|| Some(default_name.to_string()));
+        let src = Source {
+            name: source.to_string(),
+            dir: base_dir.to_path_buf(),
+        };
+        <Self as ConfigFile>::validate(raw, &src).map_err(|e| e.in_file(source))
+    }
+}
+
+impl ConfigFile for Sweep {
+    type Raw = RawSweep;
+
+    fn validate(raw: RawSweep, source: &Source) -> Result<Self, FieldError> {
+        let base_dir = source.dir.as_path();
+        let default_name = source.stem();
+        // Where a problem with the swept points is reported.
+        let at = if raw.points.is_some() && raw.grid.is_none() {
+            "points"
+        } else {
+            "grid"
+        };
+        let fail = |m: String| FieldError::message(at, m);
         if raw.trials == 0 {
-            return Err(fail("field `trials` = 0: must be at least 1".into()));
+            return Err(FieldError::new("trials", 0, "must be at least 1"));
         }
         if raw.scenarios.is_empty() {
-            return Err(fail("field `scenarios` is empty: name at least one".into()));
+            return Err(FieldError::message("scenarios", "is empty: name at least one"));
         }
         if raw.planners.is_empty() {
-            return Err(fail("field `planners` is empty: name at least one".into()));
+            return Err(FieldError::message("planners", "is empty: name at least one"));
         }
         let base_text = match &raw.planner_config {
             None => PLANNER_TOML.to_string(),
             Some(p) => {
                 let path = base_dir.join(p);
                 std::fs::read_to_string(&path).map_err(|e| {
-                    fail(format!(
-                        "field `planner_config` = {p:?}: cannot read {}: {e}",
-                        path.display()
-                    ))
+                    FieldError::new(
+                        "planner_config",
+                        format!("{p:?}"),
+                        format!("cannot read {}: {e}", path.display()),
+                    )
                 })?
             }
         };
         let base: toml::Table = base_text
             .parse()
-            .map_err(|e: toml::de::Error| fail(format!("planner_config: {}", e.message())))?;
+            .map_err(|e: toml::de::Error| FieldError::message("planner_config", e.message()))?;
         let combos: Vec<Vec<(String, toml::Value)>> = match (&raw.grid, &raw.points) {
             (Some(_), Some(_)) => {
-                return Err(fail(
-                    "both `[grid]` and `[[points]]`: give one (a cartesian grid or a list)".into(),
+                return Err(FieldError::message(
+                    "(top level)",
+                    "both `[grid]` and `[[points]]`: give one (a cartesian grid or a list)",
                 ));
             }
             (None, None) => {
-                return Err(fail("no `[grid]` or `[[points]]`: nothing to sweep".into()));
+                return Err(FieldError::message(
+                    "(top level)",
+                    "no `[grid]` or `[[points]]`: nothing to sweep",
+                ));
             }
             (Some(grid), None) => cartesian(grid).map_err(fail)?,
             (None, Some(points)) => {
@@ -305,8 +317,12 @@ impl Sweep {
                 .map(|(k, v)| format!("{k} = {v}"))
                 .collect::<Vec<_>>()
                 .join(", ");
-            let config = PlannerConfig::from_toml_str(&text, &format!("point {index} ({label})"))
-                .map_err(fail)?;
+            let point_source = Source {
+                name: format!("point {index} ({label})"),
+                dir: base_dir.to_path_buf(),
+            };
+            let config = crate::config::parse::<PlannerConfig>(&text, &point_source)
+                .map_err(|e| fail(e.to_string()))?;
             let mut scenario_files = Vec::new();
             for (kind, t) in scenario_tables {
                 let text = toml::to_string(&t).map_err(|e| {
@@ -326,7 +342,7 @@ impl Sweep {
             });
         }
         Ok(Self {
-            name: raw.name.unwrap_or_else(|| default_name.to_string()),
+            name: raw.name.unwrap_or(default_name),
             scenarios,
             planners: dedup(raw.planners),
             trials: raw.trials,
@@ -336,6 +352,9 @@ impl Sweep {
         })
     }
 
+}
+
+impl Sweep {
     /// Episodes in the whole sweep.
     pub fn episodes(&self) -> u64 {
         self.points.len() as u64

@@ -167,7 +167,7 @@ impl GpuEvaluator {
         if let Err(e) = p.validate() {
             return Err(GpuError::Unsupported {
                 field: "risk".into(),
-                value: e,
+                value: e.to_string(),
                 allowed: "valid evaluator parameters".into(),
             });
         }

@@ -126,7 +126,7 @@ impl Default for ApIhParams {
 impl ApIhParams {
     /// Checks every field's range; the message names the field (`ap-ih.FIELD`), the value and
     /// what is allowed.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::config::FieldError> {
         let c = Check("ap-ih");
         c.within("confidence", self.confidence, 0.0, 1.0, false)?;
         c.count("probe_window", self.probe_window, 1, 100, " steps")?;

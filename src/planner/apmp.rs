@@ -120,7 +120,7 @@ impl Default for ApMpParams {
 impl ApMpParams {
     /// Checks every field's range; the message names the field (`ap-mp.FIELD`), the value and
     /// what is allowed.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::config::FieldError> {
         let c = Check("ap-mp");
         c.nonneg("lambda_h", self.lambda_h)?;
         c.within("risk_limit", self.risk_limit, 0.0, 1.0, false)?;
@@ -139,10 +139,12 @@ impl ApMpParams {
             self.slack_penalty,
             self.constraint_stride,
         )?;
-        self.risk()
-            .validate()
-            .map_err(|m| m.replacen("field `", "field `ap-mp.", 1))
-            .map_err(|m| m.replace("ap-mp.entropy_lookahead", "ap-mp.lookahead"))
+        self.risk().validate().map_err(|mut e| {
+            if e.field == "entropy_lookahead" {
+                e.field = "lookahead".into();
+            }
+            e.within("ap-mp")
+        })
     }
 
     /// The evaluator parameters (only `E[H]` is asked for).

@@ -47,6 +47,7 @@
 //! does, and says why.
 
 use super::{Plan, PlanStatus};
+use crate::config::FieldError;
 use crate::belief::modes::{FeatureParams, Interaction, Mode, ModeFilter, ModeLibrary, Place};
 use crate::scenario::{Geometry, Scenario};
 use crate::steering::qp::{LinearRow, QpWeights, SteeringQp};
@@ -672,17 +673,17 @@ pub fn gaussian_cvar_factor(eps: f64) -> f64 {
 pub(crate) struct Check<'a>(pub &'a str);
 
 impl Check<'_> {
-    fn err(&self, f: &str, v: String, allowed: &str) -> Result<(), String> {
-        Err(format!("field `{}.{f}` = {v}: {allowed}", self.0))
+    fn err(&self, f: &str, v: String, allowed: &str) -> Result<(), FieldError> {
+        Err(FieldError::new(format!("{}.{f}", self.0), v, allowed))
     }
-    pub fn pos(&self, f: &str, v: f64) -> Result<(), String> {
+    pub fn pos(&self, f: &str, v: f64) -> Result<(), FieldError> {
         if v.is_finite() && v > 0.0 {
             Ok(())
         } else {
             self.err(f, v.to_string(), "must be a finite number > 0")
         }
     }
-    pub fn nonneg(&self, f: &str, v: f64) -> Result<(), String> {
+    pub fn nonneg(&self, f: &str, v: f64) -> Result<(), FieldError> {
         if v.is_finite() && v >= 0.0 {
             Ok(())
         } else {
@@ -690,7 +691,7 @@ impl Check<'_> {
         }
     }
     /// `lo < v < hi` (open) or `lo <= v <= hi` (closed).
-    pub fn within(&self, f: &str, v: f64, lo: f64, hi: f64, open: bool) -> Result<(), String> {
+    pub fn within(&self, f: &str, v: f64, lo: f64, hi: f64, open: bool) -> Result<(), FieldError> {
         let ok = if open {
             v > lo && v < hi
         } else {
@@ -704,14 +705,14 @@ impl Check<'_> {
             self.err(f, v.to_string(), &format!("must be in [{lo}, {hi}]"))
         }
     }
-    pub fn count(&self, f: &str, v: usize, lo: usize, hi: usize, what: &str) -> Result<(), String> {
+    pub fn count(&self, f: &str, v: usize, lo: usize, hi: usize, what: &str) -> Result<(), FieldError> {
         if (lo..=hi).contains(&v) {
             Ok(())
         } else {
             self.err(f, v.to_string(), &format!("must be in [{lo}, {hi}]{what}"))
         }
     }
-    pub fn noise(&self, f: &str, v: &[f64; 4]) -> Result<(), String> {
+    pub fn noise(&self, f: &str, v: &[f64; 4]) -> Result<(), FieldError> {
         if v.iter().all(|x| x.is_finite() && *x >= 0.0) {
             Ok(())
         } else {
@@ -738,7 +739,7 @@ impl Check<'_> {
         gamma: f64,
         slack_penalty: f64,
         constraint_stride: usize,
-    ) -> Result<(), String> {
+    ) -> Result<(), FieldError> {
         self.count("horizon", horizon, 1, 255, " steps")?;
         self.count("block", block, 1, horizon, " (at most horizon)")?;
         self.count("sqp_iterations", sqp_iterations, 1, 20, "")?;

@@ -107,13 +107,14 @@ impl Default for CcMpcParams {
 impl CcMpcParams {
     /// Checks every field's range; the message names the field (`cc-mpc.FIELD`), the value and
     /// what is allowed.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::config::FieldError> {
         let c = Check("cc-mpc");
         c.within("eps", self.eps, 0.0, 0.5, true)?;
         if !(0.0..1.0).contains(&self.mode_threshold) {
-            return Err(format!(
-                "field `cc-mpc.mode_threshold` = {}: must be in [0, 1)",
-                self.mode_threshold
+            return Err(crate::config::FieldError::new(
+                "cc-mpc.mode_threshold",
+                self.mode_threshold,
+                "must be in [0, 1)",
             ));
         }
         c.nonneg("margin", self.margin)?;

@@ -1,33 +1,110 @@
 //! The planner file (`experiments/planner.toml`): which evaluator backend the planners ask for,
-//! the `[ours]` table (its ablations apply their one change on top) and the baselines' tables.
+//! which mode library their belief and predictions use, the `[ours]` table (its ablations apply
+//! their one change on top) and the baselines' tables. Loaded by the one configuration loader
+//! ([`crate::config`]).
 
+use super::apih::ApIhParams;
+use super::apmp::ApMpParams;
+use super::ccmpc::CcMpcParams;
+use super::ours::OursParams;
 use crate::backend::BackendChoice;
+use crate::belief::ModeLibrary;
+use crate::config::{ConfigError, ConfigFile, FieldError, Source};
 use serde::Deserialize;
 
-/// A planner parameter file (`experiments/planner.toml`): the evaluator `backend`, the
-/// `[ours]` table (the ablations apply their one change on top) and the baselines' `[ap-ih]`,
-/// `[cc-mpc]` and `[ap-mp]` tables, every table and key optional with its defaults (the paper's
-/// for `ours`, the tuned ones for the baselines).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
+/// The `modes` key's name for the shipped hand-written library (`experiments/modes.toml`).
+pub const EXPERT_MODES: &str = "expert";
+
+/// A planner parameter file (`experiments/planner.toml`): the evaluator `backend`, the mode
+/// library (`modes`), the `[ours]` table (the ablations apply their one change on top) and the
+/// baselines' `[ap-ih]`, `[cc-mpc]` and `[ap-mp]` tables, every table and key optional with its
+/// defaults (the paper's for `ours`, the tuned ones for the baselines).
+#[derive(Debug, Clone, PartialEq)]
 pub struct PlannerConfig {
     /// Which evaluator backend the planner asks for (`auto`, `cpu` or `wgpu`; default `auto`).
     /// The command line's `--backend` overrides it; whoever builds the planner resolves it
     /// ([`crate::backend::Backend::resolve`]) and passes the result to
     /// [`PlannerKind::build_on`](super::PlannerKind::build_on).
+    pub backend: BackendChoice,
+    /// The `modes` key as written: [`EXPERT_MODES`] (the default) or the path of a
+    /// mode-library file, relative to the planner file.
+    pub modes: String,
+    /// The mode library `modes` names, loaded and validated with the planner file: the ego's
+    /// model of the human for every planner that has one (`ours`, its ablations and the
+    /// baselines).
+    pub library: ModeLibrary,
+    pub ours: OursParams,
+    /// `ap-ih` ([`super::apih`]).
+    pub ap_ih: ApIhParams,
+    /// `cc-mpc` ([`super::ccmpc`]).
+    pub cc_mpc: CcMpcParams,
+    /// `ap-mp` ([`super::apmp`]).
+    pub ap_mp: ApMpParams,
+}
+
+impl Default for PlannerConfig {
+    fn default() -> Self {
+        Self {
+            backend: BackendChoice::default(),
+            modes: EXPERT_MODES.to_string(),
+            library: ModeLibrary::builtin(),
+            ours: OursParams::default(),
+            ap_ih: ApIhParams::default(),
+            cc_mpc: CcMpcParams::default(),
+            ap_mp: ApMpParams::default(),
+        }
+    }
+}
+
+/// The planner file as written.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawPlannerConfig {
     #[serde(default)]
     pub backend: BackendChoice,
     #[serde(default)]
-    pub ours: super::ours::OursParams,
-    /// `ap-ih` ([`super::apih`]).
+    pub modes: Option<String>,
+    #[serde(default)]
+    pub ours: OursParams,
     #[serde(default, rename = "ap-ih")]
-    pub ap_ih: super::apih::ApIhParams,
-    /// `cc-mpc` ([`super::ccmpc`]).
+    pub ap_ih: ApIhParams,
     #[serde(default, rename = "cc-mpc")]
-    pub cc_mpc: super::ccmpc::CcMpcParams,
-    /// `ap-mp` ([`super::apmp`]).
+    pub cc_mpc: CcMpcParams,
     #[serde(default, rename = "ap-mp")]
-    pub ap_mp: super::apmp::ApMpParams,
+    pub ap_mp: ApMpParams,
+}
+
+impl ConfigFile for PlannerConfig {
+    type Raw = RawPlannerConfig;
+
+    fn validate(raw: RawPlannerConfig, source: &Source) -> Result<Self, FieldError> {
+        raw.ours.validate()?;
+        raw.ap_ih.validate()?;
+        raw.cc_mpc.validate()?;
+        raw.ap_mp.validate()?;
+        let modes = raw.modes.unwrap_or_else(|| EXPERT_MODES.to_string());
+        let library = if modes == EXPERT_MODES {
+            ModeLibrary::builtin()
+        } else {
+            let path = source.dir.join(&modes);
+            ModeLibrary::from_path(&path).map_err(|e| {
+                FieldError::new(
+                    "modes",
+                    format!("{modes:?}"),
+                    format!("must be \"{EXPERT_MODES}\" or a valid mode-library file: {e}"),
+                )
+            })?
+        };
+        Ok(Self {
+            backend: raw.backend,
+            modes,
+            library,
+            ours: raw.ours,
+            ap_ih: raw.ap_ih,
+            cc_mpc: raw.cc_mpc,
+            ap_mp: raw.ap_mp,
+        })
+    }
 }
 
 /// The shipped planner file (the defaults, documented).
@@ -35,34 +112,15 @@ pub const PLANNER_TOML: &str = include_str!("../../experiments/planner.toml");
 
 impl PlannerConfig {
     /// Parses and validates a planner file; errors are one line naming the file and the field.
-    pub fn from_toml_str(text: &str, source_name: &str) -> Result<Self, String> {
-        let de = toml::Deserializer::parse(text).map_err(|e| {
-            format!(
-                "{source_name}: not valid TOML: {}",
-                e.message().replace('\n', " ")
-            )
-        })?;
-        let c: PlannerConfig = serde_path_to_error::deserialize(de).map_err(|e| {
-            format!(
-                "{source_name}: field `{}`: {}",
-                e.path(),
-                e.inner().message().replace('\n', " ")
-            )
-        })?;
-        c.ours
-            .validate()
-            .and_then(|()| c.ap_ih.validate())
-            .and_then(|()| c.cc_mpc.validate())
-            .and_then(|()| c.ap_mp.validate())
-            .map_err(|m| format!("{source_name}: {m}"))?;
-        Ok(c)
+    /// A relative `modes` path is resolved against the working directory.
+    pub fn from_toml_str(text: &str, source_name: &str) -> Result<Self, ConfigError> {
+        crate::config::parse_named(text, source_name)
     }
 
-    /// Reads and validates a planner file.
-    pub fn from_path(path: &std::path::Path) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
-        Self::from_toml_str(&text, &path.display().to_string())
+    /// Reads and validates a planner file (a relative `modes` path is resolved against the
+    /// file's folder).
+    pub fn from_path(path: &std::path::Path) -> Result<Self, ConfigError> {
+        crate::config::read(path)
     }
 }
 
@@ -121,11 +179,38 @@ mod tests {
             ("[ours.cost]\nscale = 0.0\n", "ours.cost.scale"),
             ("backend = \"gpu\"\n", "backend"),
         ] {
-            let e = PlannerConfig::from_toml_str(text, "p.toml").unwrap_err();
+            let e = PlannerConfig::from_toml_str(text, "p.toml")
+                .unwrap_err()
+                .to_string();
             assert!(
                 e.contains(needle) && e.starts_with("p.toml"),
                 "{text:?}: {e}"
             );
         }
+    }
+
+    #[test]
+    fn the_modes_key_names_the_library() {
+        let c = PlannerConfig::from_toml_str("", "p.toml").unwrap();
+        assert_eq!(c.modes, EXPERT_MODES);
+        assert_eq!(c.library, ModeLibrary::builtin());
+        // A path, relative to the planner file's folder.
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments");
+        let path = dir.join("p.toml");
+        let c = crate::config::parse::<PlannerConfig>(
+            "modes = \"modes.toml\"\n",
+            &Source::file(&path),
+        )
+        .unwrap();
+        assert_eq!(c.library, ModeLibrary::builtin());
+        assert_eq!(c.modes, "modes.toml");
+        let e = PlannerConfig::from_toml_str("modes = \"no/such/library.toml\"\n", "p.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("p.toml: field `modes` = \"no/such/library.toml\": must be \"expert\" or")
+                && e.contains("cannot read"),
+            "{e}"
+        );
     }
 }

@@ -175,7 +175,7 @@ impl PlannerKind {
         config: &PlannerConfig,
         backend: &crate::backend::Backend,
     ) -> Box<dyn Planner> {
-        let lib = crate::belief::ModeLibrary::builtin;
+        let lib = || config.library.clone();
         let p = config.ours;
         let ours = |name: &str, p: OursParams| {
             Box::new(OursPlanner::new(name, p, lib()).with_backend(backend.clone()))

@@ -47,6 +47,7 @@
 
 use super::{Observation, Plan, PlanStatus, Planner, PlannerContext};
 use crate::backend::Backend;
+use crate::config::FieldError;
 use crate::belief::modes::{Interaction, ModeLibrary, Place};
 use crate::belief::{BeliefTracker, HierarchicalBelief};
 use crate::risk::{
@@ -170,8 +171,8 @@ impl OursParams {
     }
 
     /// Checks every field's range; the message names the field, the value and what is allowed.
-    pub fn validate(&self) -> Result<(), String> {
-        let e = |f: &str, v: String, a: &str| Err(format!("field `ours.{f}` = {v}: {a}"));
+    pub fn validate(&self) -> Result<(), FieldError> {
+        let e = |f: &str, v: String, a: &str| Err(FieldError::new(format!("ours.{f}"), v, a));
         let pos = |f: &str, v: f64| {
             if v.is_finite() && v > 0.0 {
                 Ok(())
@@ -235,9 +236,7 @@ impl OursParams {
                 "must be in [0, 1]",
             );
         }
-        self.risk()
-            .validate()
-            .map_err(|m| m.replacen("field `", "field `ours.", 1))
+        self.risk().validate().map_err(|e| e.within("ours"))
     }
 
     /// The evaluator parameters this planner uses.

@@ -30,7 +30,7 @@ fn log_sum_exp<T: Real>(xs: impl Iterator<Item = T> + Clone) -> T {
     s.ln() + m
 }
 
-/// `log(gamma e^x + (1 - gamma) c)`: the persistence mixing of DESIGN.md in log space.
+/// `log(gamma e^x + (1 - gamma) c)`: the belief's persistence mixing (see [`crate::belief`]) in log space.
 fn forget<T: Real>(x: T, gamma: f64, c: f64) -> T {
     if gamma >= 1.0 {
         return x;

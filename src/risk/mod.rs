@@ -61,6 +61,7 @@ pub mod rollout;
 pub use rollout::{CostParams, Snapshot};
 
 use crate::belief::modes::{Interaction, ModeLibrary};
+use crate::config::FieldError;
 use crate::vehicle::PathControl;
 use rayon::prelude::*;
 
@@ -108,8 +109,8 @@ impl RiskParams {
     }
 
     /// Checks ranges; the message names the field, the value and what is allowed.
-    pub fn validate(&self) -> Result<(), String> {
-        let e = |f: &str, v: String, a: &str| Err(format!("field `{f}` = {v}: {a}"));
+    pub fn validate(&self) -> Result<(), FieldError> {
+        let e = |f: &str, v: String, a: &str| Err(FieldError::new(f, v, a));
         if self.samples == 0 || self.samples > 1 << 19 {
             return e(
                 "samples",

@@ -34,20 +34,25 @@ impl Default for CostParams {
 }
 
 impl CostParams {
-    pub(crate) fn validate(&self) -> Result<(), String> {
+    pub(crate) fn validate(&self) -> Result<(), crate::config::FieldError> {
         for (k, v) in [
             ("cost.scale", self.scale),
             ("cost.smoothing", self.smoothing),
             ("cost.lateral_scale", self.lateral_scale),
         ] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!("field `{k}` = {v}: must be a finite number > 0"));
+                return Err(crate::config::FieldError::new(
+                    k,
+                    v,
+                    "must be a finite number > 0",
+                ));
             }
         }
         if !self.safe_gap.is_finite() {
-            return Err(format!(
-                "field `cost.safe_gap` = {}: must be finite",
-                self.safe_gap
+            return Err(crate::config::FieldError::new(
+                "cost.safe_gap",
+                self.safe_gap,
+                "must be finite",
             ));
         }
         Ok(())

@@ -6,38 +6,11 @@
 //! ([`ScenarioConfig::builtin`]). Errors are one line and name the file, the dotted field, the
 //! value and what is allowed.
 
+pub use crate::config::ConfigError;
+use crate::config::{ConfigFile, FieldError, Source};
 pub use crate::human::config::{HumanConfig, HumanTypeConfig};
 use serde::Deserialize;
 use std::fmt;
-
-/// Why a scenario file was rejected.
-#[derive(Debug, thiserror::Error)]
-pub enum ConfigError {
-    #[error("{source_name}: cannot read: {message}")]
-    Io {
-        source_name: String,
-        message: String,
-    },
-    #[error("{source_name}: not valid TOML (line {line}): {message}")]
-    Syntax {
-        source_name: String,
-        line: usize,
-        message: String,
-    },
-    #[error("{source_name}: field `{field}`: {message}")]
-    Field {
-        source_name: String,
-        field: String,
-        message: String,
-    },
-    #[error("{source_name}: field `{field}` = {value}: {allowed}")]
-    OutOfRange {
-        source_name: String,
-        field: String,
-        value: String,
-        allowed: String,
-    },
-}
 
 /// A closed interval `[lo, hi]` written as a two-element array.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
@@ -257,57 +230,12 @@ impl ScenarioConfig {
 
     /// Reads and validates a scenario file.
     pub fn from_path(path: &std::path::Path) -> Result<Self, ConfigError> {
-        let name = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Io {
-            source_name: name.clone(),
-            message: e.to_string(),
-        })?;
-        Self::from_toml_str(&text, &name)
+        crate::config::read(path)
     }
 
     /// Parses and validates scenario text; `source_name` names it in errors.
     pub fn from_toml_str(text: &str, source_name: &str) -> Result<Self, ConfigError> {
-        let table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
-            let line = e
-                .span()
-                .map(|s| text[..s.start.min(text.len())].lines().count().max(1))
-                .unwrap_or(1);
-            ConfigError::Syntax {
-                source_name: source_name.to_string(),
-                line,
-                message: e.message().replace('\n', " "),
-            }
-        })?;
-        let field_err = |field: &str, message: String| ConfigError::Field {
-            source_name: source_name.to_string(),
-            field: field.to_string(),
-            message,
-        };
-        let kind = match table.get("scenario") {
-            None => {
-                return Err(field_err(
-                    "scenario",
-                    "missing (allowed: \"merge\", \"intersection\")".into(),
-                ));
-            }
-            Some(toml::Value::String(s)) if s == "merge" => ScenarioKind::Merge,
-            Some(toml::Value::String(s)) if s == "intersection" => ScenarioKind::Intersection,
-            Some(v) => {
-                return Err(ConfigError::OutOfRange {
-                    source_name: source_name.to_string(),
-                    field: "scenario".into(),
-                    value: v.to_string(),
-                    allowed: "one of \"merge\", \"intersection\"".into(),
-                });
-            }
-        };
-        let value = toml::Value::Table(table);
-        let config = match kind {
-            ScenarioKind::Merge => Self::Merge(deserialize(value, source_name)?),
-            ScenarioKind::Intersection => Self::Intersection(deserialize(value, source_name)?),
-        };
-        config.validate(source_name)?;
-        Ok(config)
+        crate::config::parse_named(text, source_name)
     }
 
     pub fn kind(&self) -> ScenarioKind {
@@ -359,8 +287,8 @@ impl ScenarioConfig {
         }
     }
 
-    fn validate(&self, source_name: &str) -> Result<(), ConfigError> {
-        let c = Checker { source_name };
+    fn check_ranges(&self) -> Result<(), FieldError> {
+        let c = Checker;
         let sim = self.sim();
         c.check(
             "sim.dt",
@@ -530,7 +458,7 @@ impl ScenarioConfig {
         Ok(())
     }
 
-    fn validate_human(&self, c: &Checker<'_>) -> Result<(), ConfigError> {
+    fn validate_human(&self, c: &Checker) -> Result<(), FieldError> {
         let h = self.human();
         c.check(
             "human.plan_horizon",
@@ -659,40 +587,46 @@ impl ScenarioConfig {
     }
 }
 
-fn deserialize<T: serde::de::DeserializeOwned>(
-    value: toml::Value,
-    source_name: &str,
-) -> Result<T, ConfigError> {
-    serde_path_to_error::deserialize(value).map_err(|e| {
-        let path = e.path().to_string();
-        let message = e.into_inner().to_string().replace('\n', " ");
-        ConfigError::Field {
-            source_name: source_name.to_string(),
-            field: if path == "." {
-                "(top level)".into()
-            } else {
-                path
-            },
-            message,
-        }
-    })
+impl ConfigFile for ScenarioConfig {
+    /// Read as a table first: its `scenario` key says which file type the rest is.
+    type Raw = toml::Table;
+
+    fn validate(table: toml::Table, _source: &Source) -> Result<Self, FieldError> {
+        let kind = match table.get("scenario") {
+            None => {
+                return Err(FieldError::message(
+                    "scenario",
+                    "missing (allowed: \"merge\", \"intersection\")",
+                ));
+            }
+            Some(toml::Value::String(s)) if s == "merge" => ScenarioKind::Merge,
+            Some(toml::Value::String(s)) if s == "intersection" => ScenarioKind::Intersection,
+            Some(v) => {
+                return Err(FieldError::new(
+                    "scenario",
+                    v,
+                    "one of \"merge\", \"intersection\"",
+                ));
+            }
+        };
+        let value = toml::Value::Table(table);
+        let config = match kind {
+            ScenarioKind::Merge => Self::Merge(crate::config::deserialize(value)?),
+            ScenarioKind::Intersection => Self::Intersection(crate::config::deserialize(value)?),
+        };
+        config.check_ranges()?;
+        Ok(config)
+    }
 }
 
-struct Checker<'a> {
-    source_name: &'a str,
-}
+struct Checker;
 
-impl Checker<'_> {
-    fn check(&self, field: &str, value: f64, ok: bool, allowed: &str) -> Result<(), ConfigError> {
+impl Checker {
+    fn check(&self, field: &str, value: f64, ok: bool, allowed: &str) -> Result<(), FieldError> {
         if ok && value.is_finite() {
             Ok(())
         } else {
-            Err(ConfigError::OutOfRange {
-                source_name: self.source_name.to_string(),
-                field: field.to_string(),
-                value: value.to_string(),
-                allowed: allowed.to_string(),
-            })
+            Err(FieldError::new(field.to_string(), value.to_string(), allowed.to_string()))
         }
     }
 
@@ -704,7 +638,7 @@ impl Checker<'_> {
         min: f64,
         max: f64,
         unit: &str,
-    ) -> Result<(), ConfigError> {
+    ) -> Result<(), FieldError> {
         let ok = r.lo.is_finite() && r.hi.is_finite() && r.lo >= min && r.hi <= max && r.lo <= r.hi;
         if ok {
             return Ok(());
@@ -714,12 +648,7 @@ impl Checker<'_> {
         } else {
             format!("must satisfy {min} <= low <= high <= {max} {unit}")
         };
-        Err(ConfigError::OutOfRange {
-            source_name: self.source_name.to_string(),
-            field: field.to_string(),
-            value: r.to_string(),
-            allowed,
-        })
+        Err(FieldError::new(field, r, allowed))
     }
 }
 

@@ -1,4 +1,4 @@
-//! Per-episode metrics (DESIGN.md "Metrics and tables"; the paper's Tables I and II).
+//! Per-episode metrics (the rows of the paper's Tables I and II).
 //!
 //! With `N` steps of `dt`, applied longitudinal accelerations `a_k` and yaw rates `w_k`
 //! (k = 0..N-1), ego speeds `v_k` at the start of each step, and gaps `g_k` at every recorded

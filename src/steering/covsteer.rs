@@ -100,52 +100,10 @@ use openblas_src as _;
 use serde::Deserialize;
 use std::fmt::Write as _;
 
-/// Why a covariance-steering problem was rejected. Solve failures are not errors: they are a
-/// status in [`CovSteerSolution`].
-#[derive(Debug, thiserror::Error)]
-pub enum CovSteerError {
-    #[error("{source_name}: cannot read: {message}")]
-    Io {
-        source_name: String,
-        message: String,
-    },
-    #[error("{source_name}: not valid TOML (line {line}): {message}")]
-    Syntax {
-        source_name: String,
-        line: usize,
-        message: String,
-    },
-    /// A top-level problem with the key set (a missing or unknown key).
-    #[error("{source_name}: {message}")]
-    Keys {
-        source_name: String,
-        message: String,
-    },
-    /// A key whose value cannot be read as the expected type or shape.
-    #[error("{source_name}: key `{key}`: {message}")]
-    Key {
-        source_name: String,
-        key: String,
-        message: String,
-    },
-    /// A value of the right type that the problem does not allow.
-    #[error("{}key `{field}` = {value}: {allowed}", prefix(.source_name))]
-    Invalid {
-        /// Empty when the problem did not come from a file.
-        source_name: String,
-        field: String,
-        value: String,
-        allowed: String,
-    },
-}
-
-fn prefix(source_name: &str) -> String {
-    if source_name.is_empty() {
-        String::new()
-    } else {
-        format!("{source_name}: ")
-    }
-}
+/// Why a covariance-steering problem was rejected: the configuration loader's one error type.
+/// Solve failures are not errors: they are a status in [`CovSteerSolution`].
+pub use crate::config::ConfigError as CovSteerError;
+use crate::config::{ConfigFile, FieldError, Source};
 
 /// The terminal covariance condition.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -196,7 +154,7 @@ pub struct CovSteerProblem {
 /// The file form of [`CovSteerProblem`].
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
-struct RawProblem {
+pub struct RawProblem {
     #[serde(rename = "A")]
     a: Vec<Vec<f64>>,
     #[serde(rename = "B")]
@@ -213,6 +171,28 @@ struct RawProblem {
     r: Vec<Vec<f64>>,
     horizon: usize,
     terminal: Terminal,
+}
+
+impl ConfigFile for CovSteerProblem {
+    type Raw = RawProblem;
+
+    fn validate(raw: RawProblem, _source: &Source) -> Result<Self, FieldError> {
+        let problem = Self {
+            a: matrix_from_rows("A", &raw.a)?,
+            b: matrix_from_rows("B", &raw.b)?,
+            d: matrix_from_rows("D", &raw.d)?,
+            sigma0: matrix_from_rows("sigma0", &raw.sigma0)?,
+            sigma_n: matrix_from_rows("sigma_n", &raw.sigma_n)?,
+            mu0: DVector::from_vec(raw.mu0),
+            mu_n: DVector::from_vec(raw.mu_n),
+            q: matrix_from_rows("Q", &raw.q)?,
+            r: matrix_from_rows("R", &raw.r)?,
+            horizon: raw.horizon,
+            terminal: raw.terminal,
+        };
+        problem.check()?;
+        Ok(problem)
+    }
 }
 
 impl CovSteerProblem {
@@ -233,79 +213,13 @@ impl CovSteerProblem {
 
     /// Reads and validates a problem file.
     pub fn from_path(path: &std::path::Path) -> Result<Self, CovSteerError> {
-        let name = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| CovSteerError::Io {
-            source_name: name.clone(),
-            message: e.to_string(),
-        })?;
-        Self::from_toml_str(&text, &name)
+        crate::config::read(path)
     }
 
     /// Parses and validates problem text (format in the module docs); `source_name` names it in
     /// errors. Unknown keys are rejected; every error is one line and names the key.
     pub fn from_toml_str(text: &str, source_name: &str) -> Result<Self, CovSteerError> {
-        let table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
-            let line = e
-                .span()
-                .map(|s| text[..s.start.min(text.len())].lines().count().max(1))
-                .unwrap_or(1);
-            CovSteerError::Syntax {
-                source_name: source_name.to_string(),
-                line,
-                message: e.message().replace('\n', " "),
-            }
-        })?;
-        let raw: RawProblem =
-            serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
-                let path = e.path().to_string();
-                let message = e.into_inner().to_string().replace('\n', " ");
-                // toml appends " in `key`"; the key is named already.
-                let suffix = format!(" in `{path}`");
-                let message = message.trim_end();
-                let message = message.strip_suffix(suffix.as_str()).unwrap_or(message);
-                let message = message.replace("expected usize", "expected a whole number");
-                if path == "." || message.starts_with("unknown field") {
-                    CovSteerError::Keys {
-                        source_name: source_name.to_string(),
-                        message: message.replace("field", "key"),
-                    }
-                } else {
-                    CovSteerError::Key {
-                        source_name: source_name.to_string(),
-                        key: path,
-                        message,
-                    }
-                }
-            })?;
-        let mat = |key: &str, rows: &[Vec<f64>]| matrix_from_rows(key, rows, source_name);
-        let problem = Self {
-            a: mat("A", &raw.a)?,
-            b: mat("B", &raw.b)?,
-            d: mat("D", &raw.d)?,
-            sigma0: mat("sigma0", &raw.sigma0)?,
-            sigma_n: mat("sigma_n", &raw.sigma_n)?,
-            mu0: DVector::from_vec(raw.mu0),
-            mu_n: DVector::from_vec(raw.mu_n),
-            q: mat("Q", &raw.q)?,
-            r: mat("R", &raw.r)?,
-            horizon: raw.horizon,
-            terminal: raw.terminal,
-        };
-        problem.validate().map_err(|e| match e {
-            CovSteerError::Invalid {
-                field,
-                value,
-                allowed,
-                ..
-            } => CovSteerError::Invalid {
-                source_name: source_name.to_string(),
-                field,
-                value,
-                allowed,
-            },
-            other => other,
-        })?;
-        Ok(problem)
+        crate::config::parse_named(text, source_name)
     }
 
     /// Checks dimensions and definiteness: `A` square (n >= 1), `B` n x m (m >= 1), `D` n x p
@@ -315,12 +229,11 @@ impl CovSteerProblem {
     /// definiteness on the eigenvalues of the symmetric part (positive definite: the smallest
     /// eigenvalue exceeds 1e-12 times the largest; semidefinite: it is above -1e-12 times it).
     pub fn validate(&self) -> Result<(), CovSteerError> {
-        let invalid = |field: &str, value: String, allowed: String| CovSteerError::Invalid {
-            source_name: String::new(),
-            field: field.to_string(),
-            value,
-            allowed,
-        };
+        self.check().map_err(|e| e.in_file(""))
+    }
+
+    fn check(&self) -> Result<(), FieldError> {
+        let invalid = |field: &str, value: String, allowed: String| FieldError::new(field, value, allowed);
         let n = self.a.nrows();
         if n == 0 || self.a.ncols() != n {
             return Err(invalid(
@@ -449,16 +362,8 @@ impl CovSteerProblem {
     }
 }
 
-fn matrix_from_rows(
-    key: &str,
-    rows: &[Vec<f64>],
-    source_name: &str,
-) -> Result<DMatrix<f64>, CovSteerError> {
-    let err = |message: String| CovSteerError::Key {
-        source_name: source_name.to_string(),
-        key: key.to_string(),
-        message,
-    };
+fn matrix_from_rows(key: &str, rows: &[Vec<f64>]) -> Result<DMatrix<f64>, FieldError> {
+    let err = |message: String| FieldError::message(key, message);
     let Some(first) = rows.first() else {
         return Err(err(
             "empty: a matrix is a non-empty array of rows, e.g. [[1.0, 0.0], [0.0, 1.0]]".into(),

@@ -18,7 +18,7 @@
 //! terminal Gaussians is
 //! `1/2 [tr(Sigma*^-1 Sigma_N) + (mu* - mu_N)^T Sigma*^-1 (mu* - mu_N) - n + ln(det Sigma* / det Sigma_N)]`;
 //! with the open-loop covariance only the quadratic term depends
-//! on u, which is why the problem is a QP (DESIGN.md). Our readings: `beta` penalises the
+//! on u, which is why the problem is a QP. Our readings: `beta` penalises the
 //! CVaR slack (the paper lists beta = 5 without defining it); the regularisation terms are ours,
 //! small, and keep the plan smooth where the paper's objective does not determine it.
 //!
