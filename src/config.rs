@@ -18,6 +18,33 @@ use serde::de::DeserializeOwned;
 use std::fmt;
 use std::path::{Path, PathBuf};
 
+/// A closed set of named choices that files and command lines name (scenarios, planners,
+/// evaluator backends): the names, a line of help for each, and the lookup by name.
+pub trait Choice: Copy + Sized + 'static {
+    /// Every choice, in the order help lists them.
+    const CHOICES: &'static [Self];
+
+    /// The name files and command lines use.
+    fn name(self) -> &'static str;
+
+    /// One line saying what the choice is.
+    fn about(self) -> &'static str;
+
+    /// The choice named `name`, if there is one.
+    fn from_name(name: &str) -> Option<Self> {
+        Self::CHOICES.iter().copied().find(|c| c.name() == name)
+    }
+
+    /// The names, for messages: `"merge", "intersection"`.
+    fn names() -> String {
+        Self::CHOICES
+            .iter()
+            .map(|c| format!("\"{}\"", c.name()))
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+}
+
 /// A field whose value is not allowed, independent of the file it came from.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct FieldError {
@@ -31,7 +58,11 @@ pub struct FieldError {
 
 impl FieldError {
     /// `field` = `value`: `allowed`.
-    pub fn new(field: impl Into<String>, value: impl fmt::Display, allowed: impl Into<String>) -> Self {
+    pub fn new(
+        field: impl Into<String>,
+        value: impl fmt::Display,
+        allowed: impl Into<String>,
+    ) -> Self {
         Self {
             field: field.into(),
             value: Some(value.to_string()),
@@ -165,7 +196,8 @@ pub trait ConfigFile: Sized {
 /// Parses and validates the text of a `T` file.
 pub fn parse<T: ConfigFile>(text: &str, source: &Source) -> Result<T, ConfigError> {
     let table = parse_table(text, &source.name)?;
-    let raw: T::Raw = deserialize(toml::Value::Table(table)).map_err(|e| e.in_file(&source.name))?;
+    let raw: T::Raw =
+        deserialize(toml::Value::Table(table)).map_err(|e| e.in_file(&source.name))?;
     T::validate(raw, source).map_err(|e| e.in_file(&source.name))
 }
 
@@ -254,7 +286,9 @@ mod tests {
     }
 
     fn err(text: &str) -> String {
-        parse_named::<Positive>(text, "f.toml").unwrap_err().to_string()
+        parse_named::<Positive>(text, "f.toml")
+            .unwrap_err()
+            .to_string()
     }
 
     #[test]
@@ -266,15 +300,24 @@ mod tests {
             "f.toml: not valid TOML (line 2): extra `=`, expected nothing"
         );
         assert!(err("a = 1.0\nc = 2\n").starts_with("f.toml: field `c`: unknown field `c`"));
-        assert!(err("[inner]\nb = 1\n").starts_with("f.toml: field `(top level)`: missing field `a`"));
+        assert!(
+            err("[inner]\nb = 1\n").starts_with("f.toml: field `(top level)`: missing field `a`")
+        );
         assert!(err("a = 1.0\n[inner]\nb = -1\n").starts_with("f.toml: field `inner.b`: "));
         assert_eq!(err("a = -1.0\n"), "f.toml: field `a` = -1: must be > 0");
         assert_eq!(
-            FieldError::new("alpha", 2, "must be in (0, 1)").within("ours").in_file("").to_string(),
+            FieldError::new("alpha", 2, "must be in (0, 1)")
+                .within("ours")
+                .in_file("")
+                .to_string(),
             "field `ours.alpha` = 2: must be in (0, 1)"
         );
         let missing = read::<Positive>(Path::new("/nonexistent/dir/p.toml")).unwrap_err();
-        assert!(missing.to_string().starts_with("/nonexistent/dir/p.toml: cannot read: "));
+        assert!(
+            missing
+                .to_string()
+                .starts_with("/nonexistent/dir/p.toml: cannot read: ")
+        );
     }
 
     #[test]

@@ -57,10 +57,10 @@
 #![allow(clippy::too_many_arguments)]
 
 pub mod autodiff;
-pub mod config;
 pub mod backend;
 pub mod belief;
 pub mod bench;
+pub mod config;
 pub mod episode;
 pub mod experiment;
 pub mod geometry;

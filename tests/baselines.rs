@@ -408,7 +408,9 @@ fn planner_file_tables_for_the_baselines() {
         ("[ap-mp]\nsqp_iterations = 0\n", "ap-mp.sqp_iterations"),
         ("[ap_mp]\nrisk_limit = 0.2\n", "ap_mp"),
     ] {
-        let e = PlannerConfig::from_toml_str(text, "p.toml").unwrap_err().to_string();
+        let e = PlannerConfig::from_toml_str(text, "p.toml")
+            .unwrap_err()
+            .to_string();
         assert!(
             e.contains(needle) && e.starts_with("p.toml"),
             "{text:?}: {e}"

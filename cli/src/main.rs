@@ -2,13 +2,15 @@
 
 use anyhow::Context as _;
 use beliefsteer::backend::{Backend, BackendChoice, BackendError};
+use beliefsteer::config::ConfigError;
 use beliefsteer::episode::{TraceRecorder, run_episode};
 use beliefsteer::output::{self, OutputError};
 use beliefsteer::planner::PlannerKind;
-use beliefsteer::config::ConfigError;
 use beliefsteer::scenario::{Scenario, ScenarioConfig, ScenarioKind};
+use choice::choice;
 use clap::{Args, Parser, Subcommand};
 
+mod choice;
 mod figures;
 mod reproduce;
 mod sweep;
@@ -95,14 +97,14 @@ enum Command {
 struct RunArgs {
     /// Scenario to run (the paper's built-in file of that kind). Ignored in favour of the file's
     /// own `scenario` key when --config is given; giving both with different kinds is an error.
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = choice::<ScenarioKind>())]
     scenario: Option<ScenarioKind>,
     /// A scenario file of the same form as experiments/paper_merge.toml or
     /// experiments/paper_intersection.toml, used in place of the built-in one.
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
     /// Planner driving the ego.
-    #[arg(long, value_enum, default_value_t = PlannerKind::Ours)]
+    #[arg(long, value_parser = choice::<PlannerKind>(), default_value_t = PlannerKind::Ours)]
     planner: PlannerKind,
     /// A planner parameter file of the form of experiments/planner.toml (an `[ours]` table,
     /// every key optional, the paper's defaults otherwise).
@@ -124,7 +126,7 @@ struct RunArgs {
     /// Where the planner's Monte Carlo evaluator runs: auto (a hardware GPU adapter if wgpu sees
     /// one, else the CPU), cpu, or wgpu (any adapter, software ones included; none is an error).
     /// Overrides the planner file's `backend` key (default auto). Ignored by idm.
-    #[arg(long, value_enum, value_name = "BACKEND")]
+    #[arg(long, value_parser = choice::<BackendChoice>(), value_name = "BACKEND")]
     backend: Option<BackendChoice>,
 }
 
@@ -140,13 +142,13 @@ struct ReproduceArgs {
     #[arg(long, default_value_t = 500, value_parser = clap::value_parser!(u32).range(1..=100_000))]
     trials: u32,
     /// Scenarios (repeat the flag for several; both when omitted).
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = choice::<ScenarioKind>())]
     scenario: Vec<ScenarioKind>,
     /// Planners, comma separated.
-    #[arg(long, value_delimiter = ',', default_value = REPRODUCE_PLANNERS)]
+    #[arg(value_parser = choice::<PlannerKind>(), long, value_delimiter = ',', default_value = REPRODUCE_PLANNERS)]
     planners: Vec<PlannerKind>,
     /// Where the Monte Carlo evaluator runs (see `run --help`); overrides the planner file.
-    #[arg(long, value_enum, value_name = "BACKEND")]
+    #[arg(long, value_parser = choice::<BackendChoice>(), value_name = "BACKEND")]
     backend: Option<BackendChoice>,
     /// B, episodes in lockstep (default: 256 on wgpu, the threads on the CPU).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=4096))]
@@ -181,7 +183,7 @@ struct SweepArgs {
     #[arg(long, value_name = "I/N", default_value = "0/1")]
     shard: sweep::Shard,
     /// Where the Monte Carlo evaluator runs (see `run --help`).
-    #[arg(long, value_enum, value_name = "BACKEND")]
+    #[arg(long, value_parser = choice::<BackendChoice>(), value_name = "BACKEND")]
     backend: Option<BackendChoice>,
     /// B, episodes in lockstep (default: 256 on wgpu, the threads on the CPU).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=4096))]
@@ -198,7 +200,7 @@ struct ReportArgs {
 #[derive(Args)]
 struct ConfusionArgs {
     /// Scenario (both when omitted).
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = choice::<ScenarioKind>())]
     scenario: Option<ScenarioKind>,
     /// Episodes per true type.
     #[arg(long, default_value_t = 100)]
@@ -258,7 +260,7 @@ struct BenchEvaluatorArgs {
     repeats: u32,
     /// Only the CPU rows (cpu) or only the wgpu rows (wgpu; no adapter is an error); every row
     /// when omitted or auto.
-    #[arg(long, value_enum, value_name = "BACKEND")]
+    #[arg(long, value_parser = choice::<BackendChoice>(), value_name = "BACKEND")]
     backend: Option<BackendChoice>,
     /// Skip any cell estimated to take longer than this (seconds, warm-up included) on its
     /// device.
@@ -275,10 +277,10 @@ struct BenchPlannerArgs {
     #[arg(long, default_value_t = 5)]
     episodes: u32,
     /// Scenario.
-    #[arg(long, value_enum, default_value_t = ScenarioKind::Merge)]
+    #[arg(long, value_parser = choice::<ScenarioKind>(), default_value_t = ScenarioKind::Merge)]
     scenario: ScenarioKind,
     /// Planner.
-    #[arg(long, value_enum, default_value_t = PlannerKind::Ours)]
+    #[arg(long, value_parser = choice::<PlannerKind>(), default_value_t = PlannerKind::Ours)]
     planner: PlannerKind,
     /// A planner parameter file (see `run --help`).
     #[arg(long, value_name = "FILE")]
@@ -291,7 +293,7 @@ struct BenchPlannerArgs {
     repeats: u32,
     /// Where the planner's evaluator runs (see `run --help`); overrides the planner file's
     /// `backend` key.
-    #[arg(long, value_enum, value_name = "BACKEND")]
+    #[arg(long, value_parser = choice::<BackendChoice>(), value_name = "BACKEND")]
     backend: Option<BackendChoice>,
 }
 
@@ -304,10 +306,10 @@ struct BenchWorldArgs {
     #[arg(long, default_value_t = 3)]
     repeats: u32,
     /// Scenario (both when omitted).
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = choice::<ScenarioKind>())]
     scenario: Option<ScenarioKind>,
     /// Planner.
-    #[arg(long, value_enum, default_value_t = PlannerKind::Idm)]
+    #[arg(long, value_parser = choice::<PlannerKind>(), default_value_t = PlannerKind::Idm)]
     planner: PlannerKind,
     /// Experiment seed.
     #[arg(long, default_value_t = 0)]
@@ -970,9 +972,7 @@ fn confusion(args: ConfusionArgs) -> anyhow::Result<()> {
         return Err(UsageError(format!("--gamma {}: must be in [0, 1]", args.gamma)).into());
     }
     let library = match &args.modes {
-        Some(p) => {
-            beliefsteer::belief::ModeLibrary::from_path(p)?
-        }
+        Some(p) => beliefsteer::belief::ModeLibrary::from_path(p)?,
         None => beliefsteer::belief::ModeLibrary::builtin(),
     };
     let kinds: Vec<ScenarioKind> = match args.scenario {

@@ -183,7 +183,7 @@ pub fn reproduce(plan: &Plan, backend: &Backend) -> anyhow::Result<Vec<ScenarioT
         backend,
         &RunOptions {
             batch: plan.batch,
-            configs: vec![plan.config],
+            configs: vec![plan.config.clone()],
             scenarios: Vec::new(),
             traces: plan.traces,
         },

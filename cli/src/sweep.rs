@@ -239,7 +239,7 @@ pub fn sweep(
         s.last = Instant::now();
         Ok(())
     };
-    let configs: Vec<_> = sweep.points.iter().map(|p| p.config).collect();
+    let configs: Vec<_> = sweep.points.iter().map(|p| p.config.clone()).collect();
     run_jobs(
         &jobs,
         backend,

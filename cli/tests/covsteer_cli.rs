@@ -121,7 +121,10 @@ fn cli_bad_input_is_one_line_naming_the_key_and_exit_2() {
     let good = std::fs::read_to_string(root().join("experiments/covsteer/double_integrator.toml"))
         .unwrap();
     let cases: Vec<(String, Vec<&str>)> = vec![
-        (format!("{good}\nspeed = 3\n"), vec!["unknown field `speed`"]),
+        (
+            format!("{good}\nspeed = 3\n"),
+            vec!["unknown field `speed`"],
+        ),
         (
             good.replace("horizon = 20\n", ""),
             vec!["missing field `horizon`"],

@@ -18,16 +18,7 @@ use std::sync::Arc;
 
 /// What the user asked for.
 #[derive(
-    Debug,
-    Clone,
-    Copy,
-    PartialEq,
-    Eq,
-    Hash,
-    Default,
-    clap::ValueEnum,
-    serde::Serialize,
-    serde::Deserialize,
+    Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize,
 )]
 #[serde(rename_all = "lowercase")]
 pub enum BackendChoice {
@@ -46,6 +37,24 @@ impl BackendChoice {
             Self::Auto => "auto",
             Self::Cpu => "cpu",
             Self::Wgpu => "wgpu",
+        }
+    }
+}
+
+impl crate::config::Choice for BackendChoice {
+    const CHOICES: &'static [Self] = &[Self::Auto, Self::Cpu, Self::Wgpu];
+
+    fn name(self) -> &'static str {
+        BackendChoice::name(self)
+    }
+
+    fn about(self) -> &'static str {
+        match self {
+            Self::Auto => "A hardware GPU adapter when there is one, else the CPU",
+            Self::Cpu => "The CPU reference evaluator",
+            Self::Wgpu => {
+                "The wgpu compute shaders on the best adapter present (software adapters included)"
+            }
         }
     }
 }

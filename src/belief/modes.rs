@@ -296,7 +296,8 @@ impl ModeLibrary {
     }
 
     fn check(&self) -> Result<(), FieldError> {
-        let bad = |field: String, value: f64, allowed: &str| Err(FieldError::new(field, value, allowed));
+        let bad =
+            |field: String, value: f64, allowed: &str| Err(FieldError::new(field, value, allowed));
         let f = &self.features;
         for (k, v) in [
             ("lateral_scale", f.lateral_scale),

@@ -210,10 +210,16 @@ impl ConfigFile for Sweep {
             return Err(FieldError::new("trials", 0, "must be at least 1"));
         }
         if raw.scenarios.is_empty() {
-            return Err(FieldError::message("scenarios", "is empty: name at least one"));
+            return Err(FieldError::message(
+                "scenarios",
+                "is empty: name at least one",
+            ));
         }
         if raw.planners.is_empty() {
-            return Err(FieldError::message("planners", "is empty: name at least one"));
+            return Err(FieldError::message(
+                "planners",
+                "is empty: name at least one",
+            ));
         }
         let base_text = match &raw.planner_config {
             None => PLANNER_TOML.to_string(),
@@ -351,7 +357,6 @@ impl ConfigFile for Sweep {
             points,
         })
     }
-
 }
 
 impl Sweep {

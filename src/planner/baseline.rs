@@ -47,8 +47,8 @@
 //! does, and says why.
 
 use super::{Plan, PlanStatus};
-use crate::config::FieldError;
 use crate::belief::modes::{FeatureParams, Interaction, Mode, ModeFilter, ModeLibrary, Place};
+use crate::config::FieldError;
 use crate::scenario::{Geometry, Scenario};
 use crate::steering::qp::{LinearRow, QpWeights, SteeringQp};
 use crate::vehicle::{EgoLimits, PathControl, PathState};
@@ -705,7 +705,14 @@ impl Check<'_> {
             self.err(f, v.to_string(), &format!("must be in [{lo}, {hi}]"))
         }
     }
-    pub fn count(&self, f: &str, v: usize, lo: usize, hi: usize, what: &str) -> Result<(), FieldError> {
+    pub fn count(
+        &self,
+        f: &str,
+        v: usize,
+        lo: usize,
+        hi: usize,
+        what: &str,
+    ) -> Result<(), FieldError> {
         if (lo..=hi).contains(&v) {
             Ok(())
         } else {

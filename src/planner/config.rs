@@ -197,19 +197,18 @@ mod tests {
         // A path, relative to the planner file's folder.
         let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments");
         let path = dir.join("p.toml");
-        let c = crate::config::parse::<PlannerConfig>(
-            "modes = \"modes.toml\"\n",
-            &Source::file(&path),
-        )
-        .unwrap();
+        let c =
+            crate::config::parse::<PlannerConfig>("modes = \"modes.toml\"\n", &Source::file(&path))
+                .unwrap();
         assert_eq!(c.library, ModeLibrary::builtin());
         assert_eq!(c.modes, "modes.toml");
         let e = PlannerConfig::from_toml_str("modes = \"no/such/library.toml\"\n", "p.toml")
             .unwrap_err()
             .to_string();
         assert!(
-            e.starts_with("p.toml: field `modes` = \"no/such/library.toml\": must be \"expert\" or")
-                && e.contains("cannot read"),
+            e.starts_with(
+                "p.toml: field `modes` = \"no/such/library.toml\": must be \"expert\" or"
+            ) && e.contains("cannot read"),
             "{e}"
         );
     }

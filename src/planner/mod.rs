@@ -106,9 +106,7 @@ pub trait Planner: Send {
 }
 
 /// The planners this build ships.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Hash, clap::ValueEnum, serde::Serialize, serde::Deserialize,
-)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum PlannerKind {
     /// Intelligent driver model with gap acceptance (passive reference).
@@ -133,6 +131,18 @@ pub enum PlannerKind {
 }
 
 impl PlannerKind {
+    /// Every planner this build ships, in the order help lists them.
+    pub const ALL: [PlannerKind; 8] = [
+        Self::Idm,
+        Self::Ours,
+        Self::OursNoprobe,
+        Self::OursNocvar,
+        Self::OursFlat,
+        Self::ApIh,
+        Self::CcMpc,
+        Self::ApMp,
+    ];
+
     pub fn name(self) -> &'static str {
         match self {
             Self::Idm => "idm",
@@ -190,6 +200,38 @@ impl PlannerKind {
             Self::CcMpc => Box::new(CcMpcPlanner::new(config.cc_mpc, lib())),
             Self::ApMp => {
                 Box::new(ApMpPlanner::new(config.ap_mp, lib()).with_backend(backend.clone()))
+            }
+        }
+    }
+}
+
+impl crate::config::Choice for PlannerKind {
+    const CHOICES: &'static [Self] = &PlannerKind::ALL;
+
+    fn name(self) -> &'static str {
+        PlannerKind::name(self)
+    }
+
+    fn about(self) -> &'static str {
+        match self {
+            Self::Idm => "Intelligent driver model with gap acceptance (passive reference)",
+            Self::Ours => {
+                "The paper's planner: hierarchical belief, probing, CVaR, per-mode steering QPs"
+            }
+            Self::OursNoprobe => "Ablation: no probing (lambda_H = 0)",
+            Self::OursNocvar => "Ablation: no CVaR constraint",
+            Self::OursFlat => "Ablation: flat belief (one mode per intent)",
+            Self::ApIh => {
+                "Baseline: active probing by information radius, then influencing (Wang, Lyu and \
+                 Dolan 2023)"
+            }
+            Self::CcMpc => {
+                "Baseline: chance-constrained MPC against the Gaussian-mixture prediction, no \
+                 probing (Ren, Ahn and Kamgarpour 2022)"
+            }
+            Self::ApMp => {
+                "Baseline: probing with flat multimodal predictions and a Wasserstein risk \
+                 threshold (Gadginmath et al. 2025)"
             }
         }
     }

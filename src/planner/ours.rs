@@ -47,9 +47,9 @@
 
 use super::{Observation, Plan, PlanStatus, Planner, PlannerContext};
 use crate::backend::Backend;
-use crate::config::FieldError;
 use crate::belief::modes::{Interaction, ModeLibrary, Place};
 use crate::belief::{BeliefTracker, HierarchicalBelief};
+use crate::config::FieldError;
 use crate::risk::{
     CostParams, CpuEvaluator, Evaluation, Evaluator, Request, RequestKey, RiskParams, Snapshot,
 };

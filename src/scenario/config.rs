@@ -158,17 +158,7 @@ pub struct IntersectionConfig {
 
 /// The scenario families the engine ships.
 #[derive(
-    Debug,
-    Clone,
-    Copy,
-    PartialEq,
-    Eq,
-    Hash,
-    PartialOrd,
-    Ord,
-    serde::Serialize,
-    Deserialize,
-    clap::ValueEnum,
+    Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, Deserialize,
 )]
 #[serde(rename_all = "lowercase")]
 pub enum ScenarioKind {
@@ -185,6 +175,21 @@ impl ScenarioKind {
         match self {
             Self::Merge => "merge",
             Self::Intersection => "intersection",
+        }
+    }
+}
+
+impl crate::config::Choice for ScenarioKind {
+    const CHOICES: &'static [Self] = &Self::ALL;
+
+    fn name(self) -> &'static str {
+        ScenarioKind::name(self)
+    }
+
+    fn about(self) -> &'static str {
+        match self {
+            Self::Merge => "Lane merge from an on-ramp",
+            Self::Intersection => "Unsignalled four-way intersection",
         }
     }
 }
@@ -626,7 +631,11 @@ impl Checker {
         if ok && value.is_finite() {
             Ok(())
         } else {
-            Err(FieldError::new(field.to_string(), value.to_string(), allowed.to_string()))
+            Err(FieldError::new(
+                field.to_string(),
+                value.to_string(),
+                allowed.to_string(),
+            ))
         }
     }
 

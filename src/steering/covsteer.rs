@@ -233,7 +233,8 @@ impl CovSteerProblem {
     }
 
     fn check(&self) -> Result<(), FieldError> {
-        let invalid = |field: &str, value: String, allowed: String| FieldError::new(field, value, allowed);
+        let invalid =
+            |field: &str, value: String, allowed: String| FieldError::new(field, value, allowed);
         let n = self.a.nrows();
         if n == 0 || self.a.ncols() != n {
             return Err(invalid(
