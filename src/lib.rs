@@ -34,7 +34,6 @@
 //! planner:      planner
 //! episode:      episode
 //! experiment:   experiment
-//! presentation: bench plot
 //! ```
 //!
 //! * ground: counter-based random numbers, road geometry, the normal distribution, dual numbers,
@@ -52,14 +51,12 @@
 //! * [`planner`]: the `Planner` trait, `ours` (Algorithm 2), its ablations and the baselines.
 //! * [`episode`]: the executor that runs a planner in the world: the loop, recorders, traces.
 //! * [`experiment`]: the batched runner, sweeps, belief confusion.
-//! * presentation ([`bench`], [`plot`]): still in the engine, to move out.
 
 #![allow(clippy::too_many_arguments)]
 
 pub mod autodiff;
 pub mod backend;
 pub mod belief;
-pub mod bench;
 pub mod config;
 pub mod episode;
 pub mod experiment;
@@ -69,7 +66,6 @@ pub mod human;
 pub mod math;
 pub mod output;
 pub mod planner;
-pub mod plot;
 pub mod risk;
 pub mod rng;
 pub mod scenario;

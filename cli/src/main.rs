@@ -10,6 +10,7 @@ use beliefsteer::scenario::{Scenario, ScenarioConfig, ScenarioKind};
 use choice::choice;
 use clap::{Args, Parser, Subcommand};
 
+mod bench;
 mod choice;
 mod figures;
 mod reproduce;
@@ -657,7 +658,7 @@ fn run(args: RunArgs) -> anyhow::Result<()> {
     let mut wrote = vec![csv.display().to_string(), json.display().to_string()];
     if !args.no_plot {
         let png = args.out.join(format!("{stem}.png"));
-        beliefsteer::plot::render_episode(&recorder.trace, &scenario, &png)
+        beliefsteer_figures::render_episode(&recorder.trace, &scenario, &png)
             .map_err(|e| UsageError(e.to_string()))?;
         wrote.push(png.display().to_string());
     }
@@ -695,9 +696,8 @@ fn bench_world(args: BenchWorldArgs) -> anyhow::Result<()> {
     if args.episodes == 0 {
         return Err(UsageError("--episodes 0: must be at least 1".into()).into());
     }
-    let rows =
-        beliefsteer::bench::world(&kinds, args.planner, args.episodes, args.repeats, args.seed);
-    let peak = beliefsteer::bench::peak_memory_mib();
+    let rows = bench::world(&kinds, args.planner, args.episodes, args.repeats, args.seed);
+    let peak = bench::peak_memory_mib();
     out!("| scenario | planner | episodes | steps | median s | episodes/s | steps/s | success |");
     out!("|---|---|---:|---:|---:|---:|---:|---:|");
     for r in &rows {
@@ -735,7 +735,7 @@ fn bench_planner(args: BenchPlannerArgs) -> anyhow::Result<()> {
         .build()
         .context("making a one-thread pool")?;
     let backend = planner_backend(args.planner, args.backend, &config, Some(&one))?;
-    let b = beliefsteer::bench::planner_on(
+    let b = bench::planner_on(
         args.scenario,
         args.planner,
         &config,
@@ -761,7 +761,7 @@ fn bench_planner(args: BenchPlannerArgs) -> anyhow::Result<()> {
         100.0 * b.success_rate
     );
     for threads in [1, 0] {
-        let (rate, secs) = beliefsteer::bench::evaluator(args.scenario, threads, args.repeats);
+        let (rate, secs) = bench::evaluator(args.scenario, threads, args.repeats);
         let label = if threads == 1 {
             "1 thread".to_string()
         } else {
@@ -773,7 +773,7 @@ fn bench_planner(args: BenchPlannerArgs) -> anyhow::Result<()> {
         );
     }
     if let Backend::Wgpu(ctx) = &backend {
-        let (rate, secs) = beliefsteer::bench::evaluator_on(args.scenario, &backend, args.repeats)?;
+        let (rate, secs) = bench::evaluator_on(args.scenario, &backend, args.repeats)?;
         out!(
             "wgpu evaluator ({}): {rate:.3e} sample-steps/s (median batch of 9 modes x 100 samples x 30 steps: {:.2} ms)",
             ctx.describe(),
@@ -827,7 +827,7 @@ fn bench_evaluator(args: BenchEvaluatorArgs) -> anyhow::Result<()> {
         // No adapter computes: the same error as everywhere else.
         resolve_backend(BackendChoice::Wgpu)?;
     }
-    let options = beliefsteer::bench::EvaluatorBenchOptions {
+    let options = bench::EvaluatorBenchOptions {
         samples: args.samples,
         requests: args.requests,
         repeats: args.repeats,
@@ -835,7 +835,7 @@ fn bench_evaluator(args: BenchEvaluatorArgs) -> anyhow::Result<()> {
         cpu,
         wgpu,
     };
-    let bench = beliefsteer::bench::evaluator_table(&options, &mut |r| {
+    let bench = bench::evaluator_table(&options, &mut |r| {
         let what = match (&r.skipped, r.sample_steps_per_second, r.ms_per_batch) {
             (Some(why), _, _) => match r.estimated_s {
                 Some(e) if why == "over budget" => format!("skipped: over budget (est. {e:.0} s)"),

@@ -2,7 +2,7 @@
 //! keys, and a metric against one swept key (one line per group, with intervals). Both are
 //! written as `{stem}.png` and `{stem}.svg`, both or neither.
 
-use super::figures::{refuse, write_pair};
+use super::paper::{refuse, write_pair};
 use super::{Drawing, FONT, PlotError, err};
 use plotters::coord::Shift;
 use plotters::prelude::*;

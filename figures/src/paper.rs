@@ -24,10 +24,10 @@ use super::{
     episode_title, equal_aspect, err, legend_position, outcome_text, sample_rect, temp_for, tick,
     verbs,
 };
-use crate::episode::Trace;
-use crate::episode::trace::TraceRow;
-use crate::geometry::Vec2;
-use crate::scenario::{Geometry, Scenario, ScenarioKind};
+use beliefsteer::episode::Trace;
+use beliefsteer::episode::trace::TraceRow;
+use beliefsteer::geometry::Vec2;
+use beliefsteer::scenario::{Geometry, Scenario, ScenarioKind};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
@@ -747,7 +747,7 @@ impl<'a> Fig1<'a> {
             .collect();
         let cvar = diagnostic_index(trace, "cvar_mixed_max")
             .map(|k| rows.iter().map(|r| (r.t, diagnostic(r, k))).collect());
-        let control = |f: fn(&crate::vehicle::PathControl) -> f64| -> Vec<(f64, f64)> {
+        let control = |f: fn(&beliefsteer::vehicle::PathControl) -> f64| -> Vec<(f64, f64)> {
             rows.iter()
                 .map(|r| {
                     let v = r.action.as_ref().map_or(f64::NAN, |a| f(&a.control).abs());
@@ -774,7 +774,7 @@ impl<'a> Fig1<'a> {
             true_type: trace.summary.as_ref().map(|s| s.human_type.name()),
             planner,
             cvar,
-            cvar_limit: crate::planner::ours::OursParams::default().cvar_limit,
+            cvar_limit: beliefsteer::planner::ours::OursParams::default().cvar_limit,
             a_s: control(|c| c.a_s),
             a_d: control(|c| c.a_d),
         }

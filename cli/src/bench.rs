@@ -4,18 +4,18 @@
 //!   planner per scenario on the calling thread (one core), and reports episodes and simulated
 //!   steps per second (the median of `repeats` timed passes, after one warm-up pass) and the
 //!   process's peak resident memory. The world must never be what makes experiments slow.
-//! * [`planner`] / [`planner_on`] (`bench planner`): planner time per MPC step, and
+//! * [`planner_on`] (`bench planner`): planner time per MPC step, and
 //!   [`evaluator`] / [`evaluator_on`]: the throughput of the planner's own batch.
 //! * [`evaluator_table`] (`bench evaluator`): the evaluators side by side (CPU on one thread and
 //!   on all threads, wgpu on every adapter) over sample counts and batch sizes.
 
-use crate::backend::{Backend, BackendError};
-use crate::belief::modes::ModeLibrary;
-use crate::episode::run_episode;
-use crate::planner::PlannerKind;
-use crate::risk::{CpuEvaluator, Evaluator, Request, RequestKey, RiskParams, Snapshot};
-use crate::scenario::{Scenario, ScenarioKind};
-use crate::vehicle::{PathControl, PathState};
+use beliefsteer::backend::{Backend, BackendError};
+use beliefsteer::belief::modes::ModeLibrary;
+use beliefsteer::episode::run_episode;
+use beliefsteer::planner::PlannerKind;
+use beliefsteer::risk::{CpuEvaluator, Evaluator, Request, RequestKey, RiskParams, Snapshot};
+use beliefsteer::scenario::{Scenario, ScenarioKind};
+use beliefsteer::vehicle::{PathControl, PathState};
 use serde::Serialize;
 use std::time::Instant;
 
@@ -46,7 +46,7 @@ pub fn world(
         .map(|&kind| {
             let scenario = Scenario::builtin(kind);
             let mut p = planner.build();
-            let pass = |p: &mut dyn crate::planner::Planner| {
+            let pass = |p: &mut dyn beliefsteer::planner::Planner| {
                 let started = Instant::now();
                 let (mut steps, mut ok) = (0u64, 0u32);
                 for trial in 0..episodes {
@@ -112,8 +112,8 @@ struct StepTimes {
     qp_col: Option<usize>,
 }
 
-impl crate::episode::Recorder for StepTimes {
-    fn on_step(&mut self, s: &crate::episode::StepRecord<'_>) {
+impl beliefsteer::episode::Recorder for StepTimes {
+    fn on_step(&mut self, s: &beliefsteer::episode::StepRecord<'_>) {
         if self.eval_col.is_none() {
             self.eval_col = s.diagnostic_names.iter().position(|n| n == "eval_ms");
             self.qp_col = s.diagnostic_names.iter().position(|n| n == "qp_ms");
@@ -136,30 +136,11 @@ fn quantile(v: &mut [f64], q: f64) -> f64 {
     v[((v.len() - 1) as f64 * q).round() as usize]
 }
 
-/// Runs `episodes` episodes on a one-thread pool and reports the per-step figures (the planner
-/// evaluating on the CPU; see [`planner_on`]).
-pub fn planner(
-    kind: ScenarioKind,
-    planner: PlannerKind,
-    config: &crate::planner::PlannerConfig,
-    episodes: u32,
-    seed: u64,
-) -> PlannerBench {
-    planner_impl(
-        kind,
-        planner,
-        config,
-        &crate::backend::Backend::Cpu,
-        episodes,
-        seed,
-    )
-}
-
 fn planner_impl(
     kind: ScenarioKind,
     planner: PlannerKind,
-    config: &crate::planner::PlannerConfig,
-    backend: &crate::backend::Backend,
+    config: &beliefsteer::planner::PlannerConfig,
+    backend: &beliefsteer::backend::Backend,
     episodes: u32,
     seed: u64,
 ) -> PlannerBench {
@@ -521,12 +502,13 @@ impl BenchDevice {
         }
     }
 
-    fn wgpu(report: &crate::gpu::AdapterReport) -> Self {
+    fn wgpu(report: &beliefsteer::gpu::AdapterReport) -> Self {
         let fallback = format!(
             "{} ({}, {})",
             report.name, report.device_type, report.backend
         );
-        let (backend, device, error) = match crate::gpu::GpuContext::with_index(report.index) {
+        let (backend, device, error) = match beliefsteer::gpu::GpuContext::with_index(report.index)
+        {
             Ok(ctx) => {
                 let d = ctx.describe();
                 (Backend::Wgpu(ctx), d, None)
@@ -585,7 +567,7 @@ pub fn evaluator_table(
         }
     }
     if options.wgpu {
-        for r in crate::gpu::adapters().iter().filter(|r| r.compute) {
+        for r in beliefsteer::gpu::adapters().iter().filter(|r| r.compute) {
             devices.push(BenchDevice::wgpu(r));
         }
     }
@@ -764,8 +746,8 @@ impl EvaluatorBench {
 pub fn planner_on(
     kind: ScenarioKind,
     planner: PlannerKind,
-    config: &crate::planner::PlannerConfig,
-    backend: &crate::backend::Backend,
+    config: &beliefsteer::planner::PlannerConfig,
+    backend: &beliefsteer::backend::Backend,
     episodes: u32,
     seed: u64,
 ) -> PlannerBench {

@@ -8,11 +8,11 @@
 
 use beliefsteer::episode::{Trace, TraceRecorder, run_episode};
 use beliefsteer::planner::PlannerKind;
-use beliefsteer::plot::{
+use beliefsteer::scenario::{Scenario, ScenarioKind};
+use beliefsteer_figures::{
     COMPARISON_SIZE, FIG1_SIZE, HISTOGRAM_SIZE, PlotError, render_comparison, render_fig1,
     render_histograms, render_snapshot, snapshot_size,
 };
-use beliefsteer::scenario::{Scenario, ScenarioKind};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 

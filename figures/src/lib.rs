@@ -14,10 +14,12 @@
 //! A figure is written whole or not at all: it is drawn into a temporary sibling of its path and
 //! renamed into place once complete; on failure the temporary file is removed.
 
-use crate::episode::Trace;
-use crate::geometry::{OrientedRect, Vec2};
-use crate::scenario::{Geometry, IntersectionGeometry, MergeGeometry, Scenario, ScenarioKind};
-use crate::sim::Outcome;
+use beliefsteer::episode::Trace;
+use beliefsteer::geometry::{OrientedRect, Vec2};
+use beliefsteer::scenario::{
+    Geometry, IntersectionGeometry, MergeGeometry, Scenario, ScenarioKind,
+};
+use beliefsteer::sim::Outcome;
 use plotters::coord::Shift;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
@@ -26,10 +28,10 @@ use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-mod figures;
+mod paper;
 mod sweep;
 
-pub use figures::{
+pub use paper::{
     COMPARISON_SIZE, FIG1_SIZE, HISTOGRAM_SIZE, render_comparison, render_fig1, render_histograms,
     render_snapshot, snapshot_size,
 };
@@ -49,7 +51,7 @@ pub const FIGURE_SIZE: (u32, u32) = (1400, 1000);
 const SNAPSHOTS: usize = 5;
 
 const FONT: &str = "sans-serif";
-static DEJAVU_SANS: &[u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
+static DEJAVU_SANS: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
 
 const EGO: RGBColor = RGBColor(31, 119, 180);
 const HUMAN: RGBColor = RGBColor(214, 39, 40);
@@ -136,11 +138,11 @@ trait Drawing {
 fn temp_for(path: &Path, format: Format) -> PathBuf {
     match format {
         Format::Png => {
-            let mut t = crate::output::temp_path(path).into_os_string();
+            let mut t = beliefsteer::output::temp_path(path).into_os_string();
             t.push(".png");
             PathBuf::from(t)
         }
-        Format::Svg => crate::output::temp_path(path),
+        Format::Svg => beliefsteer::output::temp_path(path),
     }
 }
 
@@ -209,7 +211,7 @@ fn verbs(kind: ScenarioKind) -> (&'static str, &'static str) {
 }
 
 /// The outcome in words: "success, time to merge 3.6 s", "collision", ...
-fn outcome_text(metrics: &crate::sim::EpisodeMetrics, kind: ScenarioKind) -> String {
+fn outcome_text(metrics: &beliefsteer::sim::EpisodeMetrics, kind: ScenarioKind) -> String {
     match (metrics.outcome, metrics.time_to_complete) {
         (Outcome::Success, Some(t)) => format!("success, time to {} {t:.1} s", verbs(kind).0),
         (o, _) => o.name().replace('_', " "),
@@ -274,7 +276,7 @@ impl<'a> Figure<'a> {
             .iter()
             .enumerate()
             .map(|(i, lane)| {
-                let state = |r: &crate::episode::trace::TraceRow| r.humans.get(i).copied();
+                let state = |r: &beliefsteer::episode::trace::TraceRow| r.humans.get(i).copied();
                 let (color, label) = if i == 0 {
                     let what = match human_type {
                         Some(t) => format!("human 0 (interacting, {t})"),
@@ -940,9 +942,9 @@ fn draw_intersection_road<DB: DrawingBackend>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::episode::{TraceRecorder, run_episode};
-    use crate::planner::PlannerKind;
-    use crate::scenario::ScenarioKind;
+    use beliefsteer::episode::{TraceRecorder, run_episode};
+    use beliefsteer::planner::PlannerKind;
+    use beliefsteer::scenario::ScenarioKind;
 
     fn episode(kind: ScenarioKind) -> (Trace, Scenario) {
         let scenario = Scenario::builtin(kind);
