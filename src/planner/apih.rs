@@ -46,9 +46,10 @@
 //! `clearance_min` (the influencing plan's smallest margin-adjusted clearance to the most likely
 //! mean prediction, m; >= 0 keeps the margin), `slack`, `qp_failures`, `qp_ms`.
 
-use super::baseline::{
-    self, Check, ClearanceSpec, Setting, checked_steps, clearance_rows, fallback, mode_qp,
-    mode_target, observe, predict_human, rollout, rows_needed, unreset_fallback,
+use super::baseline::{ClearanceSpec, checked_steps, clearance_rows, predict_human, rows_needed};
+use super::mpc::{
+    self, Check, Setting, TargetRule, fallback, mode_qp, mode_target, observe, rollout,
+    unreset_fallback,
 };
 use super::{Observation, Plan, PlanStatus, Planner, PlannerContext};
 use crate::belief::BeliefTracker;
@@ -435,7 +436,7 @@ impl Planner for ApIhPlanner {
         let k = ni;
         diag[k] = self.tracker.belief.entropy();
         diag[k + 1] = max_pi;
-        self.plan = baseline::shift(&self.plan);
+        self.plan = mpc::shift(&self.plan);
         // Probing.
         if self.probing {
             diag[k + 2] = 1.0;
@@ -515,6 +516,7 @@ impl Planner for ApIhPlanner {
                 h.s,
                 h.v,
                 &self.plan,
+                TargetRule::SingleGoal,
             );
             let sol = self.qps[best].solve_with_rows(
                 &QpData {

@@ -43,9 +43,10 @@
 //! when there was none), `goal_mode`, `slack`, `qp_failures`, `eval_ms`, `qp_ms`. Without an
 //! evaluator (a backend that cannot hold the model) every step falls back, saying why.
 
-use super::baseline::{
-    self, Check, HumanPrediction, Setting, checked_steps, ego_variance, fallback, mode_qp,
-    mode_target, observe, predict_human, rollout, unreset_fallback,
+use super::baseline::{HumanPrediction, checked_steps, ego_variance, predict_human};
+use super::mpc::{
+    self, Check, Setting, TargetRule, fallback, mode_qp, mode_target, observe, rollout,
+    unreset_fallback,
 };
 use super::{Observation, Plan, PlanStatus, Planner, PlannerContext};
 use crate::backend::Backend;
@@ -453,6 +454,7 @@ impl ApMpPlanner {
                 hs,
                 hv,
                 &plan,
+                TargetRule::SingleGoal,
             );
             let sol = self.qps[goal].solve_with_rows(
                 &QpData {
@@ -593,7 +595,7 @@ impl Planner for ApMpPlanner {
         let k = ni;
         diag[k] = self.tracker.belief.entropy();
         diag[k + 5] = goal as f64;
-        self.plan = baseline::shift(&self.plan);
+        self.plan = mpc::shift(&self.plan);
         let start = self.plan.clone();
         // The probing gradient at the warm start, once per step.
         let mut eval_ms = 0.0;

@@ -38,8 +38,11 @@
 //! `qp_failures`, `qp_ms`.
 
 use super::baseline::{
-    self, Check, ClearanceSpec, Setting, checked_steps, clearance_rows, ego_variance, fallback,
-    gaussian_cvar_factor, mode_qp, mode_target, observe, predict_human, rollout, rows_needed,
+    ClearanceSpec, checked_steps, clearance_rows, ego_variance, gaussian_cvar_factor,
+    predict_human, rows_needed,
+};
+use super::mpc::{
+    self, Check, Setting, TargetRule, fallback, mode_qp, mode_target, observe, rollout,
     unreset_fallback,
 };
 use super::{Observation, Plan, PlanStatus, Planner, PlannerContext};
@@ -282,7 +285,7 @@ impl Planner for CcMpcPlanner {
         diag[k + 2] = goal_omega;
         diag[k + 3] = likely.len() as f64;
         diag[k + 4] = kappa;
-        self.plan = baseline::shift(&self.plan);
+        self.plan = mpc::shift(&self.plan);
         let modes: Vec<_> = self.library.modes().collect();
         let bounds = (
             setting.limits.accel_min,
@@ -333,6 +336,7 @@ impl Planner for CcMpcPlanner {
                 h.s,
                 h.v,
                 &self.plan,
+                TargetRule::SingleGoal,
             );
             let sol = self.qps[goal].solve_with_rows(
                 &QpData {

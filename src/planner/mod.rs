@@ -13,6 +13,7 @@ pub mod baseline;
 pub mod ccmpc;
 pub mod config;
 pub mod idm;
+pub mod mpc;
 pub mod ours;
 
 use crate::scenario::Scenario;

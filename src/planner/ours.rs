@@ -45,16 +45,17 @@
 //! CVaR still evaluated once for the record), `ours-flat` (each intent's modes merged into one,
 //! K_i = 1).
 
+use super::mpc::{self, Setting, TargetRule};
 use super::{Observation, Plan, PlanStatus, Planner, PlannerContext};
 use crate::backend::Backend;
-use crate::belief::modes::{Interaction, ModeLibrary, Place};
+use crate::belief::modes::{ModeLibrary, Place};
 use crate::belief::{BeliefTracker, HierarchicalBelief};
 use crate::config::FieldError;
 use crate::risk::{
     CostParams, CpuEvaluator, Evaluation, Evaluator, Request, RequestKey, RiskParams, Snapshot,
 };
 use crate::scenario::Geometry;
-use crate::steering::qp::{QpData, QpWeights, SteeringQp};
+use crate::steering::qp::{QpData, SteeringQp};
 use crate::vehicle::{PathControl, PathState};
 use serde::{Deserialize, Serialize};
 
@@ -274,6 +275,8 @@ pub struct OursPlanner {
     /// The evaluator of `model` on `backend` (set by `reset`), or why it could not be made.
     evaluator: Option<Result<Box<dyn Evaluator>, String>>,
     geometry: Option<Geometry>,
+    /// What the shared MPC core needs of the scenario (set by `reset`).
+    setting: Option<Setting>,
     tracker: BeliefTracker,
     qps: Vec<SteeringQp>,
     plans: Vec<Vec<PathControl>>,
@@ -355,6 +358,7 @@ impl OursPlanner {
             model: None,
             evaluator: None,
             geometry: None,
+            setting: None,
             tracker,
             qps: Vec::new(),
             plans: Vec::new(),
@@ -403,20 +407,11 @@ impl OursPlanner {
     }
 
     fn fallback(&self, xi: &PathState, lane_d: f64, why: String) -> Plan {
-        let a_d = (2.0 * (lane_d - xi.d) - 2.6 * xi.d_dot).clamp(
-            -self.params.lateral_accel_max,
-            self.params.lateral_accel_max,
-        );
-        Plan {
-            control: PathControl {
-                a_s: -3.0f64.max(self.limits.accel_min),
-                a_d,
-            },
-            status: PlanStatus::Fallback(why),
-        }
+        mpc::fallback(xi, lane_d, &self.limits, self.params.lateral_accel_max, why)
     }
 
-    /// The mode's target `mu*` and precision `Sigma*^-1` (module docs).
+    /// The mode's target `mu*`, its precision `Sigma*^-1` and its side (module docs; the rule
+    /// of the shared core, [`mpc::mode_target`], for a planner that mixes its modes' plans).
     fn target(
         &self,
         mode: usize,
@@ -425,81 +420,22 @@ impl OursPlanner {
         hv: f64,
         plan: &[PathControl],
     ) -> ([f64; 4], [f64; 4], Place) {
+        let setting = self.setting.as_ref().expect("reset before plan");
         let m = self.library.modes().nth(mode).expect("mode index");
-        let ev = self.model.as_ref().expect("reset before plan");
-        let dt = ev.dt;
-        // The human's mean response along the ego's plan.
-        let mut x = [xi.s, xi.s_dot, xi.d, xi.d_dot];
-        let (mut sh, mut vh) = (hs, hv);
-        let v_target = self.tracker.v_ref + m.target_mean();
-        for u in plan {
-            let phi = self.library.features.pressure(&ev.interaction, &x, sh, vh);
-            let a = m.accel(v_target, vh, phi);
-            let v1 = (vh + a * dt).max(0.0);
-            sh += 0.5 * (vh + v1) * dt;
-            vh = v1;
-            x = [
-                x[0] + x[1] * dt + 0.5 * u.a_s * dt * dt,
-                x[1] + u.a_s * dt,
-                x[2] + x[3] * dt + 0.5 * u.a_d * dt * dt,
-                x[3] + u.a_d * dt,
-            ];
-        }
-        let t = m.ego_target;
-        let horizon = plan.len() as f64 * dt;
-        let precision = [
-            1.0 / (t.gap_sd * t.gap_sd),
-            1.0 / (t.speed_sd * t.speed_sd),
-            1.0 / (t.lateral_sd * t.lateral_sd),
-            4.0,
-        ];
-        let (target, place) = match ev.interaction {
-            Interaction::Merge { line_d } => {
-                // Ahead only where the ego can still get there at a comfortable fraction (60%)
-                // of its acceleration; otherwise the mode's target is the gap behind.
-                let reachable =
-                    xi.s + xi.s_dot * horizon + 0.3 * self.limits.accel_max * horizon * horizon;
-                let ahead = sh + self.length + t.gap;
-                let (s, place) = match t.place {
-                    Place::Ahead if ahead <= reachable => (ahead, Place::Ahead),
-                    _ => (sh - self.length - t.gap, Place::Behind),
-                };
-                ([s, vh.max(0.0), 2.0 * line_d, 0.0], place)
-            }
-            Interaction::Crossing {
-                ego_zone,
-                human_zone,
-            } => {
-                let go = [
-                    (ego_zone.1 + t.gap).max(xi.s + self.cruise_speed * horizon),
-                    self.cruise_speed,
-                    0.0,
-                    0.0,
-                ];
-                match t.place {
-                    Place::Ahead => (go, Place::Ahead),
-                    // Wait before the zone until the human has cleared it.
-                    Place::Behind if sh < human_zone.1 => (
-                        [
-                            (ego_zone.0 - t.gap).min(xi.s + self.cruise_speed * horizon),
-                            0.0,
-                            0.0,
-                            0.0,
-                        ],
-                        Place::Behind,
-                    ),
-                    Place::Behind => (go, Place::Ahead),
-                }
-            }
-        };
-        (target, precision, place)
+        let (target, place) = mpc::mode_target(
+            &self.library,
+            mode,
+            setting,
+            self.tracker.v_ref,
+            self.cruise_speed,
+            xi,
+            hs,
+            hv,
+            plan,
+            TargetRule::Mixture,
+        );
+        (target, mpc::target_precision(m), place)
     }
-}
-
-fn shift(plan: &[PathControl]) -> Vec<PathControl> {
-    let mut v: Vec<PathControl> = plan.iter().skip(1).copied().collect();
-    v.push(*plan.last().unwrap_or(&PathControl::default()));
-    v
 }
 
 impl Planner for OursPlanner {
@@ -546,6 +482,7 @@ impl Planner for OursPlanner {
         let sc = ctx.scenario;
         let p = self.params;
         self.geometry = Some(sc.geometry);
+        self.setting = Some(Setting::of(sc));
         self.limits = sc.limits;
         self.length = sc.footprint.length;
         self.seed = ctx.seed;
@@ -593,31 +530,12 @@ impl Planner for OursPlanner {
         self.model = Some(model);
         self.tracker = BeliefTracker::new(&self.library);
         let nm = self.library.num_modes();
-        if self.qps.len() != nm {
-            self.qps = self
-                .library
-                .modes()
-                .map(|m| {
-                    let t = m.ego_target;
-                    SteeringQp::new(
-                        p.horizon,
-                        sc.dt,
-                        QpWeights {
-                            target_precision: [
-                                1.0 / (t.gap_sd * t.gap_sd),
-                                1.0 / (t.speed_sd * t.speed_sd),
-                                1.0 / (t.lateral_sd * t.lateral_sd),
-                                4.0,
-                            ],
-                            rho_u: p.rho_u,
-                            rho_du: p.rho_du,
-                            beta: p.beta,
-                        },
-                        p.block,
-                    )
-                })
-                .collect();
-        }
+        // Fresh solver state every episode (the scenario's dt is built into the QPs).
+        self.qps = self
+            .library
+            .modes()
+            .map(|m| mpc::mode_qp(m, p.horizon, sc.dt, p.rho_u, p.rho_du, p.beta, p.block, 0))
+            .collect();
         self.plans = vec![vec![PathControl::default(); p.horizon]; nm];
         self.trust = vec![p.trust_region; nm];
         self.mixed = vec![PathControl::default(); p.horizon];
@@ -684,9 +602,9 @@ impl Planner for OursPlanner {
         let nm = omega.len() as u32;
         // Warm starts.
         for m in &active {
-            self.plans[*m] = shift(&self.plans[*m]);
+            self.plans[*m] = mpc::shift(&self.plans[*m]);
         }
-        self.mixed = shift(&self.mixed);
+        self.mixed = mpc::shift(&self.mixed);
         let mut eval_time = 0.0;
         let mut qp_time = 0.0;
         // The probing gradient, once per step at the warm-start mixed plan.

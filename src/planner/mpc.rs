@@ -1,0 +1,391 @@
+//! The shared MPC core: what `ours` and every baseline have in common.
+//!
+//! * [`Setting`]: what a planner learns about the scenario at reset (geometry, interaction,
+//!   limits, footprint, time step, sensor noise);
+//! * [`observe`]: the step's observation of the interacting human into the belief tracker;
+//! * [`shift`]: the MPC warm start (the last plan shifted by one step);
+//! * [`mode_target`] and [`target_precision`]: a mode's ego target `mu*` and its precision
+//!   (J_influence), by one rule with one switch ([`TargetRule`]) between planners that mix
+//!   their modes' plans and planners that follow one mode's target;
+//! * [`mode_qp`]: the per-mode steering QP with those weights, built fresh at every reset;
+//! * [`fallback`]: the safe action (brake, keep or regain the lane) with the reason recorded;
+//! * [`Check`]: range checks of a planner table's fields, naming `table.field`, the value and
+//!   what is allowed, including the MPC fields every planner has ([`Check::mpc`]).
+
+use super::{Plan, PlanStatus};
+use crate::belief::modes::{Interaction, Mode, ModeLibrary, Place};
+use crate::config::FieldError;
+use crate::scenario::{Geometry, Scenario};
+use crate::steering::qp::{QpWeights, SteeringQp};
+use crate::vehicle::{EgoLimits, PathControl, PathState};
+
+/// What a planner learns about the scenario at reset.
+#[derive(Debug, Clone, Copy)]
+pub struct Setting {
+    pub geometry: Geometry,
+    pub interaction: Interaction,
+    pub limits: EgoLimits,
+    /// Footprint length and width (m).
+    pub length: f64,
+    pub width: f64,
+    pub dt: f64,
+    /// Sensor noise on the human's observed position (m) and speed (m/s).
+    pub sensor_position_sd: f64,
+    pub sensor_velocity_sd: f64,
+}
+
+impl Setting {
+    pub fn of(sc: &Scenario) -> Self {
+        let sensor = sc.config.sensor();
+        Self {
+            geometry: sc.geometry,
+            interaction: Interaction::of(&sc.geometry),
+            limits: sc.limits,
+            length: sc.footprint.length,
+            width: sc.footprint.width,
+            dt: sc.dt,
+            sensor_position_sd: sensor.position_std.max(1e-3),
+            sensor_velocity_sd: sensor.velocity_std.max(1e-3),
+        }
+    }
+
+    /// The lane the ego keeps when it falls back: the main lane once its centre is over the
+    /// lane line, else its own.
+    pub fn lane_d(&self, xi: &PathState) -> f64 {
+        match self.geometry {
+            Geometry::Merge(g) if xi.d > g.boundary_d() => g.target_d(),
+            _ => 0.0,
+        }
+    }
+}
+
+/// The safe action: brake at 3 m/s^2 (or the ego's limit) and steer to the centre of `lane_d`
+/// with a critically damped lateral law, with the reason recorded.
+pub fn fallback(
+    xi: &PathState,
+    lane_d: f64,
+    limits: &EgoLimits,
+    lateral_accel_max: f64,
+    why: String,
+) -> Plan {
+    let a_d = (2.0 * (lane_d - xi.d) - 2.6 * xi.d_dot).clamp(-lateral_accel_max, lateral_accel_max);
+    Plan {
+        control: PathControl {
+            a_s: -3.0f64.max(limits.accel_min),
+            a_d,
+        },
+        status: PlanStatus::Fallback(why),
+    }
+}
+
+/// The fallback of a planner asked to plan before `reset` (no scenario, so generic limits).
+pub fn unreset_fallback(xi: &PathState, lateral_accel_max: f64) -> Plan {
+    let limits = EgoLimits {
+        accel_min: -6.0,
+        accel_max: 3.0,
+        yaw_rate_max: 0.6,
+        speed_max: 20.0,
+    };
+    fallback(
+        xi,
+        0.0,
+        &limits,
+        lateral_accel_max,
+        "planner used before reset".into(),
+    )
+}
+
+/// Feeds the step's observation of the interacting human into the belief (a refused,
+/// non-finite observation keeps the belief as it was); returns whether every mode's filter is
+/// running, i.e. whether the belief can be planned on.
+pub fn observe(
+    tracker: &mut crate::belief::BeliefTracker,
+    library: &ModeLibrary,
+    setting: &Setting,
+    h: &super::ObservedVehicle,
+    xi: &PathState,
+    gamma: f64,
+) -> bool {
+    let _ = tracker.observe(
+        library,
+        &setting.interaction,
+        xi,
+        h.s,
+        h.v,
+        setting.dt,
+        setting.sensor_velocity_sd,
+        gamma,
+    );
+    tracker.filters.len() == library.num_modes()
+}
+
+/// The plan shifted by one step (the last control repeated): the MPC warm start.
+pub fn shift(plan: &[PathControl]) -> Vec<PathControl> {
+    let mut v: Vec<PathControl> = plan.iter().skip(1).copied().collect();
+    v.push(*plan.last().unwrap_or(&PathControl::default()));
+    v
+}
+
+/// The ego's states `0..=N` under `plan` on the exact path-frame model (`[s, s_dot, d, d_dot]`).
+pub fn rollout(xi: &PathState, plan: &[PathControl], dt: f64) -> Vec<[f64; 4]> {
+    let mut x = [xi.s, xi.s_dot, xi.d, xi.d_dot];
+    let mut out = Vec::with_capacity(plan.len() + 1);
+    out.push(x);
+    for u in plan {
+        x = [
+            x[0] + x[1] * dt + 0.5 * u.a_s * dt * dt,
+            x[1] + u.a_s * dt,
+            x[2] + x[3] * dt + 0.5 * u.a_d * dt * dt,
+            x[3] + u.a_d * dt,
+        ];
+        out.push(x);
+    }
+    out
+}
+
+/// The precision `Sigma*^-1` of a mode's ego target (`gap`, speed, lateral position, and a fixed
+/// 4 on the lateral speed), the weights of J_influence.
+pub fn target_precision(mode: &Mode) -> [f64; 4] {
+    let t = mode.ego_target;
+    [
+        1.0 / (t.gap_sd * t.gap_sd),
+        1.0 / (t.speed_sd * t.speed_sd),
+        1.0 / (t.lateral_sd * t.lateral_sd),
+        4.0,
+    ]
+}
+
+/// The QP of one mode: `ours`' weights (the mode's ego-target precision) with `slack_penalty` as
+/// beta, and room for `extra` rows (fresh solver state: planners build theirs at every reset).
+pub fn mode_qp(
+    mode: &Mode,
+    horizon: usize,
+    dt: f64,
+    rho_u: f64,
+    rho_du: f64,
+    slack_penalty: f64,
+    block: usize,
+    extra: usize,
+) -> SteeringQp {
+    SteeringQp::with_rows(
+        horizon,
+        dt,
+        QpWeights {
+            target_precision: target_precision(mode),
+            rho_u,
+            rho_du,
+            beta: slack_penalty,
+        },
+        block,
+        extra,
+    )
+}
+
+/// How a "behind" target the ego can no longer reach is treated (merge only).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TargetRule {
+    /// Keep it: a planner that mixes its modes' plans (`ours`) averages it away.
+    Mixture,
+    /// Turn it into the "ahead" target where that is reachable: a planner that follows one
+    /// mode's target (the baselines) would otherwise stop in the lane in front of the human,
+    /// waiting to get behind it (the baselines' module docs).
+    SingleGoal,
+}
+
+/// A mode's target `mu*` and its side, by the rule of `ours` (`crate::planner::ours`, module
+/// docs): the human's noise-free mean response along the ego's `plan` gives its position and
+/// speed at the horizon; merge: the ego `gap` ahead of it (only if reachable at 60% of the ego's
+/// acceleration) or behind it (with [`TargetRule::SingleGoal`] only if the ego can still drop
+/// back there braking at 60% of its limit, and ahead is reachable), in the main lane at its
+/// speed; crossing: past the zone at the cruising speed, or stopped before it until the human has
+/// cleared it.
+pub fn mode_target(
+    library: &ModeLibrary,
+    mode: usize,
+    setting: &Setting,
+    v_ref: f64,
+    cruise_speed: f64,
+    xi: &PathState,
+    hs: f64,
+    hv: f64,
+    plan: &[PathControl],
+    rule: TargetRule,
+) -> ([f64; 4], Place) {
+    let m = library.modes().nth(mode).expect("mode index");
+    let dt = setting.dt;
+    let mut x = [xi.s, xi.s_dot, xi.d, xi.d_dot];
+    let (mut sh, mut vh) = (hs, hv);
+    let v_target = v_ref + m.target_mean();
+    for u in plan {
+        let phi = library.features.pressure(&setting.interaction, &x, sh, vh);
+        let a = m.accel(v_target, vh, phi);
+        let v1 = (vh + a * dt).max(0.0);
+        sh += 0.5 * (vh + v1) * dt;
+        vh = v1;
+        x = [
+            x[0] + x[1] * dt + 0.5 * u.a_s * dt * dt,
+            x[1] + u.a_s * dt,
+            x[2] + x[3] * dt + 0.5 * u.a_d * dt * dt,
+            x[3] + u.a_d * dt,
+        ];
+    }
+    let t = m.ego_target;
+    let horizon = plan.len() as f64 * dt;
+    match setting.interaction {
+        Interaction::Merge { line_d } => {
+            let reachable =
+                xi.s + xi.s_dot * horizon + 0.3 * setting.limits.accel_max * horizon * horizon;
+            let ahead = sh + setting.length + t.gap;
+            let behind = sh - setting.length - t.gap;
+            // The mirror image for "behind" (baselines only, module docs): only where the ego can
+            // still drop back there braking at 60% of its limit.
+            let b = -0.6 * setting.limits.accel_min;
+            let stop = xi.s_dot.max(0.0) / b;
+            let back = if stop < horizon {
+                xi.s + 0.5 * xi.s_dot.max(0.0) * stop
+            } else {
+                xi.s + xi.s_dot * horizon - 0.5 * b * horizon * horizon
+            };
+            let (s, place) = match t.place {
+                Place::Ahead if ahead <= reachable => (ahead, Place::Ahead),
+                Place::Behind
+                    if rule == TargetRule::SingleGoal && behind < back && ahead <= reachable =>
+                {
+                    (ahead, Place::Ahead)
+                }
+                _ => (behind, Place::Behind),
+            };
+            ([s, vh.max(0.0), 2.0 * line_d, 0.0], place)
+        }
+        Interaction::Crossing {
+            ego_zone,
+            human_zone,
+        } => {
+            let go = [
+                (ego_zone.1 + t.gap).max(xi.s + cruise_speed * horizon),
+                cruise_speed,
+                0.0,
+                0.0,
+            ];
+            match t.place {
+                Place::Ahead => (go, Place::Ahead),
+                Place::Behind if sh < human_zone.1 => (
+                    [
+                        (ego_zone.0 - t.gap).min(xi.s + cruise_speed * horizon),
+                        0.0,
+                        0.0,
+                        0.0,
+                    ],
+                    Place::Behind,
+                ),
+                Place::Behind => (go, Place::Ahead),
+            }
+        }
+    }
+}
+
+/// Range checks of the baselines' parameter tables; messages name `table.field`, the value and
+/// what is allowed (as `[ours]`'s do).
+pub(crate) struct Check<'a>(pub &'a str);
+
+impl Check<'_> {
+    fn err(&self, f: &str, v: String, allowed: &str) -> Result<(), FieldError> {
+        Err(FieldError::new(format!("{}.{f}", self.0), v, allowed))
+    }
+    pub fn pos(&self, f: &str, v: f64) -> Result<(), FieldError> {
+        if v.is_finite() && v > 0.0 {
+            Ok(())
+        } else {
+            self.err(f, v.to_string(), "must be a finite number > 0")
+        }
+    }
+    pub fn nonneg(&self, f: &str, v: f64) -> Result<(), FieldError> {
+        if v.is_finite() && v >= 0.0 {
+            Ok(())
+        } else {
+            self.err(f, v.to_string(), "must be a finite number >= 0")
+        }
+    }
+    /// `lo < v < hi` (open) or `lo <= v <= hi` (closed).
+    pub fn within(&self, f: &str, v: f64, lo: f64, hi: f64, open: bool) -> Result<(), FieldError> {
+        let ok = if open {
+            v > lo && v < hi
+        } else {
+            v >= lo && v <= hi
+        };
+        if ok {
+            Ok(())
+        } else if open {
+            self.err(f, v.to_string(), &format!("must be in ({lo}, {hi})"))
+        } else {
+            self.err(f, v.to_string(), &format!("must be in [{lo}, {hi}]"))
+        }
+    }
+    pub fn count(
+        &self,
+        f: &str,
+        v: usize,
+        lo: usize,
+        hi: usize,
+        what: &str,
+    ) -> Result<(), FieldError> {
+        if (lo..=hi).contains(&v) {
+            Ok(())
+        } else {
+            self.err(f, v.to_string(), &format!("must be in [{lo}, {hi}]{what}"))
+        }
+    }
+    pub fn noise(&self, f: &str, v: &[f64; 4]) -> Result<(), FieldError> {
+        if v.iter().all(|x| x.is_finite() && *x >= 0.0) {
+            Ok(())
+        } else {
+            self.err(
+                f,
+                format!("{v:?}"),
+                "must be finite standard deviations >= 0",
+            )
+        }
+    }
+
+    /// The MPC fields every baseline has.
+    #[allow(clippy::too_many_arguments)]
+    pub fn mpc(
+        &self,
+        horizon: usize,
+        block: usize,
+        sqp_iterations: usize,
+        trust_region: f64,
+        rho_u: f64,
+        rho_du: f64,
+        lateral_accel_max: f64,
+        speed_gain: f64,
+        gamma: f64,
+        slack_penalty: f64,
+        constraint_stride: usize,
+    ) -> Result<(), FieldError> {
+        self.count("horizon", horizon, 1, 255, " steps")?;
+        self.count("block", block, 1, horizon, " (at most horizon)")?;
+        self.count("sqp_iterations", sqp_iterations, 1, 20, "")?;
+        self.pos("trust_region", trust_region)?;
+        self.nonneg("rho_u", rho_u)?;
+        self.nonneg("rho_du", rho_du)?;
+        if rho_u + rho_du <= 0.0 {
+            return self.err(
+                "rho_u",
+                rho_u.to_string(),
+                "rho_u and rho_du must not both be 0 (the QP needs a strictly convex objective)",
+            );
+        }
+        self.pos("lateral_accel_max", lateral_accel_max)?;
+        self.nonneg("speed_gain", speed_gain)?;
+        self.within("gamma", gamma, 0.0, 1.0, false)?;
+        self.nonneg("slack_penalty", slack_penalty)?;
+        self.count(
+            "constraint_stride",
+            constraint_stride,
+            1,
+            horizon,
+            " (at most horizon)",
+        )
+    }
+}
