@@ -428,6 +428,8 @@ pub fn gaussian_cvar_factor(eps: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::planner::mpc::rollout;
+    use crate::scenario::Scenario;
 
     #[test]
     fn normal_quantile_matches_reference_values() {

@@ -444,38 +444,7 @@ impl Planner for OursPlanner {
     }
 
     fn diagnostic_names(&self) -> Vec<String> {
-        let mut names: Vec<String> = self
-            .library
-            .intents
-            .iter()
-            .map(|i| format!("pi_{}", i.name))
-            .collect();
-        for i in &self.library.intents {
-            for m in &i.modes {
-                names.push(format!("w_{}_{}", i.name, m.name));
-            }
-        }
-        names.push("entropy".into());
-        names.push("expected_entropy".into());
-        for i in &self.library.intents {
-            for m in &i.modes {
-                names.push(format!("cvar_{}_{}", i.name, m.name));
-            }
-        }
-        for k in [
-            "cvar_mixed_max",
-            "slack_max",
-            "active_modes",
-            "qp_failures",
-            "effort",
-            "eval_ms",
-            "qp_ms",
-            "cvar_excess_max",
-            "feedback_active",
-        ] {
-            names.push(k.into());
-        }
-        names
+        Slots::of(&self.library).names(&self.library)
     }
 
     fn reset(&mut self, ctx: &PlannerContext<'_>) {
@@ -551,18 +520,269 @@ impl Planner for OursPlanner {
             Some(Geometry::Merge(g)) if xi.d > g.boundary_d() => g.target_d(),
             _ => 0.0,
         };
-        let (ev, model) = match (&self.evaluator, &self.model) {
-            (Some(Ok(ev)), Some(model)) => (ev.as_ref(), model),
-            (Some(Err(why)), _) => {
-                return self.fallback(&xi, lane_d, format!("no evaluator: {why}"));
+        // The evaluator and its model are lent to the steps below (and put back at the end).
+        let (evaluator, model) = match (self.evaluator.take(), self.model.take()) {
+            (Some(Ok(ev)), Some(model)) => (ev, model),
+            (Some(Err(why)), model) => {
+                let plan = self.fallback(&xi, lane_d, format!("no evaluator: {why}"));
+                self.evaluator = Some(Err(why));
+                self.model = model;
+                return plan;
             }
-            _ => return self.fallback(&xi, lane_d, "planner used before reset".into()),
+            (ev, model) => {
+                self.evaluator = ev;
+                self.model = model;
+                return self.fallback(&xi, lane_d, "planner used before reset".into());
+            }
         };
+        let plan = match obs.others.first() {
+            None => self.fallback(&xi, lane_d, "no interacting vehicle observed".into()),
+            Some(h) => self.step(obs, h, evaluator.as_ref(), &model, lane_d, started, diag),
+        };
+        self.evaluator = Some(Ok(evaluator));
+        self.model = Some(model);
+        plan
+    }
+}
+
+/// Where each of `ours`' diagnostics sits among its trace columns: the layout is written once,
+/// here, and both the names ([`Slots::names`]) and the values ([`Diagnostics::write`]) follow
+/// it.
+#[derive(Debug, Clone, Copy)]
+struct Slots {
+    /// `pi_<intent>`, one per intent.
+    pi: usize,
+    /// `w_<intent>_<mode>`, one per mode.
+    w: usize,
+    entropy: usize,
+    expected_entropy: usize,
+    /// `cvar_<intent>_<mode>`, one per mode.
+    cvar: usize,
+    cvar_mixed_max: usize,
+    slack_max: usize,
+    active_modes: usize,
+    qp_failures: usize,
+    effort: usize,
+    eval_ms: usize,
+    qp_ms: usize,
+    cvar_excess_max: usize,
+    feedback_active: usize,
+    len: usize,
+}
+
+impl Slots {
+    fn of(library: &ModeLibrary) -> Self {
+        let (ni, nm) = (library.intents.len(), library.num_modes());
+        let w = ni;
+        let entropy = w + nm;
+        let cvar = entropy + 2;
+        let after = cvar + nm;
+        Self {
+            pi: 0,
+            w,
+            entropy,
+            expected_entropy: entropy + 1,
+            cvar,
+            cvar_mixed_max: after,
+            slack_max: after + 1,
+            active_modes: after + 2,
+            qp_failures: after + 3,
+            effort: after + 4,
+            eval_ms: after + 5,
+            qp_ms: after + 6,
+            cvar_excess_max: after + 7,
+            feedback_active: after + 8,
+            len: after + 9,
+        }
+    }
+
+    fn names(&self, library: &ModeLibrary) -> Vec<String> {
+        let mut names = vec![String::new(); self.len];
+        for (i, intent) in library.intents.iter().enumerate() {
+            names[self.pi + i] = format!("pi_{}", intent.name);
+        }
+        for (j, (i, m)) in library
+            .intents
+            .iter()
+            .flat_map(|i| i.modes.iter().map(move |m| (i, m)))
+            .enumerate()
+        {
+            names[self.w + j] = format!("w_{}_{}", i.name, m.name);
+            names[self.cvar + j] = format!("cvar_{}_{}", i.name, m.name);
+        }
+        for (slot, name) in [
+            (self.entropy, "entropy"),
+            (self.expected_entropy, "expected_entropy"),
+            (self.cvar_mixed_max, "cvar_mixed_max"),
+            (self.slack_max, "slack_max"),
+            (self.active_modes, "active_modes"),
+            (self.qp_failures, "qp_failures"),
+            (self.effort, "effort"),
+            (self.eval_ms, "eval_ms"),
+            (self.qp_ms, "qp_ms"),
+            (self.cvar_excess_max, "cvar_excess_max"),
+            (self.feedback_active, "feedback_active"),
+        ] {
+            names[slot] = name.to_string();
+        }
+        names
+    }
+}
+
+/// What one step reports (NaN where a value does not apply), by name.
+#[derive(Debug, Clone)]
+struct Diagnostics {
+    pi: Vec<f64>,
+    w: Vec<f64>,
+    entropy: f64,
+    /// `E[H]` at the warm-start mixed plan (NaN without probing).
+    expected_entropy: f64,
+    /// `(mode, CVaR)` of every active mode's final plan.
+    cvar: Vec<(usize, f64)>,
+    cvar_mixed_max: f64,
+    slack_max: f64,
+    active_modes: f64,
+    qp_failures: f64,
+    /// `|u0|` of the applied control.
+    effort: f64,
+    eval_ms: f64,
+    qp_ms: f64,
+    /// The realised violation of Eq. 11 by the plans that are mixed (the linearised constraint
+    /// can be met by a plan whose true CVaR is above the limit): recorded, not hidden.
+    cvar_excess_max: f64,
+    feedback_active: f64,
+}
+
+impl Diagnostics {
+    fn write(&self, s: &Slots, out: &mut [f64]) {
+        out[s.pi..s.pi + self.pi.len()].copy_from_slice(&self.pi);
+        out[s.w..s.w + self.w.len()].copy_from_slice(&self.w);
+        out[s.entropy] = self.entropy;
+        out[s.expected_entropy] = self.expected_entropy;
+        for &(m, c) in &self.cvar {
+            out[s.cvar + m] = c;
+        }
+        out[s.cvar_mixed_max] = self.cvar_mixed_max;
+        out[s.slack_max] = self.slack_max;
+        out[s.active_modes] = self.active_modes;
+        out[s.qp_failures] = self.qp_failures;
+        out[s.effort] = self.effort;
+        out[s.eval_ms] = self.eval_ms;
+        out[s.qp_ms] = self.qp_ms;
+        out[s.cvar_excess_max] = self.cvar_excess_max;
+        out[s.feedback_active] = self.feedback_active;
+    }
+}
+
+/// Steps 1 to 3 of Algorithm 2: the belief after this step's observation, and the mode weights.
+struct Weighted {
+    pi: Vec<f64>,
+    w: Vec<f64>,
+    omega: Vec<f64>,
+    /// Modes with `omega_ik > epsilon`.
+    active: Vec<usize>,
+    snapshot: Snapshot,
+}
+
+/// The outcome of step 4 for every mode.
+struct Solved {
+    /// CVaR evaluations of the active modes' plans (in `active` order).
+    evals: Vec<Evaluation>,
+    /// Whether the mode's plan came from a successful solve.
+    ok: Vec<bool>,
+    failures: u32,
+    slack_max: f64,
+}
+
+/// Seconds spent evaluating and solving in a step.
+#[derive(Default)]
+struct Clock {
+    eval: f64,
+    qp: f64,
+}
+
+impl OursPlanner {
+    /// One MPC step: Algorithm 2's steps, in order.
+    #[allow(clippy::too_many_arguments)]
+    fn step(
+        &mut self,
+        obs: &Observation<'_>,
+        h: &super::ObservedVehicle,
+        ev: &dyn Evaluator,
+        model: &CpuEvaluator,
+        lane_d: f64,
+        started: std::time::Instant,
+        diag: &mut [f64],
+    ) -> Plan {
+        let xi = obs.ego_path;
+        let mut clock = Clock::default();
+        let weighted = self.update_belief_and_weight_modes(obs, h, model);
+        let (seed, trial) = (self.seed, self.trial);
+        let key = move |request: u32| RequestKey {
+            seed,
+            trial,
+            step: obs.step,
+            request,
+        };
+        self.warm_start(&weighted.active);
+        let probe =
+            self.probing_gradient(ev, &weighted, key(weighted.omega.len() as u32), &mut clock);
+        let (targets, changed) = self.mode_targets(&xi, h, &weighted);
+        let solved = self.evaluate_and_solve(
+            obs,
+            ev,
+            &weighted,
+            &targets,
+            &changed,
+            probe.as_ref().map(|(_, g)| g.as_slice()),
+            &key,
+            &mut clock,
+        );
+        let (mixed, total) = self.mix(&weighted, &targets, &solved);
+        let slots = Slots::of(&self.library);
+        let mut d = self.diagnostics(&weighted, &solved, probe.as_ref(), model);
+        if total <= 0.0 {
+            d.eval_ms = 1e3 * clock.eval;
+            d.qp_ms = 1e3 * clock.qp;
+            let plan = self.fallback(
+                &xi,
+                lane_d,
+                format!(
+                    "no mode's steering QP succeeded ({} failures)",
+                    solved.failures
+                ),
+            );
+            d.effort = plan.control.a_s.hypot(plan.control.a_d);
+            d.write(&slots, diag);
+            self.last_control = plan.control;
+            return plan;
+        }
+        let u0 = self.apply_mix(mixed, total);
+        d.effort = u0.a_s.hypot(u0.a_d);
+        d.eval_ms = 1e3 * clock.eval;
+        d.qp_ms = 1e3 * clock.qp;
+        d.write(&slots, diag);
+        self.timing = StepTiming {
+            evaluation: clock.eval,
+            qp: clock.qp,
+            total: started.elapsed().as_secs_f64(),
+        };
+        Plan {
+            control: u0,
+            status: PlanStatus::Nominal,
+        }
+    }
+
+    /// Steps 1 to 3: observe the human, update the belief by Algorithm 1, weight the modes
+    /// `omega_ik = pi_i w_ik` and keep those above epsilon.
+    fn update_belief_and_weight_modes(
+        &mut self,
+        obs: &Observation<'_>,
+        h: &super::ObservedVehicle,
+        model: &CpuEvaluator,
+    ) -> Weighted {
+        let xi = obs.ego_path;
         let p = self.params;
-        let Some(h) = obs.others.first() else {
-            return self.fallback(&xi, lane_d, "no interacting vehicle observed".into());
-        };
-        // 1-2. Belief update from the observed speed change.
         if obs.step == 0 {
             self.cruise_speed = (xi.s_dot + p.speed_gain).min(self.limits.speed_max);
         }
@@ -593,73 +813,116 @@ impl Planner for OursPlanner {
             w: w.clone(),
             filters: self.tracker.filters.clone(),
         };
-        let key = |request: u32| RequestKey {
-            seed: self.seed,
-            trial: self.trial,
-            step: obs.step,
-            request,
-        };
-        let nm = omega.len() as u32;
-        // Warm starts.
-        for m in &active {
+        Weighted {
+            pi,
+            w,
+            omega,
+            active,
+            snapshot,
+        }
+    }
+
+    /// Warm starts: every active mode's plan and the mixed plan shifted by one step.
+    fn warm_start(&mut self, active: &[usize]) {
+        for m in active {
             self.plans[*m] = mpc::shift(&self.plans[*m]);
         }
         self.mixed = mpc::shift(&self.mixed);
-        let mut eval_time = 0.0;
-        let mut qp_time = 0.0;
-        // The probing gradient, once per step at the warm-start mixed plan.
-        let probe: Option<(f64, Vec<PathControl>)> = if p.lambda_h > 0.0 {
-            let t0 = std::time::Instant::now();
-            let r = Request {
-                snapshot: &snapshot,
-                mode: 0,
-                controls: &self.mixed,
-                key: key(nm),
-                cvar: false,
-                entropy: true,
-            };
-            let mut out = Vec::with_capacity(1);
-            ev.evaluate(&[r], &mut out);
-            let e = out.pop().unwrap_or_default();
-            eval_time += t0.elapsed().as_secs_f64();
-            Some((
-                e.expected_entropy,
-                e.entropy_grad
-                    .iter()
-                    .map(|g| PathControl {
-                        a_s: p.lambda_h * g.a_s,
-                        a_d: p.lambda_h * g.a_d,
-                    })
-                    .collect(),
-            ))
-        } else {
-            None
+    }
+
+    /// The probing term: `E[H]` and `lambda_H grad E[H]` at the warm-start mixed plan, once per
+    /// step (`None` without probing).
+    fn probing_gradient(
+        &self,
+        ev: &dyn Evaluator,
+        weighted: &Weighted,
+        key: RequestKey,
+        clock: &mut Clock,
+    ) -> Option<(f64, Vec<PathControl>)> {
+        let p = self.params;
+        if p.lambda_h <= 0.0 {
+            return None;
+        }
+        let t0 = std::time::Instant::now();
+        let r = Request {
+            snapshot: &weighted.snapshot,
+            mode: 0,
+            controls: &self.mixed,
+            key,
+            cvar: false,
+            entropy: true,
         };
-        let targets: Vec<([f64; 4], [f64; 4], Place)> = (0..omega.len())
+        let mut out = Vec::with_capacity(1);
+        ev.evaluate(&[r], &mut out);
+        let e = out.pop().unwrap_or_default();
+        clock.eval += t0.elapsed().as_secs_f64();
+        Some((
+            e.expected_entropy,
+            e.entropy_grad
+                .iter()
+                .map(|g| PathControl {
+                    a_s: p.lambda_h * g.a_s,
+                    a_d: p.lambda_h * g.a_d,
+                })
+                .collect(),
+        ))
+    }
+
+    /// Every active mode's target (J_influence); a mode whose target changed sides since the
+    /// last step starts again from the warm-start mixed plan (its own plan went the other way).
+    #[allow(clippy::type_complexity)]
+    fn mode_targets(
+        &mut self,
+        xi: &PathState,
+        h: &super::ObservedVehicle,
+        weighted: &Weighted,
+    ) -> (Vec<([f64; 4], [f64; 4], Place)>, Vec<bool>) {
+        let n = weighted.omega.len();
+        let targets: Vec<([f64; 4], [f64; 4], Place)> = (0..n)
             .map(|m| {
-                if active.contains(&m) {
-                    self.target(m, &xi, h.s, h.v, &self.plans[m])
+                if weighted.active.contains(&m) {
+                    self.target(m, xi, h.s, h.v, &self.plans[m])
                 } else {
                     ([0.0; 4], [0.0; 4], Place::Behind)
                 }
             })
             .collect();
-        // A mode whose target changed sides since the last step starts again from the
-        // warm-start mixed plan: its own plan went the other way.
-        let mut changed = vec![false; omega.len()];
-        for &m in &active {
+        let mut changed = vec![false; n];
+        for &m in &weighted.active {
             if self.places[m].is_some_and(|p| p != targets[m].2) {
                 changed[m] = true;
                 self.plans[m] = self.mixed.clone();
-                self.trust[m] = p.trust_region;
+                self.trust[m] = self.params.trust_region;
             }
             self.places[m] = Some(targets[m].2);
         }
+        (targets, changed)
+    }
+
+    /// Step 4: sequential convex programming over every active mode's steering QP. Each
+    /// iteration evaluates CVaR and its gradient at every mode's plan in one batch, solves every
+    /// QP, and accepts a mode's candidate when its merit does not increase (otherwise halves its
+    /// trust region).
+    #[allow(clippy::too_many_arguments)]
+    fn evaluate_and_solve(
+        &mut self,
+        obs: &Observation<'_>,
+        ev: &dyn Evaluator,
+        weighted: &Weighted,
+        targets: &[([f64; 4], [f64; 4], Place)],
+        changed: &[bool],
+        probe_grad: Option<&[PathControl]>,
+        key: &dyn Fn(u32) -> RequestKey,
+        clock: &mut Clock,
+    ) -> Solved {
+        let p = self.params;
+        let xi = obs.ego_path;
+        let active = &weighted.active;
         let evaluate = |plans: &[Vec<PathControl>], out: &mut Vec<Evaluation>| {
             let reqs: Vec<Request<'_>> = active
                 .iter()
                 .map(|&m| Request {
-                    snapshot: &snapshot,
+                    snapshot: &weighted.snapshot,
                     mode: m,
                     controls: &plans[m],
                     key: key(m as u32),
@@ -669,24 +932,26 @@ impl Planner for OursPlanner {
                 .collect();
             ev.evaluate(&reqs, out);
         };
+        let last_control = self.last_control;
         let merit = |qp: &SteeringQp, m: usize, u: &[PathControl], cvar: f64| {
             let c = if p.use_cvar {
                 p.beta * (cvar - p.cvar_limit).max(0.0)
             } else {
                 0.0
             };
-            qp.influence_cost(&xi, &targets[m].0, &self.last_control, u) + c
+            qp.influence_cost(&xi, &targets[m].0, &last_control, u) + c
         };
         let bounds = (
             self.limits.accel_min,
             self.limits.accel_max,
             p.lateral_accel_max,
         );
+        let n = weighted.omega.len();
         let mut evals: Vec<Evaluation> = Vec::new();
         let t0 = std::time::Instant::now();
         evaluate(&self.plans, &mut evals);
-        eval_time += t0.elapsed().as_secs_f64();
-        let mut ok = vec![false; omega.len()];
+        clock.eval += t0.elapsed().as_secs_f64();
+        let mut ok = vec![false; n];
         let mut failures = 0u32;
         let mut slack_max: f64 = 0.0;
         let iterations = if p.use_cvar {
@@ -711,7 +976,7 @@ impl Planner for OursPlanner {
                         None
                     },
                     cvar_limit: p.cvar_limit,
-                    probe_grad: probe.as_ref().map(|(_, g)| g.as_slice()),
+                    probe_grad,
                     bounds,
                     trust_region: self.trust[m],
                 });
@@ -722,7 +987,7 @@ impl Planner for OursPlanner {
                     candidates.push(None);
                 }
             }
-            qp_time += t1.elapsed().as_secs_f64();
+            clock.qp += t1.elapsed().as_secs_f64();
             // Evaluate the candidates in one batch and accept those that do not worsen the merit.
             let mut trial_plans = self.plans.clone();
             for (j, &m) in active.iter().enumerate() {
@@ -735,7 +1000,7 @@ impl Planner for OursPlanner {
             if p.use_cvar {
                 evaluate(&trial_plans, &mut cand_evals);
             }
-            eval_time += t2.elapsed().as_secs_f64();
+            clock.eval += t2.elapsed().as_secs_f64();
             for (j, &m) in active.iter().enumerate() {
                 let Some((u, slack)) = &candidates[j] else {
                     continue;
@@ -765,12 +1030,30 @@ impl Planner for OursPlanner {
             // CVaR is not used, but it is recorded.
             let t3 = std::time::Instant::now();
             evaluate(&self.plans, &mut evals);
-            eval_time += t3.elapsed().as_secs_f64();
+            clock.eval += t3.elapsed().as_secs_f64();
         }
-        for m in &active {
+        for m in active {
             self.trust[*m] = (self.trust[*m] * 1.5).min(p.trust_region);
         }
-        // 5. Mix (over the committed side's modes unless mixing as the paper does).
+        Solved {
+            evals,
+            ok,
+            failures,
+            slack_max,
+        }
+    }
+
+    /// Step 5: `u_total = sum omega_ik nu_ik` over the modes whose plans came from successful
+    /// solves (over the committed side's modes only with `commit = true`), and the weight it
+    /// was summed over (not yet divided by it).
+    fn mix(
+        &mut self,
+        weighted: &Weighted,
+        targets: &[([f64; 4], [f64; 4], Place)],
+        solved: &Solved,
+    ) -> (Vec<PathControl>, f64) {
+        let p = self.params;
+        let (active, omega, ok) = (&weighted.active, &weighted.omega, &solved.ok);
         if p.commit {
             let mass = |place: Place| -> f64 {
                 active
@@ -794,7 +1077,7 @@ impl Planner for OursPlanner {
         }
         let mut total = 0.0;
         let mut mixed = vec![PathControl::default(); p.horizon];
-        for &m in &active {
+        for &m in active {
             if !ok[m] || (p.commit && Some(targets[m].2) != self.side) {
                 continue;
             }
@@ -804,53 +1087,12 @@ impl Planner for OursPlanner {
                 a.a_d += omega[m] * b.a_d;
             }
         }
-        // Diagnostics.
-        let mut k = 0;
-        for v in pi.iter().chain(&w) {
-            diag[k] = *v;
-            k += 1;
-        }
-        diag[k] = self.tracker.belief.entropy();
-        diag[k + 1] = probe.as_ref().map_or(f64::NAN, |p| p.0);
-        k += 2;
-        let base = k;
-        let mut cvar_max: f64 = f64::NAN;
-        let mut excess: f64 = 0.0;
-        for (j, &m) in active.iter().enumerate() {
-            diag[base + m] = evals[j].cvar;
-            if ok[m] {
-                cvar_max = if cvar_max.is_nan() {
-                    evals[j].cvar
-                } else {
-                    cvar_max.max(evals[j].cvar)
-                };
-                if p.use_cvar {
-                    excess = excess.max(evals[j].cvar - p.cvar_limit);
-                }
-            }
-        }
-        // The realised violation of Eq. 11 by the plans that are mixed (the linearised
-        // constraint can be met by a plan whose true CVaR is above the limit): recorded, not
-        // hidden.
-        diag[base + omega.len() + 7] = excess;
-        diag[base + omega.len() + 8] = f64::from(u8::from(model.feedback.is_some()));
-        k = base + omega.len();
-        diag[k] = cvar_max;
-        diag[k + 1] = slack_max;
-        diag[k + 2] = active.len() as f64;
-        diag[k + 3] = f64::from(failures);
-        if total <= 0.0 {
-            diag[k + 5] = 1e3 * eval_time;
-            diag[k + 6] = 1e3 * qp_time;
-            let plan = self.fallback(
-                &xi,
-                lane_d,
-                format!("no mode's steering QP succeeded ({failures} failures)"),
-            );
-            diag[k + 4] = plan.control.a_s.hypot(plan.control.a_d);
-            self.last_control = plan.control;
-            return plan;
-        }
+        (mixed, total)
+    }
+
+    /// Normalises the mixed plan, keeps it as the next warm start, and returns its first
+    /// control (the one applied).
+    fn apply_mix(&mut self, mut mixed: Vec<PathControl>, total: f64) -> PathControl {
         for c in &mut mixed {
             c.a_s /= total;
             c.a_d /= total;
@@ -858,17 +1100,50 @@ impl Planner for OursPlanner {
         let u0 = mixed[0];
         self.mixed = mixed;
         self.last_control = u0;
-        diag[k + 4] = u0.a_s.hypot(u0.a_d);
-        diag[k + 5] = 1e3 * eval_time;
-        diag[k + 6] = 1e3 * qp_time;
-        self.timing = StepTiming {
-            evaluation: eval_time,
-            qp: qp_time,
-            total: started.elapsed().as_secs_f64(),
-        };
-        Plan {
-            control: u0,
-            status: PlanStatus::Nominal,
+        u0
+    }
+
+    /// The step's diagnostics (timing and effort are filled in by the caller).
+    fn diagnostics(
+        &self,
+        weighted: &Weighted,
+        solved: &Solved,
+        probe: Option<&(f64, Vec<PathControl>)>,
+        model: &CpuEvaluator,
+    ) -> Diagnostics {
+        let p = self.params;
+        let mut cvar_max: f64 = f64::NAN;
+        let mut excess: f64 = 0.0;
+        let mut cvar = Vec::with_capacity(weighted.active.len());
+        for (j, &m) in weighted.active.iter().enumerate() {
+            let c = solved.evals[j].cvar;
+            cvar.push((m, c));
+            if solved.ok[m] {
+                cvar_max = if cvar_max.is_nan() {
+                    c
+                } else {
+                    cvar_max.max(c)
+                };
+                if p.use_cvar {
+                    excess = excess.max(c - p.cvar_limit);
+                }
+            }
+        }
+        Diagnostics {
+            pi: weighted.pi.clone(),
+            w: weighted.w.clone(),
+            entropy: self.tracker.belief.entropy(),
+            expected_entropy: probe.map_or(f64::NAN, |p| p.0),
+            cvar,
+            cvar_mixed_max: cvar_max,
+            slack_max: solved.slack_max,
+            active_modes: weighted.active.len() as f64,
+            qp_failures: f64::from(solved.failures),
+            effort: f64::NAN,
+            eval_ms: f64::NAN,
+            qp_ms: f64::NAN,
+            cvar_excess_max: excess,
+            feedback_active: f64::from(u8::from(model.feedback.is_some())),
         }
     }
 }
