@@ -22,7 +22,7 @@ use crate::backend::{Backend, Lockstep};
 use crate::episode::{
     EpisodeSummary, FinalRecord, Recorder, StepRecord, Trace, TraceRecorder, run_episode,
 };
-use crate::planner::{PlannerConfig, PlannerKind};
+use crate::planner::{PlannerConfig, PlannerKind, diagnostic};
 use crate::scenario::{Scenario, ScenarioKind};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -133,12 +133,12 @@ impl Recorder for Collector {
         self.intents.clear();
         self.entropy = f64::NAN;
         for (n, v) in names.iter().zip(d) {
-            if let Some(intent) = n.strip_prefix("pi_") {
+            if let Some(intent) = n.strip_prefix(diagnostic::INTENT_PREFIX) {
                 self.belief.push(*v);
                 self.intents.push(intent.to_string());
-            } else if n == "entropy" {
+            } else if n == diagnostic::ENTROPY {
                 self.entropy = *v;
-            } else if n == "qp_failures" && v.is_finite() && *v > 0.0 {
+            } else if n == diagnostic::QP_FAILURES && v.is_finite() && *v > 0.0 {
                 self.qp_failures += *v as u32;
             }
         }

@@ -341,18 +341,21 @@ impl ApIhPlanner {
     }
 }
 
-const DIAGNOSTICS: [&str; 10] = [
-    "entropy",
-    "max_pi",
-    "probing",
-    "probe",
-    "probe_a_s",
-    "probe_d",
-    "info_radius",
-    "clearance_min",
-    "slack",
-    "qp_failures",
-];
+diagnostic_slots! {
+    mod slot {
+        ENTROPY = crate::planner::diagnostic::ENTROPY,
+        MAX_PI = "max_pi",
+        PROBING = "probing",
+        PROBE = "probe",
+        PROBE_A_S = "probe_a_s",
+        PROBE_D = "probe_d",
+        INFO_RADIUS = "info_radius",
+        CLEARANCE_MIN = "clearance_min",
+        SLACK = "slack",
+        QP_FAILURES = crate::planner::diagnostic::QP_FAILURES,
+        QP_MS = "qp_ms",
+    }
+}
 
 impl Planner for ApIhPlanner {
     fn name(&self) -> &str {
@@ -364,10 +367,9 @@ impl Planner for ApIhPlanner {
             .library
             .intents
             .iter()
-            .map(|i| format!("pi_{}", i.name))
+            .map(|i| super::diagnostic::intent(&i.name))
             .collect();
-        names.extend(DIAGNOSTICS.iter().map(|s| s.to_string()));
-        names.push("qp_ms".into());
+        names.extend(slot::NAMES.iter().map(|s| s.to_string()));
         names
     }
 
@@ -434,19 +436,19 @@ impl Planner for ApIhPlanner {
         let ni = pi.len();
         diag[..ni].copy_from_slice(&pi);
         let k = ni;
-        diag[k] = self.tracker.belief.entropy();
-        diag[k + 1] = max_pi;
+        diag[k + slot::ENTROPY] = self.tracker.belief.entropy();
+        diag[k + slot::MAX_PI] = max_pi;
         self.plan = mpc::shift(&self.plan);
         // Probing.
         if self.probing {
-            diag[k + 2] = 1.0;
+            diag[k + slot::PROBING] = 1.0;
             if let Some(probe) = self.choose_probe(&setting, &xi, h.s, &pi, best) {
-                diag[k + 3] = probe.index as f64;
-                diag[k + 4] = probe.accel;
-                diag[k + 5] = probe.lateral_target;
-                diag[k + 6] = probe.info_radius;
-                diag[k + 9] = 0.0;
-                diag[k + 10] = 0.0;
+                diag[k + slot::PROBE] = probe.index as f64;
+                diag[k + slot::PROBE_A_S] = probe.accel;
+                diag[k + slot::PROBE_D] = probe.lateral_target;
+                diag[k + slot::INFO_RADIUS] = probe.info_radius;
+                diag[k + slot::QP_FAILURES] = 0.0;
+                diag[k + slot::QP_MS] = 0.0;
                 let u0 = probe.controls[0];
                 // The influencing phase starts from the probe, then holding.
                 for (t, slot) in self.plan.iter_mut().enumerate() {
@@ -463,7 +465,7 @@ impl Planner for ApIhPlanner {
                 };
             }
         } else {
-            diag[k + 2] = 0.0;
+            diag[k + slot::PROBING] = 0.0;
         }
         // Influencing toward the most likely intent's target, with the deterministic margin to
         // its mean prediction.
@@ -556,10 +558,10 @@ impl Planner for ApIhPlanner {
             );
             clearance = clearance_rows(&setting, &spec, &xi, &ego, &zero_var, &pred, &steps, None);
         }
-        diag[k + 7] = clearance;
-        diag[k + 8] = slack;
-        diag[k + 9] = f64::from(failures);
-        diag[k + 10] = 1e3 * t0.elapsed().as_secs_f64();
+        diag[k + slot::CLEARANCE_MIN] = clearance;
+        diag[k + slot::SLACK] = slack;
+        diag[k + slot::QP_FAILURES] = f64::from(failures);
+        diag[k + slot::QP_MS] = 1e3 * t0.elapsed().as_secs_f64();
         if !solved {
             let plan = fall(format!(
                 "influencing QP failed ({failures} failures: {why})"

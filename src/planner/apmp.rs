@@ -489,18 +489,20 @@ impl ApMpPlanner {
     }
 }
 
-const DIAGNOSTICS: [&str; 10] = [
-    "entropy",
-    "expected_entropy",
-    "w2_risk",
-    "w2_distance",
-    "probe_blocked",
-    "goal_mode",
-    "slack",
-    "qp_failures",
-    "eval_ms",
-    "qp_ms",
-];
+diagnostic_slots! {
+    mod slot {
+        ENTROPY = crate::planner::diagnostic::ENTROPY,
+        EXPECTED_ENTROPY = "expected_entropy",
+        W2_RISK = "w2_risk",
+        W2_DISTANCE = "w2_distance",
+        PROBE_BLOCKED = "probe_blocked",
+        GOAL_MODE = "goal_mode",
+        SLACK = "slack",
+        QP_FAILURES = crate::planner::diagnostic::QP_FAILURES,
+        EVAL_MS = "eval_ms",
+        QP_MS = "qp_ms",
+    }
+}
 
 impl Planner for ApMpPlanner {
     fn name(&self) -> &str {
@@ -512,9 +514,9 @@ impl Planner for ApMpPlanner {
             .library
             .intents
             .iter()
-            .map(|i| format!("pi_{}", i.name))
+            .map(|i| super::diagnostic::intent(&i.name))
             .collect();
-        names.extend(DIAGNOSTICS.iter().map(|s| s.to_string()));
+        names.extend(slot::NAMES.iter().map(|s| s.to_string()));
         names
     }
 
@@ -593,8 +595,8 @@ impl Planner for ApMpPlanner {
         let ni = pi.len();
         diag[..ni].copy_from_slice(&pi);
         let k = ni;
-        diag[k] = self.tracker.belief.entropy();
-        diag[k + 5] = goal as f64;
+        diag[k + slot::ENTROPY] = self.tracker.belief.entropy();
+        diag[k + slot::GOAL_MODE] = goal as f64;
         self.plan = mpc::shift(&self.plan);
         let start = self.plan.clone();
         // The probing gradient at the warm start, once per step.
@@ -648,7 +650,7 @@ impl Planner for ApMpPlanner {
             }
             _ => None,
         };
-        diag[k + 1] = probe.as_ref().map_or(f64::NAN, |p| p.0);
+        diag[k + slot::EXPECTED_ENTROPY] = probe.as_ref().map_or(f64::NAN, |p| p.0);
         let t1 = std::time::Instant::now();
         let mut pass = self.pass(
             &setting,
@@ -669,17 +671,17 @@ impl Planner for ApMpPlanner {
             failures += pass.failures;
             (risk, dist) = self.risk_of(&setting, &xi, hs, &pass.plan);
         }
-        diag[k + 2] = risk;
-        diag[k + 3] = dist;
-        diag[k + 4] = if probe.is_some() {
+        diag[k + slot::W2_RISK] = risk;
+        diag[k + slot::W2_DISTANCE] = dist;
+        diag[k + slot::PROBE_BLOCKED] = if probe.is_some() {
             f64::from(u8::from(blocked))
         } else {
             f64::NAN
         };
-        diag[k + 6] = pass.slack;
-        diag[k + 7] = f64::from(failures);
-        diag[k + 8] = eval_ms;
-        diag[k + 9] = 1e3 * t1.elapsed().as_secs_f64();
+        diag[k + slot::SLACK] = pass.slack;
+        diag[k + slot::QP_FAILURES] = f64::from(failures);
+        diag[k + slot::EVAL_MS] = eval_ms;
+        diag[k + slot::QP_MS] = 1e3 * t1.elapsed().as_secs_f64();
         if !pass.solved {
             self.plan = start;
             let plan = fall(format!(

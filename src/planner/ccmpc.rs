@@ -178,18 +178,20 @@ impl CcMpcPlanner {
     }
 }
 
-const DIAGNOSTICS: [&str; 10] = [
-    "entropy",
-    "goal_mode",
-    "goal_omega",
-    "likely_modes",
-    "tightening",
-    "chance_rows",
-    "clearance_min",
-    "slack",
-    "qp_failures",
-    "qp_ms",
-];
+diagnostic_slots! {
+    mod slot {
+        ENTROPY = crate::planner::diagnostic::ENTROPY,
+        GOAL_MODE = "goal_mode",
+        GOAL_OMEGA = "goal_omega",
+        LIKELY_MODES = "likely_modes",
+        TIGHTENING = "tightening",
+        CHANCE_ROWS = "chance_rows",
+        CLEARANCE_MIN = "clearance_min",
+        SLACK = "slack",
+        QP_FAILURES = crate::planner::diagnostic::QP_FAILURES,
+        QP_MS = "qp_ms",
+    }
+}
 
 impl Planner for CcMpcPlanner {
     fn name(&self) -> &str {
@@ -201,9 +203,9 @@ impl Planner for CcMpcPlanner {
             .library
             .intents
             .iter()
-            .map(|i| format!("pi_{}", i.name))
+            .map(|i| super::diagnostic::intent(&i.name))
             .collect();
-        names.extend(DIAGNOSTICS.iter().map(|s| s.to_string()));
+        names.extend(slot::NAMES.iter().map(|s| s.to_string()));
         names
     }
 
@@ -280,11 +282,11 @@ impl Planner for CcMpcPlanner {
         let ni = pi.len();
         diag[..ni].copy_from_slice(&pi);
         let k = ni;
-        diag[k] = belief.entropy();
-        diag[k + 1] = goal as f64;
-        diag[k + 2] = goal_omega;
-        diag[k + 3] = likely.len() as f64;
-        diag[k + 4] = kappa;
+        diag[k + slot::ENTROPY] = belief.entropy();
+        diag[k + slot::GOAL_MODE] = goal as f64;
+        diag[k + slot::GOAL_OMEGA] = goal_omega;
+        diag[k + slot::LIKELY_MODES] = likely.len() as f64;
+        diag[k + slot::TIGHTENING] = kappa;
         self.plan = mpc::shift(&self.plan);
         let modes: Vec<_> = self.library.modes().collect();
         let bounds = (
@@ -378,11 +380,11 @@ impl Planner for CcMpcPlanner {
             );
             clearance = clearance.min(c);
         }
-        diag[k + 5] = rows.len() as f64;
-        diag[k + 6] = clearance;
-        diag[k + 7] = slack;
-        diag[k + 8] = f64::from(failures);
-        diag[k + 9] = 1e3 * t0.elapsed().as_secs_f64();
+        diag[k + slot::CHANCE_ROWS] = rows.len() as f64;
+        diag[k + slot::CLEARANCE_MIN] = clearance;
+        diag[k + slot::SLACK] = slack;
+        diag[k + slot::QP_FAILURES] = f64::from(failures);
+        diag[k + slot::QP_MS] = 1e3 * t0.elapsed().as_secs_f64();
         if !solved {
             let plan = fall(format!(
                 "chance-constrained QP failed ({failures} failures: {why})"

@@ -7,6 +7,25 @@
 //! ([`Planner::diagnostic_names`]), which the recorders write into traces. A planner that cannot
 //! find a plan falls back to a safe action itself and says so in [`PlanStatus`].
 
+/// Declares a planner's own diagnostics once: their names, in order, and a constant per name
+/// giving its position among them, so that values are written by name
+/// (`diag[k + slot::QP_FAILURES]`) and names and positions cannot disagree.
+macro_rules! diagnostic_slots {
+    ($vis:vis mod $m:ident { $($name:ident = $text:expr),* $(,)? }) => {
+        /// The planner's own diagnostic names and their positions.
+        $vis mod $m {
+            /// The names, in slot order.
+            pub const NAMES: &[&str] = &[$($text),*];
+            diagnostic_slots!(@consts 0usize; $($name)*);
+        }
+    };
+    (@consts $i:expr; $head:ident $($rest:ident)*) => {
+        pub const $head: usize = $i;
+        diagnostic_slots!(@consts $i + 1usize; $($rest)*);
+    };
+    (@consts $i:expr;) => {};
+}
+
 pub mod apih;
 pub mod apmp;
 pub mod baseline;
@@ -25,6 +44,23 @@ pub use ccmpc::{CcMpcParams, CcMpcPlanner};
 pub use config::{PLANNER_TOML, PlannerConfig};
 pub use idm::{IdmPlanner, IdmPlannerParams};
 pub use ours::{OursParams, OursPlanner};
+
+/// The diagnostic names that mean something outside their planner: the episode records read
+/// them (the final belief, its entropy, the QP failures), so every planner that has them writes
+/// them under these names.
+pub mod diagnostic {
+    /// `pi_<intent>`: the belief's probability of an intent.
+    pub const INTENT_PREFIX: &str = "pi_";
+    /// The belief's entropy (Eq. 4).
+    pub const ENTROPY: &str = "entropy";
+    /// Steering-QP solves that failed at the step.
+    pub const QP_FAILURES: &str = "qp_failures";
+
+    /// The name of intent `intent`'s probability.
+    pub fn intent(intent: &str) -> String {
+        format!("{INTENT_PREFIX}{intent}")
+    }
+}
 
 /// What the planner is told once per episode.
 #[derive(Debug, Clone, Copy)]

@@ -599,7 +599,7 @@ impl Slots {
     fn names(&self, library: &ModeLibrary) -> Vec<String> {
         let mut names = vec![String::new(); self.len];
         for (i, intent) in library.intents.iter().enumerate() {
-            names[self.pi + i] = format!("pi_{}", intent.name);
+            names[self.pi + i] = super::diagnostic::intent(&intent.name);
         }
         for (j, (i, m)) in library
             .intents
@@ -611,12 +611,12 @@ impl Slots {
             names[self.cvar + j] = format!("cvar_{}_{}", i.name, m.name);
         }
         for (slot, name) in [
-            (self.entropy, "entropy"),
+            (self.entropy, super::diagnostic::ENTROPY),
             (self.expected_entropy, "expected_entropy"),
             (self.cvar_mixed_max, "cvar_mixed_max"),
             (self.slack_max, "slack_max"),
             (self.active_modes, "active_modes"),
-            (self.qp_failures, "qp_failures"),
+            (self.qp_failures, super::diagnostic::QP_FAILURES),
             (self.effort, "effort"),
             (self.eval_ms, "eval_ms"),
             (self.qp_ms, "qp_ms"),
