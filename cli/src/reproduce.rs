@@ -8,7 +8,8 @@
 //! recorded trial. When every trial of a scenario and planner is recorded, its parts are
 //! consolidated into `OUT/records/SCENARIO-PLANNER.parquet` (sorted by trial), and the tables
 //! are built from those files only, so an interrupted-and-resumed run ends with exactly the
-//! tables of an uninterrupted one. The figures follow, from those records (see
+//! tables of an uninterrupted one (the parts, their commits and their consolidation are
+//! [`crate::resume`]'s, shared with `sweep`). The figures follow, from those records (see
 //! [`crate::figures`]).
 //!
 //! With `--traces`, each episode's per-step trace is kept too: trace parts under
@@ -19,6 +20,7 @@
 //! started without it keeps traces of the remaining episodes only (the command says how many
 //! are missing).
 
+use crate::resume::{self, Committer, Group};
 use anyhow::Context as _;
 use beliefsteer::backend::Backend;
 use beliefsteer::episode::Trace;
@@ -31,7 +33,6 @@ use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
-use std::time::{Duration, Instant};
 
 /// The evaluation seed of the reproduction. Tuning (of ours and the baselines alike) used
 /// experiment seed 0; evaluation uses a different one, so no planner is scored on the episodes
@@ -65,65 +66,42 @@ fn recorded(
     p: PlannerKind,
     seed: u64,
 ) -> anyhow::Result<BTreeSet<u32>> {
-    let mut done = BTreeSet::new();
-    let name = group_name(s, p);
-    let files = records::whole_then_parts(
-        &out.join("records").join(format!("{name}.parquet")),
-        &out.join("parts").join(&name),
-    )?;
-    for f in files {
-        let df = records::read_parquet(&f)?;
-        for (sd, t) in records::recorded_trials(&df).with_context(|| f.display().to_string())? {
-            if sd == seed {
-                done.insert(t);
-            }
-        }
-    }
-    Ok(done)
+    let files = Group::records(out, &group_name(s, p)).files()?;
+    resume::recorded(&files, |f| {
+        let df = records::read_parquet(f)?;
+        let trials = records::recorded_trials(&df).with_context(|| f.display().to_string())?;
+        Ok(trials
+            .into_iter()
+            .filter(|&(sd, _)| sd == seed)
+            .map(|(_, t)| t)
+            .collect())
+    })
 }
 
-/// Pending records of one group, committed as parts.
-struct Parts {
-    pending: BTreeMap<String, Vec<EpisodeRecord>>,
-    pending_traces: BTreeMap<String, Vec<(Job, Trace)>>,
-    last_flush: Instant,
-    written: usize,
+/// Finished episodes not committed yet, by group: their records and (with `--traces`) traces.
+struct Uncommitted<'a> {
+    out: &'a Path,
+    records: BTreeMap<String, Vec<EpisodeRecord>>,
+    traces: BTreeMap<String, Vec<(Job, Trace)>>,
 }
 
-impl Parts {
-    /// The path of the next part of `group` under `out/kind/`, named by its first trial.
-    fn part_path(
-        &self,
-        out: &Path,
-        kind: &str,
-        group: &str,
-        first: u32,
-    ) -> anyhow::Result<PathBuf> {
-        let dir = out.join(kind).join(group);
-        std::fs::create_dir_all(&dir).with_context(|| dir.display().to_string())?;
-        Ok(dir.join(format!(
-            "part-{first:06}-{:06}-{}.parquet",
-            self.written,
-            std::process::id()
-        )))
-    }
-
-    fn flush(&mut self, out: &Path) -> anyhow::Result<()> {
-        // Traces first: a record committed without its trace would never get one.
-        for (group, traces) in std::mem::take(&mut self.pending_traces) {
+impl resume::Pending for Uncommitted<'_> {
+    /// One part per group, named by its first trial; the trace parts first: a record committed
+    /// without its trace would never get one.
+    fn commit(&mut self, seq: &mut usize) -> anyhow::Result<()> {
+        for (group, traces) in std::mem::take(&mut self.traces) {
             if let Some(first) = traces.iter().map(|(j, _)| j.trial).min() {
-                let path = self.part_path(out, "trace-parts", &group, first)?;
+                let path = Group::traces(self.out, &group).part_path(Some(first), *seq)?;
                 beliefsteer_analysis::traces::write_parquet(&path, &traces)?;
             }
         }
-        for (group, recs) in std::mem::take(&mut self.pending) {
+        for (group, recs) in std::mem::take(&mut self.records) {
             if let Some(first) = recs.iter().map(|r| r.trial).min() {
-                let path = self.part_path(out, "parts", &group, first)?;
+                let path = Group::records(self.out, &group).part_path(Some(first), *seq)?;
                 records::write_parquet(&path, &recs)?;
-                self.written += 1;
+                *seq += 1;
             }
         }
-        self.last_flush = Instant::now();
         Ok(())
     }
 }
@@ -170,13 +148,11 @@ pub fn reproduce(plan: &Plan, backend: &Backend) -> anyhow::Result<Vec<ScenarioT
         pb.set_message("success -");
         bar_of.insert(*kind, (pb, 0, 0));
     }
-    let parts = Mutex::new(Parts {
-        pending: BTreeMap::new(),
-        pending_traces: BTreeMap::new(),
-        last_flush: Instant::now(),
-        written: 0,
-    });
-    let failure: Mutex<Option<anyhow::Error>> = Mutex::new(None);
+    let parts = Mutex::new(Committer::new(Uncommitted {
+        out: &plan.out,
+        records: BTreeMap::new(),
+        traces: BTreeMap::new(),
+    }));
     let bar_of = Mutex::new(bar_of);
     run_jobs(
         &jobs,
@@ -200,32 +176,24 @@ pub fn reproduce(plan: &Plan, backend: &Backend) -> anyhow::Result<Vec<ScenarioT
             }
             let mut p = parts.lock().unwrap_or_else(|e| e.into_inner());
             if let Some(trace) = trace {
-                p.pending_traces
+                p.pending
+                    .traces
                     .entry(group_name(job.scenario, job.planner))
                     .or_default()
                     .push((*job, trace));
             }
             p.pending
+                .records
                 .entry(group_name(job.scenario, job.planner))
                 .or_default()
                 .push(record);
-            if p.last_flush.elapsed() >= Duration::from_secs(2)
-                && let Err(e) = p.flush(&plan.out)
-            {
-                failure
-                    .lock()
-                    .unwrap_or_else(|e| e.into_inner())
-                    .get_or_insert(e);
-            }
+            p.tick();
         },
     );
     parts
         .into_inner()
         .unwrap_or_else(|e| e.into_inner())
-        .flush(&plan.out)?;
-    if let Some(e) = failure.into_inner().unwrap_or_else(|e| e.into_inner()) {
-        return Err(e);
-    }
+        .finish()?;
     for (_, (pb, ..)) in bar_of.into_inner().unwrap_or_else(|e| e.into_inner()) {
         pb.finish();
     }
@@ -238,19 +206,16 @@ pub fn reproduce(plan: &Plan, backend: &Backend) -> anyhow::Result<Vec<ScenarioT
     for &s in &plan.scenarios {
         for &p in &plan.planners {
             let name = group_name(s, p);
-            let whole = records_dir.join(format!("{name}.parquet"));
-            let parts_dir = plan.out.join("parts").join(&name);
-            let files = records::whole_then_parts(&whole, &parts_dir)?;
-            let mut recs: BTreeMap<u32, EpisodeRecord> = BTreeMap::new();
-            for f in &files {
-                for r in records::from_frame(&records::read_parquet(f)?)
-                    .with_context(|| f.display().to_string())?
-                {
-                    if r.seed == plan.seed {
-                        recs.entry(r.trial).or_insert(r);
-                    }
-                }
-            }
+            let group = Group::records(&plan.out, &name);
+            let recs = resume::collect(
+                &group.files()?,
+                |f| {
+                    let all = records::from_frame(&records::read_parquet(f)?)
+                        .with_context(|| f.display().to_string())?;
+                    Ok(all.into_iter().filter(|r| r.seed == plan.seed).collect())
+                },
+                |r| r.trial,
+            )?;
             let want: Vec<EpisodeRecord> = (0..plan.trials)
                 .filter_map(|t| recs.get(&t).cloned())
                 .collect();
@@ -265,11 +230,8 @@ pub fn reproduce(plan: &Plan, backend: &Backend) -> anyhow::Result<Vec<ScenarioT
                 recs.range(plan.trials..).map(|(_, r)| r.clone()).collect();
             let mut all = want;
             all.extend(extra);
-            records::write_parquet(&whole, &all)?;
-            if parts_dir.is_dir() {
-                std::fs::remove_dir_all(&parts_dir)
-                    .with_context(|| parts_dir.display().to_string())?;
-            }
+            records::write_parquet(&group.whole, &all)?;
+            group.remove_parts()?;
             let traced = consolidate_traces(&plan.out, &name)?;
             if plan.traces && traced < plan.trials as usize {
                 eprintln!(
@@ -277,14 +239,14 @@ pub fn reproduce(plan: &Plan, backend: &Backend) -> anyhow::Result<Vec<ScenarioT
                     plan.trials
                 );
             }
-            frames.entry(s).or_default().push(whole);
+            frames.entry(s).or_default().push(group.whole);
             by_scenario
                 .entry(s)
                 .or_default()
                 .extend(all.into_iter().filter(|r| r.trial < plan.trials));
         }
     }
-    let _ = std::fs::remove_dir(plan.out.join("parts"));
+    resume::remove_if_empty(&plan.out.join("parts"));
     // Tables, from the consolidated records of this run's trials.
     let tables_dir = plan.out.join("tables");
     std::fs::create_dir_all(&tables_dir)?;
@@ -333,18 +295,16 @@ pub fn reproduce(plan: &Plan, backend: &Backend) -> anyhow::Result<Vec<ScenarioT
 /// Merges a group's trace parts into `OUT/traces/GROUP.parquet`; returns the number of this
 /// group's episodes with a trace (0 when it has none).
 fn consolidate_traces(out: &Path, name: &str) -> anyhow::Result<usize> {
-    let whole = out.join("traces").join(format!("{name}.parquet"));
-    let parts_dir = out.join("trace-parts").join(name);
-    let has_parts = parts_dir.is_dir();
-    let files = records::whole_then_parts(&whole, &parts_dir)?;
-    let Some(mut df) = beliefsteer_analysis::traces::merge_files(&files)? else {
+    let group = Group::traces(out, name);
+    let has_parts = group.has_parts();
+    let Some(mut df) = beliefsteer_analysis::traces::merge_files(&group.files()?)? else {
         return Ok(0);
     };
     if has_parts {
         std::fs::create_dir_all(out.join("traces"))?;
-        beliefsteer_analysis::traces::write_frame(&whole, &mut df)?;
-        std::fs::remove_dir_all(&parts_dir).with_context(|| parts_dir.display().to_string())?;
-        let _ = std::fs::remove_dir(out.join("trace-parts"));
+        beliefsteer_analysis::traces::write_frame(&group.whole, &mut df)?;
+        group.remove_parts()?;
+        resume::remove_if_empty(&out.join("trace-parts"));
     }
     let episodes: BTreeSet<(u64, u32)> = records::recorded_trials(&df)?.into_iter().collect();
     Ok(episodes.len())

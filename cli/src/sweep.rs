@@ -16,16 +16,17 @@
 //! shard skips every episode recorded anywhere under `OUT` (so nothing finished is redone, and
 //! a one-process run after a sharded one reuses the shards' work). Records are a pure function
 //! of the episode, so a resumed or sharded sweep ends with exactly the records of an
-//! uninterrupted one-process run.
+//! uninterrupted one-process run. The parts, their commits and their consolidation are
+//! [`crate::resume`]'s, shared with `reproduce`.
 //!
 //! **Report.** `beliefsteer report DIR` scans every record file under `DIR` (consolidated
 //! shards and the parts of unfinished ones, polars lazy scans) and prints the per-point table.
 
+use crate::resume::{self, Committer, Group};
 use anyhow::Context as _;
 use beliefsteer::backend::Backend;
 use beliefsteer::experiment::runner::{EpisodeRecord, Job, RunOptions, run_jobs};
 use beliefsteer::experiment::sweep::Sweep;
-use beliefsteer_analysis::records;
 use beliefsteer_analysis::sweeps::{self, PointRow};
 use beliefsteer_figures::{Heatmap, Line, LinePlot, render_heatmap, render_lines};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -33,7 +34,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 /// `--shard i/n`: this invocation's share of the work.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -119,14 +120,35 @@ fn key_of(point: u32, r: &EpisodeRecord) -> Key {
     )
 }
 
+/// Every episode recorded anywhere under `out` (any shard, consolidated or in parts).
 fn recorded(out: &Path) -> anyhow::Result<BTreeSet<Key>> {
-    let mut done = BTreeSet::new();
-    for f in sweeps::record_files(out)? {
-        for (p, r) in sweeps::read_records(&f)? {
-            done.insert(key_of(p, &r));
+    resume::recorded(&sweeps::record_files(out)?, |f| {
+        Ok(sweeps::read_records(f)?
+            .iter()
+            .map(|(p, r)| key_of(*p, r))
+            .collect())
+    })
+}
+
+/// A shard's finished episodes not committed yet, with their points.
+struct Uncommitted<'a> {
+    sweep: &'a Sweep,
+    group: Group,
+    records: Vec<(u32, EpisodeRecord)>,
+}
+
+impl resume::Pending for Uncommitted<'_> {
+    /// One part, numbered by `seq` alone.
+    fn commit(&mut self, seq: &mut usize) -> anyhow::Result<()> {
+        if self.records.is_empty() {
+            return Ok(());
         }
+        let path = self.group.part_path(None, *seq)?;
+        sweeps::write_parquet(&path, self.sweep, &self.records)?;
+        self.records.clear();
+        *seq += 1;
+        Ok(())
     }
-    Ok(done)
 }
 
 /// What a sweep invocation did.
@@ -206,39 +228,20 @@ pub fn sweep(
     bar.set_position((in_shard - jobs.len()) as u64);
     bar.set_message(format!("points {points_done0}/{points_total}"));
     let started = Instant::now();
-    let parts_dir = out.join("parts").join(shard.name());
-    struct State {
-        pending: Vec<(u32, EpisodeRecord)>,
-        last: Instant,
-        written: usize,
+    struct State<'a> {
+        parts: Committer<Uncommitted<'a>>,
         left: BTreeMap<u32, usize>,
         ran: usize,
-        failure: Option<anyhow::Error>,
     }
     let state = Mutex::new(State {
-        pending: Vec::new(),
-        last: Instant::now(),
-        written: 0,
+        parts: Committer::new(Uncommitted {
+            sweep,
+            group: Group::records(out, &shard.name()),
+            records: Vec::new(),
+        }),
         left,
         ran: 0,
-        failure: None,
     });
-    let flush = |s: &mut State| -> anyhow::Result<()> {
-        if s.pending.is_empty() {
-            return Ok(());
-        }
-        std::fs::create_dir_all(&parts_dir).with_context(|| parts_dir.display().to_string())?;
-        let path = parts_dir.join(format!(
-            "part-{:06}-{}.parquet",
-            s.written,
-            std::process::id()
-        ));
-        sweeps::write_parquet(&path, sweep, &s.pending)?;
-        s.pending.clear();
-        s.written += 1;
-        s.last = Instant::now();
-        Ok(())
-    };
     let configs: Vec<_> = sweep.points.iter().map(|p| p.config.clone()).collect();
     run_jobs(
         &jobs,
@@ -260,7 +263,7 @@ pub fn sweep(
         |i, record, _| {
             let job = jobs[i];
             let mut s = state.lock().unwrap_or_else(|e| e.into_inner());
-            s.pending.push((job.point, record));
+            s.parts.pending.records.push((job.point, record));
             s.ran += 1;
             if let Some(n) = s.left.get_mut(&job.point) {
                 *n -= 1;
@@ -271,18 +274,11 @@ pub fn sweep(
             bar.set_message(format!(
                 "points {points_done}/{points_total}, {rate:.1} episodes/s"
             ));
-            if s.last.elapsed() >= Duration::from_secs(2)
-                && let Err(e) = flush(&mut s)
-            {
-                s.failure.get_or_insert(e);
-            }
+            s.parts.tick();
         },
     );
-    let mut s = state.into_inner().unwrap_or_else(|e| e.into_inner());
-    flush(&mut s)?;
-    if let Some(e) = s.failure {
-        return Err(e);
-    }
+    let s = state.into_inner().unwrap_or_else(|e| e.into_inner());
+    s.parts.finish()?;
     bar.finish();
     consolidate(out, sweep, shard)?;
     Ok(SweepRun {
@@ -295,26 +291,19 @@ pub fn sweep(
 /// Merges a shard's parts (and its earlier consolidated file) into
 /// `OUT/records/shard-I-of-N.parquet`, sorted, each episode once.
 fn consolidate(out: &Path, sweep: &Sweep, shard: Shard) -> anyhow::Result<()> {
-    let whole = out
-        .join("records")
-        .join(format!("{}.parquet", shard.name()));
-    let parts_dir = out.join("parts").join(shard.name());
-    let files = records::whole_then_parts(&whole, &parts_dir)?;
-    let mut all: BTreeMap<Key, (u32, EpisodeRecord)> = BTreeMap::new();
-    for f in &files {
-        for (p, r) in sweeps::read_records(f)? {
-            all.entry(key_of(p, &r)).or_insert((p, r));
-        }
-    }
+    let group = Group::records(out, &shard.name());
+    let all = resume::collect(
+        &group.files()?,
+        |f| Ok(sweeps::read_records(f)?),
+        |(p, r)| key_of(*p, r),
+    )?;
     if !all.is_empty() {
         std::fs::create_dir_all(out.join("records"))?;
         let recs: Vec<(u32, EpisodeRecord)> = all.into_values().collect();
-        sweeps::write_parquet(&whole, sweep, &recs)?;
+        sweeps::write_parquet(&group.whole, sweep, &recs)?;
     }
-    if parts_dir.is_dir() {
-        std::fs::remove_dir_all(&parts_dir).with_context(|| parts_dir.display().to_string())?;
-    }
-    let _ = std::fs::remove_dir(out.join("parts"));
+    group.remove_parts()?;
+    resume::remove_if_empty(&out.join("parts"));
     Ok(())
 }
 

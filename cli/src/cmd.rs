@@ -1,0 +1,13 @@
+//! One module per subcommand: its clap options (`*Args`, or `BenchCommand` for `bench`'s own
+//! subcommands) and its `run`, which checks them, does the work (or hands it to the module that
+//! does: [`crate::reproduce`], [`crate::sweep`], [`crate::bench`]) and prints the result.
+//! `main` only parses the command line, dispatches here and turns the error into an exit code.
+
+pub mod bench;
+pub mod confusion;
+pub mod covsteer;
+pub mod gpu_info;
+pub mod report;
+pub mod reproduce;
+pub mod run;
+pub mod sweep;

@@ -1,0 +1,296 @@
+//! `beliefsteer bench world|planner|evaluator`: the options of each benchmark, their checks
+//! (bad values are usage errors), and the tables printed; the measuring itself is
+//! [`crate::bench`]'s.
+
+use crate::UsageError;
+use crate::bench;
+use crate::choice::choice;
+use crate::common::{err, load_planner_config, out, planner_backend, resolve_backend};
+use anyhow::Context as _;
+use beliefsteer::backend::{Backend, BackendChoice};
+use beliefsteer::output;
+use beliefsteer::planner::PlannerKind;
+use beliefsteer::scenario::ScenarioKind;
+use clap::{Args, Subcommand};
+use std::path::PathBuf;
+
+#[derive(Subcommand)]
+pub enum BenchCommand {
+    /// Episodes per second of the world on one core (no planner cost worth speaking of with idm),
+    /// and the peak memory.
+    World(BenchWorldArgs),
+    /// Planner time per MPC step on one core (median, 95th percentile, and for `ours` the split
+    /// between evaluation and QP solving), and the CPU evaluator's throughput.
+    Planner(BenchPlannerArgs),
+    /// The evaluators side by side in sample-steps per second (requests x S x 30 steps over the
+    /// median batch time, after a warm-up batch): the CPU on one thread and on all threads, and
+    /// wgpu on every adapter that computes, over S and batch sizes.
+    ///
+    /// Requests: CVaR and its gradient (no entropy) at varied merge snapshots, keys distinct per
+    /// request and fresh per batch. On each device the cells run from the least work up; a cell
+    /// whose estimated time (from the fastest rate measured so far on that device) exceeds
+    /// --budget-s is skipped and reported as over budget. Progress goes to standard error, the
+    /// table (Markdown, or JSON with --json) to standard output.
+    Evaluator(BenchEvaluatorArgs),
+}
+
+#[derive(Args)]
+pub struct BenchWorldArgs {
+    /// Episodes per scenario and timed pass.
+    #[arg(long, default_value_t = 500)]
+    episodes: u32,
+    /// Timed passes (the median is reported), after one warm-up pass.
+    #[arg(long, default_value_t = 3)]
+    repeats: u32,
+    /// Scenario (both when omitted).
+    #[arg(long, value_parser = choice::<ScenarioKind>())]
+    scenario: Option<ScenarioKind>,
+    /// Planner.
+    #[arg(long, value_parser = choice::<PlannerKind>(), default_value_t = PlannerKind::Idm)]
+    planner: PlannerKind,
+    /// Experiment seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Also write the figures as JSON to this file.
+    #[arg(long, value_name = "FILE")]
+    json: Option<PathBuf>,
+}
+
+#[derive(Args)]
+pub struct BenchPlannerArgs {
+    /// Episodes to time.
+    #[arg(long, default_value_t = 5)]
+    episodes: u32,
+    /// Scenario.
+    #[arg(long, value_parser = choice::<ScenarioKind>(), default_value_t = ScenarioKind::Merge)]
+    scenario: ScenarioKind,
+    /// Planner.
+    #[arg(long, value_parser = choice::<PlannerKind>(), default_value_t = PlannerKind::Ours)]
+    planner: PlannerKind,
+    /// A planner parameter file (see `run --help`).
+    #[arg(long, value_name = "FILE")]
+    planner_config: Option<PathBuf>,
+    /// Experiment seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Evaluator batches to time (median reported).
+    #[arg(long, default_value_t = 20)]
+    repeats: u32,
+    /// Where the planner's evaluator runs (see `run --help`); overrides the planner file's
+    /// `backend` key.
+    #[arg(long, value_parser = choice::<BackendChoice>(), value_name = "BACKEND")]
+    backend: Option<BackendChoice>,
+}
+
+#[derive(Args)]
+pub struct BenchEvaluatorArgs {
+    /// Samples per request (S), comma-separated.
+    #[arg(long, value_delimiter = ',', default_values_t = [100, 1000, 10000], value_name = "S,...")]
+    samples: Vec<usize>,
+    /// Requests per batch, comma-separated.
+    #[arg(long, value_delimiter = ',', default_values_t = [9, 900, 90000], value_name = "N,...")]
+    requests: Vec<usize>,
+    /// Timed batches per cell (the median is reported), after one warm-up batch.
+    #[arg(long, default_value_t = 3)]
+    repeats: u32,
+    /// Only the CPU rows (cpu) or only the wgpu rows (wgpu; no adapter is an error); every row
+    /// when omitted or auto.
+    #[arg(long, value_parser = choice::<BackendChoice>(), value_name = "BACKEND")]
+    backend: Option<BackendChoice>,
+    /// Skip any cell estimated to take longer than this (seconds, warm-up included) on its
+    /// device.
+    #[arg(long, default_value_t = 20.0, value_name = "SECONDS")]
+    budget_s: f64,
+    /// Print the table as JSON instead of Markdown.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(command: BenchCommand) -> anyhow::Result<()> {
+    match command {
+        BenchCommand::World(args) => world(args),
+        BenchCommand::Planner(args) => planner(args),
+        BenchCommand::Evaluator(args) => evaluator(args),
+    }
+}
+
+fn world(args: BenchWorldArgs) -> anyhow::Result<()> {
+    let kinds: Vec<ScenarioKind> = match args.scenario {
+        Some(k) => vec![k],
+        None => ScenarioKind::ALL.to_vec(),
+    };
+    if args.episodes == 0 {
+        return Err(UsageError("--episodes 0: must be at least 1".into()).into());
+    }
+    let rows = bench::world(&kinds, args.planner, args.episodes, args.repeats, args.seed);
+    let peak = bench::peak_memory_mib();
+    out!("| scenario | planner | episodes | steps | median s | episodes/s | steps/s | success |");
+    out!("|---|---|---:|---:|---:|---:|---:|---:|");
+    for r in &rows {
+        out!(
+            "| {} | {} | {} | {} | {:.3} | {:.0} | {:.0} | {:.1}% |",
+            r.scenario,
+            r.planner,
+            r.episodes,
+            r.steps,
+            r.seconds,
+            r.episodes_per_second,
+            r.steps_per_second,
+            100.0 * r.success_rate
+        );
+    }
+    match peak {
+        Some(p) => out!("peak resident memory: {p:.1} MiB (one thread)"),
+        None => out!("peak resident memory: unknown on this platform"),
+    }
+    if let Some(path) = args.json {
+        let doc = serde_json::json!({ "rows": rows, "peak_memory_mib": peak });
+        output::write_atomic(&path, format!("{doc:#}\n").as_bytes())?;
+    }
+    Ok(())
+}
+
+fn planner(args: BenchPlannerArgs) -> anyhow::Result<()> {
+    if args.episodes == 0 {
+        return Err(UsageError("--episodes 0: must be at least 1".into()).into());
+    }
+    let config = load_planner_config(args.planner_config.as_ref())?;
+    // The planner runs on a one-thread pool: say so.
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .context("making a one-thread pool")?;
+    let backend = planner_backend(args.planner, args.backend, &config, Some(&one))?;
+    let b = bench::planner_on(
+        args.scenario,
+        args.planner,
+        &config,
+        &backend,
+        args.episodes,
+        args.seed,
+    );
+    out!(
+        "| scenario | planner | episodes | steps | median ms | p95 ms | max ms | median eval ms | median QP ms | success |"
+    );
+    out!("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|");
+    out!(
+        "| {} | {} | {} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.0}% |",
+        b.scenario,
+        b.planner,
+        b.episodes,
+        b.steps,
+        b.median_ms,
+        b.p95_ms,
+        b.max_ms,
+        b.median_eval_ms,
+        b.median_qp_ms,
+        100.0 * b.success_rate
+    );
+    for threads in [1, 0] {
+        let (rate, secs) = bench::evaluator(args.scenario, threads, args.repeats);
+        let label = if threads == 1 {
+            "1 thread".to_string()
+        } else {
+            format!("{} threads", rayon::current_num_threads())
+        };
+        out!(
+            "CPU evaluator ({label}): {rate:.3e} sample-steps/s (median batch of 9 modes x 100 samples x 30 steps: {:.2} ms)",
+            1e3 * secs
+        );
+    }
+    if let Backend::Wgpu(ctx) = &backend {
+        let (rate, secs) = bench::evaluator_on(args.scenario, &backend, args.repeats)?;
+        out!(
+            "wgpu evaluator ({}): {rate:.3e} sample-steps/s (median batch of 9 modes x 100 samples x 30 steps: {:.2} ms)",
+            ctx.describe(),
+            1e3 * secs
+        );
+    }
+    Ok(())
+}
+
+fn evaluator(args: BenchEvaluatorArgs) -> anyhow::Result<()> {
+    for &s in &args.samples {
+        let p = beliefsteer::risk::RiskParams {
+            samples: s,
+            ..Default::default()
+        };
+        if p.validate().is_err() {
+            return Err(UsageError(format!("--samples {s}: must be in [1, 524288]")).into());
+        }
+    }
+    const MAX_REQUESTS: usize = 1_000_000;
+    for &n in &args.requests {
+        if !(1..=MAX_REQUESTS).contains(&n) {
+            return Err(
+                UsageError(format!("--requests {n}: must be in [1, {MAX_REQUESTS}]")).into(),
+            );
+        }
+    }
+    if args.samples.is_empty() || args.requests.is_empty() {
+        return Err(
+            UsageError("--samples and --requests: need at least one value each".into()).into(),
+        );
+    }
+    if args.repeats == 0 {
+        return Err(UsageError("--repeats 0: must be at least 1".into()).into());
+    }
+    if !(args.budget_s.is_finite() && args.budget_s > 0.0) {
+        return Err(UsageError(format!(
+            "--budget-s {}: must be a number of seconds > 0",
+            args.budget_s
+        ))
+        .into());
+    }
+    let (cpu, wgpu) = match args.backend {
+        None | Some(BackendChoice::Auto) => (true, true),
+        Some(BackendChoice::Cpu) => (true, false),
+        Some(BackendChoice::Wgpu) => (false, true),
+    };
+    if args.backend == Some(BackendChoice::Wgpu)
+        && !beliefsteer::gpu::adapters().iter().any(|r| r.compute)
+    {
+        // No adapter computes: the same error as everywhere else.
+        resolve_backend(BackendChoice::Wgpu)?;
+    }
+    let options = bench::EvaluatorBenchOptions {
+        samples: args.samples,
+        requests: args.requests,
+        repeats: args.repeats,
+        budget_s: args.budget_s,
+        cpu,
+        wgpu,
+    };
+    let bench = bench::evaluator_table(&options, &mut |r| {
+        let what = match (&r.skipped, r.sample_steps_per_second, r.ms_per_batch) {
+            (Some(why), _, _) => match r.estimated_s {
+                Some(e) if why == "over budget" => format!("skipped: over budget (est. {e:.0} s)"),
+                _ => format!("skipped: {why}"),
+            },
+            (None, Some(x), Some(ms)) => format!("{x:.3e} sample-steps/s, {ms:.2} ms per batch"),
+            _ => "-".into(),
+        };
+        err!(
+            "bench evaluator: {} {} · S {} · {} requests: {what}",
+            r.backend,
+            r.device,
+            r.samples,
+            r.requests
+        );
+    });
+    if args.json {
+        let doc = serde_json::to_string_pretty(&bench).context("serialising the table")?;
+        out!("{doc}");
+    } else {
+        out!(
+            "evaluator throughput ({} snapshots, horizon {}, median of {} batches after a warm-up; budget {} s per cell)",
+            bench.scenario,
+            bench.horizon,
+            bench.repeats,
+            bench.budget_s
+        );
+        out!("");
+        out!("{}", bench.to_markdown().trim_end());
+    }
+    Ok(())
+}

@@ -1,0 +1,67 @@
+//! `beliefsteer confusion`: the confusion matrix of the belief's most likely intent against the
+//! simulated driver's true type, one Markdown table per scenario, with the options checked first.
+
+use crate::UsageError;
+use crate::choice::choice;
+use crate::common::out;
+use beliefsteer::scenario::ScenarioKind;
+use clap::Args;
+use std::path::PathBuf;
+
+#[derive(Args)]
+pub struct ConfusionArgs {
+    /// Scenario (both when omitted).
+    #[arg(long, value_parser = choice::<ScenarioKind>())]
+    scenario: Option<ScenarioKind>,
+    /// Episodes per true type.
+    #[arg(long, default_value_t = 100)]
+    episodes: u32,
+    /// Seconds of observation before the belief's verdict.
+    #[arg(long, default_value_t = 3.0)]
+    after: f64,
+    /// Experiment seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// A mode library file of the form of experiments/modes.toml (the shipped one by default).
+    #[arg(long, value_name = "FILE")]
+    modes: Option<PathBuf>,
+    /// Intent persistence gamma of the belief update.
+    #[arg(long, default_value_t = 0.95)]
+    gamma: f64,
+}
+
+pub fn run(args: ConfusionArgs) -> anyhow::Result<()> {
+    if args.episodes == 0 {
+        return Err(UsageError("--episodes 0: must be at least 1".into()).into());
+    }
+    if !(args.after.is_finite() && args.after > 0.0) {
+        return Err(UsageError(format!(
+            "--after {}: must be a number of seconds > 0",
+            args.after
+        ))
+        .into());
+    }
+    if !(0.0..=1.0).contains(&args.gamma) {
+        return Err(UsageError(format!("--gamma {}: must be in [0, 1]", args.gamma)).into());
+    }
+    let library = match &args.modes {
+        Some(p) => beliefsteer::belief::ModeLibrary::from_path(p)?,
+        None => beliefsteer::belief::ModeLibrary::builtin(),
+    };
+    let kinds: Vec<ScenarioKind> = match args.scenario {
+        Some(k) => vec![k],
+        None => ScenarioKind::ALL.to_vec(),
+    };
+    for kind in kinds {
+        let m = beliefsteer::experiment::confusion::confusion_matrix(
+            kind,
+            &library,
+            args.episodes,
+            args.after,
+            args.seed,
+            args.gamma,
+        );
+        out!("{}", m.to_markdown());
+    }
+    Ok(())
+}
