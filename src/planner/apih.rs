@@ -47,15 +47,12 @@
 //! mean prediction, m; >= 0 keeps the margin), `slack`, `qp_failures`, `qp_ms`.
 
 use super::baseline::{ClearanceSpec, checked_steps, clearance_rows, predict_human, rows_needed};
-use super::mpc::{
-    self, Check, Setting, TargetRule, fallback, mode_qp, mode_target, observe, rollout,
-    unreset_fallback,
-};
+use super::mpc::{self, Check, Setting, fallback, mode_qp, observe, rollout, unreset_fallback};
 use super::{Observation, Plan, PlanStatus, Planner, PlannerContext};
 use crate::belief::BeliefTracker;
 use crate::belief::modes::ModeLibrary;
 use crate::scenario::Geometry;
-use crate::steering::qp::{LinearRow, QpData, SteeringQp};
+use crate::steering::qp::{LinearRow, SteeringQp};
 use crate::vehicle::{PathControl, PathState};
 use serde::{Deserialize, Serialize};
 
@@ -483,21 +480,37 @@ impl Planner for ApIhPlanner {
             p.lateral_accel_max,
         );
         let mut rows: Vec<LinearRow> = Vec::new();
-        let (mut solved, mut failures, mut slack, mut clearance) = (false, 0u32, 0.0, f64::NAN);
-        let mut why = String::new();
-        for _ in 0..p.sqp_iterations {
-            let ego = rollout(&xi, &self.plan, setting.dt);
+        let mut clearance = f64::NAN;
+        let problem = mpc::GoalProblem {
+            library: &self.library,
+            goal: best,
+            setting: &setting,
+            v_ref: self.tracker.v_ref,
+            cruise_speed: self.cruise_speed,
+            xi,
+            hs: h.s,
+            hv: h.v,
+            u_prev: self.last_control,
+            bounds,
+            trust_region: p.trust_region,
+            probe_grad: None,
+            iterations: p.sqp_iterations,
+        };
+        // The deterministic margin to the most likely mode's mean prediction along the plan.
+        let filter = &self.tracker.filters[best];
+        let features = &self.library.features;
+        let mut margin = |plan: &[PathControl], rows: &mut Vec<LinearRow>| {
+            let ego = rollout(&xi, plan, setting.dt);
             let pred = predict_human(
                 mode,
-                &self.tracker.filters[best],
+                filter,
                 h.s,
                 setting.sensor_position_sd.powi(2),
-                &self.library.features,
+                features,
                 &setting.interaction,
                 &ego,
                 setting.dt,
             );
-            rows.clear();
             clearance = clearance_rows(
                 &setting,
                 &spec,
@@ -506,43 +519,13 @@ impl Planner for ApIhPlanner {
                 &zero_var,
                 &pred,
                 &steps,
-                Some(&mut rows),
+                Some(rows),
             );
-            let (target, _) = mode_target(
-                &self.library,
-                best,
-                &setting,
-                self.tracker.v_ref,
-                self.cruise_speed,
-                &xi,
-                h.s,
-                h.v,
-                &self.plan,
-                TargetRule::SingleGoal,
-            );
-            let sol = self.qps[best].solve_with_rows(
-                &QpData {
-                    xi0: xi,
-                    target,
-                    u_prev: self.last_control,
-                    nominal: &self.plan,
-                    cvar: None,
-                    cvar_limit: 0.0,
-                    probe_grad: None,
-                    bounds,
-                    trust_region: p.trust_region,
-                },
-                &rows,
-            );
-            if sol.status.is_ok() {
-                self.plan = sol.u;
-                slack = sol.slack;
-                solved = true;
-            } else {
-                failures += 1;
-                why = format!("{:?}", sol.status);
-            }
-        }
+        };
+        let start = std::mem::take(&mut self.plan);
+        let out = mpc::solve_goal(&mut self.qps[best], &problem, start, &mut rows, &mut margin);
+        let (solved, failures, slack, why) = (out.solved, out.failures, out.slack, out.why);
+        self.plan = out.plan;
         if solved {
             // The realised clearance of the plan that is applied.
             let ego = rollout(&xi, &self.plan, setting.dt);

@@ -44,16 +44,13 @@
 //! evaluator (a backend that cannot hold the model) every step falls back, saying why.
 
 use super::baseline::{HumanPrediction, checked_steps, ego_variance, predict_human};
-use super::mpc::{
-    self, Check, Setting, TargetRule, fallback, mode_qp, mode_target, observe, rollout,
-    unreset_fallback,
-};
+use super::mpc::{self, Check, Setting, fallback, mode_qp, observe, rollout, unreset_fallback};
 use super::{Observation, Plan, PlanStatus, Planner, PlannerContext};
 use crate::backend::Backend;
 use crate::belief::BeliefTracker;
 use crate::belief::modes::{Interaction, ModeLibrary};
 use crate::risk::{CpuEvaluator, Evaluator, Request, RequestKey, RiskParams, Snapshot};
-use crate::steering::qp::{LinearRow, QpData, SteeringQp};
+use crate::steering::qp::{LinearRow, SteeringQp};
 use crate::vehicle::{PathControl, PathState};
 use serde::{Deserialize, Serialize};
 
@@ -411,15 +408,14 @@ impl ApMpPlanner {
             setting.limits.accel_max,
             p.lateral_accel_max,
         );
-        let mut plan = start.to_vec();
-        let (mut solved, mut failures, mut slack) = (false, 0u32, 0.0);
-        let mut why = String::new();
         let steps = checked_steps(p.horizon, p.constraint_stride);
         let dt = setting.dt;
-        for _ in 0..p.sqp_iterations {
-            let ego = rollout(xi, &plan, dt);
+        // The QPs are lent out while the rows read the rest of the planner.
+        let mut qps = std::mem::take(&mut self.qps);
+        // The Wasserstein risk threshold at every checked step, linearised at the plan.
+        let mut risk_rows = |plan: &[PathControl], rows: &mut Vec<LinearRow>| {
+            let ego = rollout(xi, plan, dt);
             let preds = self.predictions(setting, hs, &ego);
-            let mut rows: Vec<LinearRow> = Vec::with_capacity(steps.len());
             for &t in &steps {
                 let at: Vec<&HumanPrediction> = preds.iter().map(|q| &q[t]).collect();
                 let (r, g, _) =
@@ -436,7 +432,7 @@ impl ApMpPlanner {
                     .collect();
                 let at_nominal: f64 = coeffs
                     .iter()
-                    .zip(&plan)
+                    .zip(plan)
                     .map(|(c, u)| c.a_s * u.a_s + c.a_d * u.a_d)
                     .sum();
                 rows.push(LinearRow {
@@ -444,41 +440,38 @@ impl ApMpPlanner {
                     bound: p.risk_limit - r + at_nominal,
                 });
             }
-            let (target, _) = mode_target(
-                &self.library,
-                goal,
-                setting,
-                self.tracker.v_ref,
-                self.cruise_speed,
-                xi,
-                hs,
-                hv,
-                &plan,
-                TargetRule::SingleGoal,
-            );
-            let sol = self.qps[goal].solve_with_rows(
-                &QpData {
-                    xi0: *xi,
-                    target,
-                    u_prev: self.last_control,
-                    nominal: &plan,
-                    cvar: None,
-                    cvar_limit: 0.0,
-                    probe_grad: probe,
-                    bounds,
-                    trust_region: p.trust_region,
-                },
-                &rows,
-            );
-            if sol.status.is_ok() {
-                plan = sol.u;
-                slack = sol.slack;
-                solved = true;
-            } else {
-                failures += 1;
-                why = format!("{:?}", sol.status);
-            }
-        }
+        };
+        let problem = mpc::GoalProblem {
+            library: &self.library,
+            goal,
+            setting,
+            v_ref: self.tracker.v_ref,
+            cruise_speed: self.cruise_speed,
+            xi: *xi,
+            hs,
+            hv,
+            u_prev: self.last_control,
+            bounds,
+            trust_region: p.trust_region,
+            probe_grad: probe,
+            iterations: p.sqp_iterations,
+        };
+        let mut rows = Vec::with_capacity(steps.len());
+        let out = mpc::solve_goal(
+            &mut qps[goal],
+            &problem,
+            start.to_vec(),
+            &mut rows,
+            &mut risk_rows,
+        );
+        self.qps = qps;
+        let mpc::GoalPlan {
+            plan,
+            solved,
+            failures,
+            slack,
+            why,
+        } = out;
         Pass {
             plan,
             solved,

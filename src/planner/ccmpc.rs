@@ -41,14 +41,11 @@ use super::baseline::{
     ClearanceSpec, checked_steps, clearance_rows, ego_variance, gaussian_cvar_factor,
     predict_human, rows_needed,
 };
-use super::mpc::{
-    self, Check, Setting, TargetRule, fallback, mode_qp, mode_target, observe, rollout,
-    unreset_fallback,
-};
+use super::mpc::{self, Check, Setting, fallback, mode_qp, observe, rollout, unreset_fallback};
 use super::{Observation, Plan, PlanStatus, Planner, PlannerContext};
 use crate::belief::BeliefTracker;
 use crate::belief::modes::ModeLibrary;
-use crate::steering::qp::{LinearRow, QpData, SteeringQp};
+use crate::steering::qp::{LinearRow, SteeringQp};
 use crate::vehicle::PathControl;
 use serde::{Deserialize, Serialize};
 
@@ -311,12 +308,25 @@ impl Planner for CcMpcPlanner {
         };
         let steps = checked_steps(p.horizon, p.constraint_stride);
         let mut rows: Vec<LinearRow> = Vec::new();
-        let (mut solved, mut failures, mut slack) = (false, 0u32, 0.0);
-        let mut why = String::new();
-        for _ in 0..p.sqp_iterations {
-            rows.clear();
+        let problem = mpc::GoalProblem {
+            library: &self.library,
+            goal,
+            setting: &setting,
+            v_ref: self.tracker.v_ref,
+            cruise_speed: self.cruise_speed,
+            xi,
+            hs: h.s,
+            hv: h.v,
+            u_prev: self.last_control,
+            bounds,
+            trust_region: p.trust_region,
+            probe_grad: None,
+            iterations: p.sqp_iterations,
+        };
+        // The chance constraints of every likely mode, linearised at the plan.
+        let mut chance = |plan: &[PathControl], rows: &mut Vec<LinearRow>| {
             for &m in &likely {
-                let (ego, pred) = predict(&self.plan, m);
+                let (ego, pred) = predict(plan, m);
                 clearance_rows(
                     &setting,
                     &spec,
@@ -325,44 +335,14 @@ impl Planner for CcMpcPlanner {
                     &self.ego_var,
                     &pred,
                     &steps,
-                    Some(&mut rows),
+                    Some(rows),
                 );
             }
-            let (target, _) = mode_target(
-                &self.library,
-                goal,
-                &setting,
-                self.tracker.v_ref,
-                self.cruise_speed,
-                &xi,
-                h.s,
-                h.v,
-                &self.plan,
-                TargetRule::SingleGoal,
-            );
-            let sol = self.qps[goal].solve_with_rows(
-                &QpData {
-                    xi0: xi,
-                    target,
-                    u_prev: self.last_control,
-                    nominal: &self.plan,
-                    cvar: None,
-                    cvar_limit: 0.0,
-                    probe_grad: None,
-                    bounds,
-                    trust_region: p.trust_region,
-                },
-                &rows,
-            );
-            if sol.status.is_ok() {
-                self.plan = sol.u;
-                slack = sol.slack;
-                solved = true;
-            } else {
-                failures += 1;
-                why = format!("{:?}", sol.status);
-            }
-        }
+        };
+        let start = std::mem::take(&mut self.plan);
+        let out = mpc::solve_goal(&mut self.qps[goal], &problem, start, &mut rows, &mut chance);
+        let (solved, failures, slack, why) = (out.solved, out.failures, out.slack, out.why);
+        self.plan = out.plan;
         // The applied plan's tightened clearance to every likely mode (>= 0: the chance
         // constraints hold at the checked steps).
         let mut clearance = f64::INFINITY;

@@ -8,6 +8,11 @@
 //!   (J_influence), by one rule with one switch ([`TargetRule`]) between planners that mix
 //!   their modes' plans and planners that follow one mode's target;
 //! * [`mode_qp`]: the per-mode steering QP with those weights, built fresh at every reset;
+//! * [`solve_goal`]: the sequential-convex loop of a planner that follows one mode's target
+//!   (the baselines): at every iteration the planner's own constraint rows, linearised at the
+//!   current plan ([`ConstraintRows`]), the goal's target at that plan, one QP solve, and the
+//!   plan accepted when the solve succeeds. (`ours` runs one QP per active mode and accepts by
+//!   merit: its loop is `OursPlanner`'s own step.)
 //! * [`fallback`]: the safe action (brake, keep or regain the lane) with the reason recorded;
 //! * [`Check`]: range checks of a planner table's fields, naming `table.field`, the value and
 //!   what is allowed, including the MPC fields every planner has ([`Check::mpc`]).
@@ -16,7 +21,7 @@ use super::{Plan, PlanStatus};
 use crate::belief::modes::{Interaction, Mode, ModeLibrary, Place};
 use crate::config::FieldError;
 use crate::scenario::{Geometry, Scenario};
-use crate::steering::qp::{QpWeights, SteeringQp};
+use crate::steering::qp::{LinearRow, QpData, QpWeights, SteeringQp};
 use crate::vehicle::{EgoLimits, PathControl, PathState};
 
 /// What a planner learns about the scenario at reset.
@@ -282,6 +287,118 @@ pub fn mode_target(
             }
         }
     }
+}
+
+/// What a planner adds to the shared sequential-convex loop ([`solve_goal`]): its constraints,
+/// as soft linear rows linearised at the current plan.
+pub trait ConstraintRows {
+    /// Pushes the rows linearised at `plan` into `rows` (empty on entry).
+    fn rows(&mut self, plan: &[PathControl], rows: &mut Vec<LinearRow>);
+}
+
+impl<F: FnMut(&[PathControl], &mut Vec<LinearRow>)> ConstraintRows for F {
+    fn rows(&mut self, plan: &[PathControl], rows: &mut Vec<LinearRow>) {
+        self(plan, rows)
+    }
+}
+
+/// The single-goal problem of one MPC step (see [`solve_goal`]).
+#[derive(Debug, Clone, Copy)]
+pub struct GoalProblem<'a> {
+    pub library: &'a ModeLibrary,
+    /// The mode whose target the ego steers to.
+    pub goal: usize,
+    pub setting: &'a Setting,
+    /// The human's reference speed and the ego's cruising speed (targets).
+    pub v_ref: f64,
+    pub cruise_speed: f64,
+    /// The ego's path-frame state and the human's observed position and speed.
+    pub xi: PathState,
+    pub hs: f64,
+    pub hv: f64,
+    /// The control applied at the previous step (smoothness).
+    pub u_prev: PathControl,
+    /// `(a_s min, a_s max, |a_d| max)`.
+    pub bounds: (f64, f64, f64),
+    pub trust_region: f64,
+    /// The linearised probing term's gradient, when the planner probes.
+    pub probe_grad: Option<&'a [PathControl]>,
+    /// Sequential-convex iterations.
+    pub iterations: usize,
+}
+
+/// What [`solve_goal`] found.
+#[derive(Debug, Clone)]
+pub struct GoalPlan {
+    /// The last successfully solved plan (the start where none was).
+    pub plan: Vec<PathControl>,
+    /// Whether any solve succeeded.
+    pub solved: bool,
+    pub failures: u32,
+    /// The CVaR/constraint slack of the last successful solve.
+    pub slack: f64,
+    /// The last failed solve's status.
+    pub why: String,
+}
+
+/// The sequential-convex loop of a single-goal planner: `iterations` times, the planner's rows at
+/// the current plan, the goal mode's target at that plan ([`mode_target`] with
+/// [`TargetRule::SingleGoal`]), one solve of `qp` from the plan, and the solution accepted when
+/// the solve succeeds. `rows` holds the last iteration's rows afterwards.
+pub fn solve_goal(
+    qp: &mut SteeringQp,
+    problem: &GoalProblem<'_>,
+    start: Vec<PathControl>,
+    rows: &mut Vec<LinearRow>,
+    constraints: &mut impl ConstraintRows,
+) -> GoalPlan {
+    let pr = problem;
+    let mut out = GoalPlan {
+        plan: start,
+        solved: false,
+        failures: 0,
+        slack: 0.0,
+        why: String::new(),
+    };
+    for _ in 0..pr.iterations {
+        rows.clear();
+        constraints.rows(&out.plan, rows);
+        let (target, _) = mode_target(
+            pr.library,
+            pr.goal,
+            pr.setting,
+            pr.v_ref,
+            pr.cruise_speed,
+            &pr.xi,
+            pr.hs,
+            pr.hv,
+            &out.plan,
+            TargetRule::SingleGoal,
+        );
+        let sol = qp.solve_with_rows(
+            &QpData {
+                xi0: pr.xi,
+                target,
+                u_prev: pr.u_prev,
+                nominal: &out.plan,
+                cvar: None,
+                cvar_limit: 0.0,
+                probe_grad: pr.probe_grad,
+                bounds: pr.bounds,
+                trust_region: pr.trust_region,
+            },
+            rows,
+        );
+        if sol.status.is_ok() {
+            out.plan = sol.u;
+            out.slack = sol.slack;
+            out.solved = true;
+        } else {
+            out.failures += 1;
+            out.why = format!("{:?}", sol.status);
+        }
+    }
+    out
 }
 
 /// Range checks of the baselines' parameter tables; messages name `table.field`, the value and
