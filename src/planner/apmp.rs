@@ -44,7 +44,9 @@
 //! evaluator (a backend that cannot hold the model) every step falls back, saying why.
 
 use super::baseline::{HumanPrediction, checked_steps, ego_variance, predict_human};
-use super::mpc::{self, Check, Setting, fallback, mode_qp, observe, rollout, unreset_fallback};
+use super::mpc::{
+    self, Check, MpcParams, Setting, fallback, mode_qp, observe, rollout, unreset_fallback,
+};
 use super::{Observation, Plan, PlanStatus, Planner, PlannerContext};
 use crate::backend::Backend;
 use crate::belief::BeliefTracker;
@@ -116,6 +118,23 @@ impl Default for ApMpParams {
 }
 
 impl ApMpParams {
+    /// The MPC block of these parameters.
+    pub fn mpc(&self) -> MpcParams {
+        MpcParams {
+            horizon: self.horizon,
+            block: self.block,
+            sqp_iterations: self.sqp_iterations,
+            trust_region: self.trust_region,
+            rho_u: self.rho_u,
+            rho_du: self.rho_du,
+            lateral_accel_max: self.lateral_accel_max,
+            speed_gain: self.speed_gain,
+            gamma: self.gamma,
+            slack_penalty: self.slack_penalty,
+            constraint_stride: self.constraint_stride,
+        }
+    }
+
     /// Checks every field's range; the message names the field (`ap-mp.FIELD`), the value and
     /// what is allowed.
     pub fn validate(&self) -> Result<(), crate::config::FieldError> {
@@ -124,19 +143,7 @@ impl ApMpParams {
         c.within("risk_limit", self.risk_limit, 0.0, 1.0, false)?;
         c.pos("risk_scale", self.risk_scale)?;
         c.noise("process_noise", &self.process_noise)?;
-        c.mpc(
-            self.horizon,
-            self.block,
-            self.sqp_iterations,
-            self.trust_region,
-            self.rho_u,
-            self.rho_du,
-            self.lateral_accel_max,
-            self.speed_gain,
-            self.gamma,
-            self.slack_penalty,
-            self.constraint_stride,
-        )?;
+        c.mpc(&self.mpc())?;
         self.risk().validate().map_err(|mut e| {
             if e.field == "entropy_lookahead" {
                 e.field = "lookahead".into();

@@ -41,7 +41,9 @@ use super::baseline::{
     ClearanceSpec, checked_steps, clearance_rows, ego_variance, gaussian_cvar_factor,
     predict_human, rows_needed,
 };
-use super::mpc::{self, Check, Setting, fallback, mode_qp, observe, rollout, unreset_fallback};
+use super::mpc::{
+    self, Check, MpcParams, Setting, fallback, mode_qp, observe, rollout, unreset_fallback,
+};
 use super::{Observation, Plan, PlanStatus, Planner, PlannerContext};
 use crate::belief::BeliefTracker;
 use crate::belief::modes::ModeLibrary;
@@ -105,6 +107,23 @@ impl Default for CcMpcParams {
 }
 
 impl CcMpcParams {
+    /// The MPC block of these parameters.
+    pub fn mpc(&self) -> MpcParams {
+        MpcParams {
+            horizon: self.horizon,
+            block: self.block,
+            sqp_iterations: self.sqp_iterations,
+            trust_region: self.trust_region,
+            rho_u: self.rho_u,
+            rho_du: self.rho_du,
+            lateral_accel_max: self.lateral_accel_max,
+            speed_gain: self.speed_gain,
+            gamma: self.gamma,
+            slack_penalty: self.slack_penalty,
+            constraint_stride: self.constraint_stride,
+        }
+    }
+
     /// Checks every field's range; the message names the field (`cc-mpc.FIELD`), the value and
     /// what is allowed.
     pub fn validate(&self) -> Result<(), crate::config::FieldError> {
@@ -119,19 +138,7 @@ impl CcMpcParams {
         }
         c.nonneg("margin", self.margin)?;
         c.noise("process_noise", &self.process_noise)?;
-        c.mpc(
-            self.horizon,
-            self.block,
-            self.sqp_iterations,
-            self.trust_region,
-            self.rho_u,
-            self.rho_du,
-            self.lateral_accel_max,
-            self.speed_gain,
-            self.gamma,
-            self.slack_penalty,
-            self.constraint_stride,
-        )
+        c.mpc(&self.mpc())
     }
 
     /// The tightening factor `phi(Phi^-1(1 - eps)) / eps`.

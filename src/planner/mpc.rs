@@ -327,6 +327,31 @@ pub struct GoalProblem<'a> {
     pub iterations: usize,
 }
 
+/// The MPC block of a baseline's table (the keys sit flat in `[ap-ih]`, `[cc-mpc]`, `[ap-mp]`;
+/// each planner's parameters give this view of them, [`Check::mpc`] validates it).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MpcParams {
+    /// Planning horizon (steps).
+    pub horizon: usize,
+    /// Controls held over blocks of this many steps in the QP.
+    pub block: usize,
+    pub sqp_iterations: usize,
+    /// Trust region on the controls (m/s^2).
+    pub trust_region: f64,
+    /// Control effort and smoothness weights.
+    pub rho_u: f64,
+    pub rho_du: f64,
+    pub lateral_accel_max: f64,
+    /// Cruising speed above the initial speed at the intersection (m/s).
+    pub speed_gain: f64,
+    /// Intent persistence of the belief.
+    pub gamma: f64,
+    /// Penalty on the constraint slack (the QP's beta).
+    pub slack_penalty: f64,
+    /// Constraints are imposed every this many steps (and at the horizon).
+    pub constraint_stride: usize,
+}
+
 /// What [`solve_goal`] found.
 #[derive(Debug, Clone)]
 pub struct GoalPlan {
@@ -465,21 +490,20 @@ impl Check<'_> {
     }
 
     /// The MPC fields every baseline has.
-    #[allow(clippy::too_many_arguments)]
-    pub fn mpc(
-        &self,
-        horizon: usize,
-        block: usize,
-        sqp_iterations: usize,
-        trust_region: f64,
-        rho_u: f64,
-        rho_du: f64,
-        lateral_accel_max: f64,
-        speed_gain: f64,
-        gamma: f64,
-        slack_penalty: f64,
-        constraint_stride: usize,
-    ) -> Result<(), FieldError> {
+    pub fn mpc(&self, m: &MpcParams) -> Result<(), FieldError> {
+        let MpcParams {
+            horizon,
+            block,
+            sqp_iterations,
+            trust_region,
+            rho_u,
+            rho_du,
+            lateral_accel_max,
+            speed_gain,
+            gamma,
+            slack_penalty,
+            constraint_stride,
+        } = *m;
         self.count("horizon", horizon, 1, 255, " steps")?;
         self.count("block", block, 1, horizon, " (at most horizon)")?;
         self.count("sqp_iterations", sqp_iterations, 1, 20, "")?;
