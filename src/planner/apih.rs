@@ -47,9 +47,7 @@
 //! mean prediction, m; >= 0 keeps the margin), `slack`, `qp_failures`, `qp_ms`.
 
 use super::baseline::{ClearanceSpec, checked_steps, clearance_rows, predict_human, rows_needed};
-use super::mpc::{
-    self, Check, MpcParams, Setting, fallback, mode_qp, observe, rollout, unreset_fallback,
-};
+use super::mpc::{self, Check, Setting, fallback, mode_qp, observe, rollout, unreset_fallback};
 use super::{Observation, Plan, PlanStatus, Planner, PlannerContext};
 use crate::belief::BeliefTracker;
 use crate::belief::modes::ModeLibrary;
@@ -98,6 +96,8 @@ pub struct ApIhParams {
     pub constraint_stride: usize,
 }
 
+mpc_block!(ApIhParams);
+
 impl Default for ApIhParams {
     fn default() -> Self {
         Self {
@@ -124,23 +124,6 @@ impl Default for ApIhParams {
 }
 
 impl ApIhParams {
-    /// The MPC block of these parameters.
-    pub fn mpc(&self) -> MpcParams {
-        MpcParams {
-            horizon: self.horizon,
-            block: self.block,
-            sqp_iterations: self.sqp_iterations,
-            trust_region: self.trust_region,
-            rho_u: self.rho_u,
-            rho_du: self.rho_du,
-            lateral_accel_max: self.lateral_accel_max,
-            speed_gain: self.speed_gain,
-            gamma: self.gamma,
-            slack_penalty: self.slack_penalty,
-            constraint_stride: self.constraint_stride,
-        }
-    }
-
     /// Checks every field's range; the message names the field (`ap-ih.FIELD`), the value and
     /// what is allowed.
     pub fn validate(&self) -> Result<(), crate::config::FieldError> {

@@ -44,9 +44,7 @@
 //! evaluator (a backend that cannot hold the model) every step falls back, saying why.
 
 use super::baseline::{HumanPrediction, checked_steps, ego_variance, predict_human};
-use super::mpc::{
-    self, Check, MpcParams, Setting, fallback, mode_qp, observe, rollout, unreset_fallback,
-};
+use super::mpc::{self, Check, Setting, fallback, mode_qp, observe, rollout, unreset_fallback};
 use super::{Observation, Plan, PlanStatus, Planner, PlannerContext};
 use crate::backend::Backend;
 use crate::belief::BeliefTracker;
@@ -92,6 +90,8 @@ pub struct ApMpParams {
     pub process_noise: [f64; 4],
 }
 
+mpc_block!(ApMpParams);
+
 impl Default for ApMpParams {
     fn default() -> Self {
         let r = RiskParams::default();
@@ -118,23 +118,6 @@ impl Default for ApMpParams {
 }
 
 impl ApMpParams {
-    /// The MPC block of these parameters.
-    pub fn mpc(&self) -> MpcParams {
-        MpcParams {
-            horizon: self.horizon,
-            block: self.block,
-            sqp_iterations: self.sqp_iterations,
-            trust_region: self.trust_region,
-            rho_u: self.rho_u,
-            rho_du: self.rho_du,
-            lateral_accel_max: self.lateral_accel_max,
-            speed_gain: self.speed_gain,
-            gamma: self.gamma,
-            slack_penalty: self.slack_penalty,
-            constraint_stride: self.constraint_stride,
-        }
-    }
-
     /// Checks every field's range; the message names the field (`ap-mp.FIELD`), the value and
     /// what is allowed.
     pub fn validate(&self) -> Result<(), crate::config::FieldError> {

@@ -41,9 +41,7 @@ use super::baseline::{
     ClearanceSpec, checked_steps, clearance_rows, ego_variance, gaussian_cvar_factor,
     predict_human, rows_needed,
 };
-use super::mpc::{
-    self, Check, MpcParams, Setting, fallback, mode_qp, observe, rollout, unreset_fallback,
-};
+use super::mpc::{self, Check, Setting, fallback, mode_qp, observe, rollout, unreset_fallback};
 use super::{Observation, Plan, PlanStatus, Planner, PlannerContext};
 use crate::belief::BeliefTracker;
 use crate::belief::modes::ModeLibrary;
@@ -84,6 +82,8 @@ pub struct CcMpcParams {
     pub process_noise: [f64; 4],
 }
 
+mpc_block!(CcMpcParams);
+
 impl Default for CcMpcParams {
     fn default() -> Self {
         Self {
@@ -107,23 +107,6 @@ impl Default for CcMpcParams {
 }
 
 impl CcMpcParams {
-    /// The MPC block of these parameters.
-    pub fn mpc(&self) -> MpcParams {
-        MpcParams {
-            horizon: self.horizon,
-            block: self.block,
-            sqp_iterations: self.sqp_iterations,
-            trust_region: self.trust_region,
-            rho_u: self.rho_u,
-            rho_du: self.rho_du,
-            lateral_accel_max: self.lateral_accel_max,
-            speed_gain: self.speed_gain,
-            gamma: self.gamma,
-            slack_penalty: self.slack_penalty,
-            constraint_stride: self.constraint_stride,
-        }
-    }
-
     /// Checks every field's range; the message names the field (`cc-mpc.FIELD`), the value and
     /// what is allowed.
     pub fn validate(&self) -> Result<(), crate::config::FieldError> {

@@ -26,6 +26,31 @@ macro_rules! diagnostic_slots {
     (@consts $i:expr;) => {};
 }
 
+/// Gives a baseline's parameter table (whose MPC keys sit flat in its TOML table) its view as
+/// the shared MPC block, [`mpc::MpcParams`].
+macro_rules! mpc_block {
+    ($params:ty) => {
+        impl $params {
+            /// The MPC block of these parameters.
+            pub fn mpc(&self) -> $crate::planner::mpc::MpcParams {
+                $crate::planner::mpc::MpcParams {
+                    horizon: self.horizon,
+                    block: self.block,
+                    sqp_iterations: self.sqp_iterations,
+                    trust_region: self.trust_region,
+                    rho_u: self.rho_u,
+                    rho_du: self.rho_du,
+                    lateral_accel_max: self.lateral_accel_max,
+                    speed_gain: self.speed_gain,
+                    gamma: self.gamma,
+                    slack_penalty: self.slack_penalty,
+                    constraint_stride: self.constraint_stride,
+                }
+            }
+        }
+    };
+}
+
 pub mod apih;
 pub mod apmp;
 pub mod baseline;
