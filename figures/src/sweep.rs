@@ -2,8 +2,8 @@
 //! keys, and a metric against one swept key (one line per group, with intervals). Both are
 //! written as `{stem}.png` and `{stem}.svg`, both or neither.
 
-use super::paper::{refuse, write_pair};
-use super::{Drawing, FONT, PlotError, err};
+use crate::PlotError;
+use crate::panel::{Drawing, FONT, Format, err, refuse, write_pair};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
@@ -68,7 +68,7 @@ impl Drawing for Heatmap {
     fn draw<DB: DrawingBackend>(
         &self,
         root: &DrawingArea<DB, Shift>,
-        _format: super::Format,
+        _format: Format,
     ) -> Result<(), String> {
         root.fill(&WHITE).map_err(err)?;
         let finite: Vec<f64> = self
@@ -239,7 +239,7 @@ impl Drawing for LinePlot {
     fn draw<DB: DrawingBackend>(
         &self,
         root: &DrawingArea<DB, Shift>,
-        _format: super::Format,
+        _format: Format,
     ) -> Result<(), String> {
         root.fill(&WHITE).map_err(err)?;
         let pts = || {
