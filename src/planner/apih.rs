@@ -28,7 +28,7 @@
 //! while `max_i pi_i < confidence` (and for at most `probe_time_max` s), applying the first
 //! control of the best admissible candidate at each step (receding horizon), then switches to
 //! influencing for good: the steering QP toward the most likely intent's ego target
-//! ([`mode_target`], the same targets as `ours`) with linearised clearance rows against that
+//! ([`mode_target`](super::mpc::mode_target), the same targets as `ours`) with linearised clearance rows against that
 //! intent's *mean* prediction with the deterministic margin (no covariance, no CVaR, no Monte
 //! Carlo), two sequential-convex iterations per step. When no probe is admissible it influences
 //! for that step.

@@ -17,7 +17,7 @@
 //! lookahead and its gradient from the Monte Carlo evaluator (through
 //! [`crate::backend::Backend`], on the CPU or wgpu like `ours`), estimated once per step at the
 //! warm-start plan. The task is the steering QP toward the most likely mode's ego target
-//! ([`mode_target`]). The risk at step t is
+//! ([`mode_target`](super::mpc::mode_target)). The risk at step t is
 //!
 //! ```text
 //! R_t = sum_i omega_i exp(-W2(N(p_ego,t, S_ego,t), N(p_i,t, S_i,t))^2 / 2)

@@ -5,7 +5,7 @@
 //! the engine's machinery rather than their own copies of it:
 //!
 //! * the belief: [`crate::belief::BeliefTracker`] over the shipped mode library (`cc-mpc`) or
-//!   its flattened version, one mode per intent ([`ModeLibrary::flattened`]: `ap-ih`, `ap-mp`),
+//!   its flattened version, one mode per intent ([`ModeLibrary::flattened`](crate::belief::ModeLibrary::flattened): `ap-ih`, `ap-mp`),
 //!   updated by Algorithm 1 from every mode's Kalman-filter likelihood;
 //! * the prediction: each mode's response model (`crate::belief::modes`) run forward from the
 //!   mode's filter along the ego's plan, as a Gaussian over the human's position and speed
@@ -14,7 +14,7 @@
 //!   target, smoothness, bounds, trust region), with the baselines' constraints as extra soft
 //!   linear rows ([`LinearRow`]) on the path-frame model, which is linear, so the ego's part of
 //!   every constraint is exact and only the human's prediction is fixed at the nominal plan;
-//! * the targets: [`mode_target`], the rule of `ours` (the mode's `ego_target` placed ahead of or
+//! * the targets: [`mode_target`](super::mpc::mode_target), the rule of `ours` (the mode's `ego_target` placed ahead of or
 //!   behind the human's predicted position, or past / before the conflict zone), with one
 //!   addition for planners that follow a single mode's target rather than a mixture: in the
 //!   merge a "behind" target the ego can no longer drop back to (braking at 60% of its limit over
@@ -43,7 +43,7 @@
 //! deviation (`k = 0` for `ap-ih`, the Gaussian CVaR factor of [`gaussian_cvar_factor`] for
 //! `cc-mpc`).
 //!
-//! A baseline whose solves all fail falls back to braking in its lane ([`fallback`]), as `ours`
+//! A baseline whose solves all fail falls back to braking in its lane ([`fallback`](super::mpc::fallback)), as `ours`
 //! does, and says why. What every planner shares (the scenario setting, the fallback, the warm
 //! start, the targets, the per-mode QP, the parameter checks) is the shared MPC core,
 //! [`super::mpc`].

@@ -428,7 +428,7 @@ pub fn solve_goal(
 
 /// Range checks of the baselines' parameter tables; messages name `table.field`, the value and
 /// what is allowed (as `[ours]`'s do).
-pub(crate) struct Check<'a>(pub &'a str);
+pub struct Check<'a>(pub &'a str);
 
 impl Check<'_> {
     fn err(&self, f: &str, v: String, allowed: &str) -> Result<(), FieldError> {
