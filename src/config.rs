@@ -136,16 +136,6 @@ fn prefix(source_name: &str) -> String {
     }
 }
 
-impl ConfigError {
-    /// The offending field, where the error names one.
-    pub fn field(&self) -> Option<&FieldError> {
-        match self {
-            Self::Field { error, .. } => Some(error),
-            _ => None,
-        }
-    }
-}
-
 /// Where a file's text came from: its name in errors, and the folder its relative paths (a
 /// sweep's `planner_config`, a planner file's `modes`) are resolved against.
 #[derive(Debug, Clone, PartialEq, Eq)]

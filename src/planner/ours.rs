@@ -54,7 +54,6 @@ use crate::config::FieldError;
 use crate::risk::{
     CostParams, CpuEvaluator, Evaluation, Evaluator, Request, RequestKey, RiskParams, Snapshot,
 };
-use crate::scenario::Geometry;
 use crate::steering::qp::{QpData, SteeringQp};
 use crate::vehicle::{PathControl, PathState};
 use serde::{Deserialize, Serialize};
@@ -267,6 +266,8 @@ pub struct OursPlanner {
     name: String,
     params: OursParams,
     library: ModeLibrary,
+    /// Where each diagnostic sits (from the library's shape).
+    slots: Slots,
     /// Where the evaluator runs.
     backend: Backend,
     /// The evaluator's model (set by `reset`): its interaction geometry, dt and sensor noise
@@ -274,7 +275,6 @@ pub struct OursPlanner {
     model: Option<CpuEvaluator>,
     /// The evaluator of `model` on `backend` (set by `reset`), or why it could not be made.
     evaluator: Option<Result<Box<dyn Evaluator>, String>>,
-    geometry: Option<Geometry>,
     /// What the shared MPC core needs of the scenario (set by `reset`).
     setting: Option<Setting>,
     tracker: BeliefTracker,
@@ -287,7 +287,6 @@ pub struct OursPlanner {
     places: Vec<Option<Place>>,
     cruise_speed: f64,
     limits: crate::vehicle::EgoLimits,
-    length: f64,
     seed: u64,
     trial: u32,
     /// Timing of the last step.
@@ -353,11 +352,11 @@ impl OursPlanner {
         Self {
             name: name.to_string(),
             params,
+            slots: Slots::of(&library),
             library,
             backend: Backend::Cpu,
             model: None,
             evaluator: None,
-            geometry: None,
             setting: None,
             tracker,
             qps: Vec::new(),
@@ -374,7 +373,6 @@ impl OursPlanner {
                 yaw_rate_max: 0.6,
                 speed_max: 20.0,
             },
-            length: 4.5,
             seed: 0,
             trial: 0,
             timing: StepTiming::default(),
@@ -444,16 +442,14 @@ impl Planner for OursPlanner {
     }
 
     fn diagnostic_names(&self) -> Vec<String> {
-        Slots::of(&self.library).names(&self.library)
+        self.slots.names(&self.library)
     }
 
     fn reset(&mut self, ctx: &PlannerContext<'_>) {
         let sc = ctx.scenario;
         let p = self.params;
-        self.geometry = Some(sc.geometry);
         self.setting = Some(Setting::of(sc));
         self.limits = sc.limits;
-        self.length = sc.footprint.length;
         self.seed = ctx.seed;
         self.trial = ctx.trial;
         let mut model = CpuEvaluator::for_scenario(sc, p.risk(), self.library.clone(), p.gamma);
@@ -516,10 +512,7 @@ impl Planner for OursPlanner {
     fn plan(&mut self, obs: &Observation<'_>, diag: &mut [f64]) -> Plan {
         let started = std::time::Instant::now();
         let xi = obs.ego_path;
-        let lane_d = match self.geometry {
-            Some(Geometry::Merge(g)) if xi.d > g.boundary_d() => g.target_d(),
-            _ => 0.0,
-        };
+        let lane_d = self.setting.as_ref().map_or(0.0, |s| s.lane_d(&xi));
         // The evaluator and its model are lent to the steps below (and put back at the end).
         let (evaluator, model) = match (self.evaluator.take(), self.model.take()) {
             (Some(Ok(ev)), Some(model)) => (ev, model),
@@ -739,7 +732,6 @@ impl OursPlanner {
             &mut clock,
         );
         let (mixed, total) = self.mix(&weighted, &targets, &solved);
-        let slots = Slots::of(&self.library);
         let mut d = self.diagnostics(&weighted, &solved, probe.as_ref(), model);
         if total <= 0.0 {
             d.eval_ms = 1e3 * clock.eval;
@@ -753,7 +745,7 @@ impl OursPlanner {
                 ),
             );
             d.effort = plan.control.a_s.hypot(plan.control.a_d);
-            d.write(&slots, diag);
+            d.write(&self.slots, diag);
             self.last_control = plan.control;
             return plan;
         }
@@ -761,7 +753,7 @@ impl OursPlanner {
         d.effort = u0.a_s.hypot(u0.a_d);
         d.eval_ms = 1e3 * clock.eval;
         d.qp_ms = 1e3 * clock.qp;
-        d.write(&slots, diag);
+        d.write(&self.slots, diag);
         self.timing = StepTiming {
             evaluation: clock.eval,
             qp: clock.qp,

@@ -7,7 +7,7 @@
 //! value and what is allowed.
 
 pub use crate::config::ConfigError;
-use crate::config::{ConfigFile, FieldError, Source};
+use crate::config::{Choice, ConfigFile, FieldError, Source};
 pub use crate::human::config::{HumanConfig, HumanTypeConfig};
 use serde::Deserialize;
 use std::fmt;
@@ -601,7 +601,7 @@ impl ConfigFile for ScenarioConfig {
             None => {
                 return Err(FieldError::message(
                     "scenario",
-                    "missing (allowed: \"merge\", \"intersection\")",
+                    format!("missing (allowed: {})", ScenarioKind::names()),
                 ));
             }
             Some(toml::Value::String(s)) if s == "merge" => ScenarioKind::Merge,
@@ -610,7 +610,7 @@ impl ConfigFile for ScenarioConfig {
                 return Err(FieldError::new(
                     "scenario",
                     v,
-                    "one of \"merge\", \"intersection\"",
+                    format!("one of {}", ScenarioKind::names()),
                 ));
             }
         };
