@@ -9,7 +9,7 @@
 
 use beliefsteer::belief::modes::ModeLibrary;
 use beliefsteer::risk::{CpuEvaluator, Evaluator, Request, RequestKey, RiskParams, Snapshot};
-use beliefsteer::scenario::{Scenario, ScenarioKind};
+use beliefsteer::scenario::{Interaction, Scenario, ScenarioKind};
 use beliefsteer::vehicle::{PathControl, PathState};
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
@@ -19,8 +19,8 @@ fn setup(kind: ScenarioKind) -> (CpuEvaluator, Snapshot, Vec<PathControl>) {
     let library = ModeLibrary::builtin();
     let params = RiskParams::default();
     let nm = library.num_modes();
-    let (ego, human_s, human_v) = match kind {
-        ScenarioKind::Merge => (
+    let (ego, human_s, human_v) = match sc.interaction() {
+        Interaction::Merge { .. } => (
             PathState {
                 s: -10.0,
                 s_dot: 9.0,
@@ -30,7 +30,7 @@ fn setup(kind: ScenarioKind) -> (CpuEvaluator, Snapshot, Vec<PathControl>) {
             -14.0,
             10.0,
         ),
-        ScenarioKind::Intersection => (
+        Interaction::Crossing { .. } => (
             PathState {
                 s: -13.0,
                 s_dot: 5.0,

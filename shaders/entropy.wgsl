@@ -90,23 +90,6 @@ fn dlogmul(a: D, b: D) -> D {
     return dadd(a, b);
 }
 
-// The pressure over duals (the same function as pressure_value).
-fn dpressure(x0: D, x1: D, x2: D, x3: D, sh: D, vh: D) -> D {
-    if params.crossing == 0u {
-        let lat = dsigm(dscale(daddc(dadd(x2, dscale(x3, params.feat0.x)), -params.geom.x), 1.0 / params.feat0.y));
-        let adv = dsigm(dscale(dsub(x0, sh), 1.0 / params.feat0.z));
-        return dmul(lat, adv);
-    }
-    let c2 = params.feat1.z * params.feat1.z;
-    let te = ddiv(daddc(dscale(x0, -1.0), params.geom.x), dsqrt(daddc(dmul(x1, x1), c2)));
-    let th = ddiv(daddc(dscale(sh, -1.0), params.geom.z), dsqrt(daddc(dmul(vh, vh), c2)));
-    let adv = dsigm(dscale(dsub(th, te), 1.0 / params.feat0.w));
-    let near = dsigm(dscale(daddc(dscale(te, -1.0), params.feat1.x), 1.0 / params.feat1.y));
-    let ego_in = dsigm(daddc(dscale(x0, -1.0), params.geom.y));
-    let human_in = dsigm(daddc(dscale(sh, -1.0), params.geom.w));
-    return dscale(dmul(dmul(dmul(adv, near), ego_in), human_in), params.feat1.w);
-}
-
 // log(gamma e^x + (1 - gamma) c), the persistence mixing.
 fn forget(x: D, gamma: f32, c: f32) -> D {
     if gamma >= 1.0 {

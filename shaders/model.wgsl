@@ -1,6 +1,8 @@
-// The evaluator's model: its parameters and buffers, the ego's pressure on the conflict and the
-// step cost, as in src/human/modes.rs and src/risk/rollout.rs. Composed after rng.wgsl and
-// before cvar.wgsl and entropy.wgsl (one module, two entry points, one bind group layout).
+// The evaluator's model: its parameters and buffers and the helpers every conflict kind uses.
+// Composed after rng.wgsl and before the conflict kind's functions (conflict_*.wgsl: the ego's
+// pressure on the conflict and the step cost, as in src/belief/modes.rs and
+// src/risk/rollout.rs), cvar.wgsl and entropy.wgsl (one module per conflict kind, two entry
+// points, one bind group layout).
 //
 // Positions arrive shifted by the host so that f32 keeps them precise: in the merge both cars'
 // longitudinal positions are relative to the human's at the snapshot, at the crossing each is
@@ -37,7 +39,7 @@ struct Params {
     entropy_samples: u32,
     num_modes: u32,
     num_intents: u32,
-    crossing: u32,
+    _reserved: u32,
     feedback_steps: u32,
     result_stride: u32,
     _pad0: u32,
@@ -50,7 +52,7 @@ struct Params {
     noise: vec4<f32>,
     // (safe_gap, scale, smoothing, lateral_scale)
     cost: vec4<f32>,
-    // Merge: (line_d, 0, 0, 0). Crossing: (ego entry, ego exit, human entry, human exit).
+    // The conflict kind's constants (src/scenario/conflict.rs, Interaction::gpu_geometry).
     geom: vec4<f32>,
     // (length, width, 0, 0)
     body: vec4<f32>,
@@ -123,104 +125,9 @@ struct Pressure {
     d_human: vec2<f32>,
 }
 
-fn pressure(x: vec4<f32>, sh: f32, vh: f32) -> Pressure {
-    var p: Pressure;
-    if params.crossing == 0u {
-        let line_d = params.geom.x;
-        let lat = sigm((x.z + x.w * params.feat0.x - line_d) / params.feat0.y);
-        let adv = sigm((x.x - sh) / params.feat0.z);
-        p.value = lat * adv;
-        let dlat = adv * lat * (1.0 - lat) / params.feat0.y;
-        let dadv = lat * adv * (1.0 - adv) / params.feat0.z;
-        p.d_ego = vec4<f32>(dadv, 0.0, dlat, dlat * params.feat0.x);
-        p.d_human = vec2<f32>(-dadv, 0.0);
-        return p;
-    }
-    let c2 = params.feat1.z * params.feat1.z;
-    let qe = sqrt(x.y * x.y + c2);
-    let qh = sqrt(vh * vh + c2);
-    let te = (params.geom.x - x.x) / qe;
-    let th = (params.geom.z - sh) / qh;
-    let adv = sigm((th - te) / params.feat0.w);
-    let near = sigm((params.feat1.x - te) / params.feat1.y);
-    let ego_in = sigm(params.geom.y - x.x);
-    let human_in = sigm(params.geom.w - sh);
-    let cx = params.feat1.w;
-    p.value = adv * near * ego_in * human_in * cx;
-    let dadv = adv * (1.0 - adv) / params.feat0.w;
-    let dnear = near * (1.0 - near) / params.feat1.y;
-    let gates = cx * ego_in * human_in;
-    let d_te = gates * (-near * dadv - adv * dnear);
-    let d_th = gates * near * dadv;
-    let d_ein = -cx * adv * near * human_in * ego_in * (1.0 - ego_in);
-    let d_hin = -cx * adv * near * ego_in * human_in * (1.0 - human_in);
-    let dte_ds = -1.0 / qe;
-    let dte_dv = -te * x.y / (qe * qe);
-    let dth_ds = -1.0 / qh;
-    let dth_dv = -th * vh / (qh * qh);
-    p.d_ego = vec4<f32>(d_te * dte_ds + d_ein, d_te * dte_dv, 0.0, 0.0);
-    p.d_human = vec2<f32>(d_th * dth_ds + d_hin, d_th * dth_dv);
-    return p;
-}
-
-// The pressure's value alone (the rollouts' forward pass).
-fn pressure_value(x: vec4<f32>, sh: f32, vh: f32) -> f32 {
-    if params.crossing == 0u {
-        let lat = sigm((x.z + x.w * params.feat0.x - params.geom.x) / params.feat0.y);
-        let adv = sigm((x.x - sh) / params.feat0.z);
-        return lat * adv;
-    }
-    let c2 = params.feat1.z * params.feat1.z;
-    let te = (params.geom.x - x.x) / sqrt(x.y * x.y + c2);
-    let th = (params.geom.z - sh) / sqrt(vh * vh + c2);
-    let adv = sigm((th - te) / params.feat0.w);
-    let near = sigm((params.feat1.x - te) / params.feat1.y);
-    return adv * near * sigm(params.geom.y - x.x) * sigm(params.geom.w - sh) * params.feat1.w;
-}
-
-// One step's cost at the state after it.
-fn step_cost(x: vec4<f32>, sh: f32) -> f32 {
-    let eps2 = params.cost.z * params.cost.z;
-    if params.crossing == 0u {
-        let ds = x.x - sh;
-        let gap = sqrt(ds * ds + eps2) - params.body.x;
-        let lane_center = 2.0 * params.geom.x;
-        let w = sigm((x.z - (lane_center - params.body.y)) / params.cost.w);
-        return w * exp((params.cost.x - gap) / params.cost.y);
-    }
-    let de = x.x - 0.5 * (params.geom.x + params.geom.y);
-    let dh = sh - 0.5 * (params.geom.z + params.geom.w);
-    let gap = sqrt(de * de + dh * dh + eps2) - 0.5 * (params.body.x + params.body.y);
-    return exp((params.cost.x - gap) / params.cost.y);
-}
-
 // The cost's gradient over (s, s_dot, d, d_dot) (in .ego) and s_h (in .sh).
 struct CostGrad {
     ego: vec4<f32>,
     sh: f32,
 }
 
-fn step_cost_grad(x: vec4<f32>, sh: f32) -> CostGrad {
-    var g: CostGrad;
-    let eps2 = params.cost.z * params.cost.z;
-    let kappa = params.cost.y;
-    if params.crossing == 0u {
-        let ds = x.x - sh;
-        let r = sqrt(ds * ds + eps2);
-        let gap = r - params.body.x;
-        let lane_center = 2.0 * params.geom.x;
-        let w = sigm((x.z - (lane_center - params.body.y)) / params.cost.w);
-        let e = exp((params.cost.x - gap) / kappa);
-        let d_s = -w * e / kappa * ds / r;
-        g.ego = vec4<f32>(d_s, 0.0, e * w * (1.0 - w) / params.cost.w, 0.0);
-        g.sh = -d_s;
-        return g;
-    }
-    let de = x.x - 0.5 * (params.geom.x + params.geom.y);
-    let dh = sh - 0.5 * (params.geom.z + params.geom.w);
-    let r = sqrt(de * de + dh * dh + eps2);
-    let c = exp((params.cost.x - (r - 0.5 * (params.body.x + params.body.y))) / kappa);
-    g.ego = vec4<f32>(-c / kappa * de / r, 0.0, 0.0, 0.0);
-    g.sh = -c / kappa * dh / r;
-    return g;
-}

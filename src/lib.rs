@@ -8,7 +8,7 @@
 //!
 //! ```no_run
 //! use beliefsteer::prelude::*;
-//! let scenario = Scenario::builtin(ScenarioKind::Merge);
+//! let scenario = Scenario::builtin(ScenarioKind::MERGE);
 //! let mut planner = PlannerKind::Idm.build();
 //! let summary = run_episode(&scenario, planner.as_mut(), 0, 0, &mut []);
 //! println!("{:?} after {:.1} s", summary.metrics.outcome, summary.metrics.duration);
@@ -41,7 +41,8 @@
 //! * [`vehicle`]: the ego's unicycle and path frame, the humans' lane-bound point masses,
 //!   footprints.
 //! * [`human`]: the simulated human drivers (ground truth): the CEI driver and IDM traffic.
-//! * [`scenario`]: scenario files, geometry, the initial-condition sampler, success rules.
+//! * [`scenario`]: the scenario trait and its two modules (merge, intersection): roads, the
+//!   ego's dynamics, starts, rules, the humans they hold, the conflict kinds.
 //! * [`sim`]: the world step, collisions, the paper's metrics.
 //! * [`belief`]: the ego's side of the human: the mode library, the filters, Algorithm 1.
 //! * [`risk`]: rollouts, costs, CVaR, `E[H]` and their gradients: the CPU evaluator.
@@ -77,6 +78,6 @@ pub mod vehicle;
 pub mod prelude {
     pub use crate::episode::{EpisodeSummary, Recorder, Trace, TraceRecorder, run_episode};
     pub use crate::planner::{Observation, Plan, PlanStatus, Planner, PlannerContext, PlannerKind};
-    pub use crate::scenario::{Scenario, ScenarioConfig, ScenarioKind};
+    pub use crate::scenario::{Scenario, ScenarioKind};
     pub use crate::sim::{EpisodeMetrics, Outcome};
 }

@@ -167,8 +167,8 @@ fn baselines_succeed_on_paired_seeds() {
         (PlannerKind::ApMp, 7, 6),
     ] {
         for (sc, min) in [
-            (ScenarioKind::Merge, merge_min),
-            (ScenarioKind::Intersection, cross_min),
+            (ScenarioKind::MERGE, merge_min),
+            (ScenarioKind::INTERSECTION, cross_min),
         ] {
             let v = runs(kind, &config, sc, TRIALS);
             let s = summary(&v);
@@ -206,7 +206,7 @@ fn ap_ih_probes_early_and_stops_once_confident() {
     let p = ApIhParams::default();
     let mut planner = PlannerKind::ApIh.build();
     let (mut probed, mut confident) = (0, 0);
-    for sc in [ScenarioKind::Merge, ScenarioKind::Intersection] {
+    for sc in [ScenarioKind::MERGE, ScenarioKind::INTERSECTION] {
         for trial in 0..4 {
             let r = run(planner.as_mut(), sc, 0, trial);
             let (probing, probe, max_pi, ir) = (
@@ -279,7 +279,7 @@ fn cc_mpc_tightening_factor_is_the_gaussian_cvar() {
     }
     // The planner reports the factor it used.
     let mut planner = PlannerKind::CcMpc.build();
-    let r = run(planner.as_mut(), ScenarioKind::Merge, 0, 0);
+    let r = run(planner.as_mut(), ScenarioKind::MERGE, 0, 0);
     let c = col(&r, "tightening");
     let want = gaussian_cvar_factor(CcMpcParams::default().eps);
     assert!(r.diag.iter().all(|d| d[c] == want));
@@ -322,7 +322,7 @@ fn ap_mp_blocks_probes_above_the_risk_threshold() {
             ..PlannerConfig::default()
         };
         let mut p = PlannerKind::ApMp.build_with(&config);
-        run(p.as_mut(), ScenarioKind::Intersection, 0, 1)
+        run(p.as_mut(), ScenarioKind::INTERSECTION, 0, 1)
     };
     let strict = with(0.0);
     let (b, r) = (col(&strict, "probe_blocked"), col(&strict, "w2_risk"));
@@ -347,7 +347,7 @@ fn ap_mp_blocks_probes_above_the_risk_threshold() {
     let mut p = PlannerKind::ApMp.build();
     let (mut blocked, mut free) = (0, 0);
     for trial in 0..4 {
-        let r = run(p.as_mut(), ScenarioKind::Intersection, 0, trial);
+        let r = run(p.as_mut(), ScenarioKind::INTERSECTION, 0, trial);
         let b = col(&r, "probe_blocked");
         blocked += r.diag.iter().filter(|d| d[b] == 1.0).count();
         free += r.diag.iter().filter(|d| d[b] == 0.0).count();
@@ -361,7 +361,7 @@ fn ap_mp_blocks_probes_above_the_risk_threshold() {
 #[test]
 fn baselines_are_deterministic() {
     for kind in [PlannerKind::ApIh, PlannerKind::CcMpc, PlannerKind::ApMp] {
-        for sc in [ScenarioKind::Merge, ScenarioKind::Intersection] {
+        for sc in [ScenarioKind::MERGE, ScenarioKind::INTERSECTION] {
             let mut a = kind.build();
             let first = run(a.as_mut(), sc, 0, 5).hash;
             // The same planner after another episode, and a fresh one.
@@ -560,8 +560,8 @@ fn tune() {
             }
             let started = std::time::Instant::now();
             let (mv, xv) = (
-                runs(kind, config, ScenarioKind::Merge, trials.clone()),
-                runs(kind, config, ScenarioKind::Intersection, trials.clone()),
+                runs(kind, config, ScenarioKind::MERGE, trials.clone()),
+                runs(kind, config, ScenarioKind::INTERSECTION, trials.clone()),
             );
             if std::env::var("VERBOSE").is_ok() {
                 for (sc, v) in [("merge", &mv), ("intersection", &xv)] {
@@ -607,8 +607,8 @@ fn trace_one() {
         _ => PlannerKind::CcMpc,
     };
     let sc = match std::env::var("SCENARIO").as_deref() {
-        Ok("intersection") => ScenarioKind::Intersection,
-        _ => ScenarioKind::Merge,
+        Ok("intersection") => ScenarioKind::INTERSECTION,
+        _ => ScenarioKind::MERGE,
     };
     let trial: u32 = std::env::var("TRIAL")
         .ok()
@@ -661,7 +661,7 @@ fn step_time() {
         PlannerKind::ApMp,
         PlannerKind::Ours,
     ] {
-        for sc in [ScenarioKind::Merge, ScenarioKind::Intersection] {
+        for sc in [ScenarioKind::MERGE, ScenarioKind::INTERSECTION] {
             let scenario = Scenario::builtin(sc);
             let mut p = kind.build();
             let mut ms: Vec<f64> = Vec::new();
@@ -713,7 +713,7 @@ fn ap_mp_runs_the_same_episodes_on_wgpu() {
     };
     let config = PlannerConfig::default();
     let gpu = Backend::Wgpu(ctx);
-    for sc in [ScenarioKind::Merge, ScenarioKind::Intersection] {
+    for sc in [ScenarioKind::MERGE, ScenarioKind::INTERSECTION] {
         let scenario = Scenario::builtin(sc);
         let mut traces = Vec::new();
         for backend in [&Backend::Cpu, &gpu] {

@@ -89,7 +89,7 @@ fn sd(xs: &[f64]) -> f64 {
 
 #[test]
 fn sensor_noise_has_the_configured_spread_and_ignores_the_planner() {
-    let sc = Scenario::builtin(ScenarioKind::Merge);
+    let sc = Scenario::builtin(ScenarioKind::MERGE);
     let mut all = NoiseProbe::default();
     for trial in 0..40 {
         let mut a = NoiseProbe::default();

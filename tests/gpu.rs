@@ -22,7 +22,7 @@ use beliefsteer::risk::{
     CpuEvaluator, Evaluation, Evaluator, Request, RequestKey, RiskParams, Snapshot,
 };
 use beliefsteer::rng::{CounterRng, Stream, box_muller, philox4x32_10, u01};
-use beliefsteer::scenario::{Scenario, ScenarioKind};
+use beliefsteer::scenario::{Interaction, Scenario, ScenarioKind};
 use beliefsteer::vehicle::{PathControl, PathState};
 use std::sync::{Arc, OnceLock};
 
@@ -105,8 +105,8 @@ fn evaluator(kind: ScenarioKind, params: RiskParams) -> CpuEvaluator {
 /// intersection: both a second or two from the zone), with a random belief and filters that
 /// have seen a few observations.
 fn random_snapshot(kind: ScenarioKind, r: &mut CounterRng, lib: &ModeLibrary) -> Snapshot {
-    let (ego, hs, hv) = match kind {
-        ScenarioKind::Merge => (
+    let (ego, hs, hv) = match Scenario::builtin(kind).interaction() {
+        Interaction::Merge { .. } => (
             PathState {
                 s: r.uniform_in(-40.0, 20.0),
                 s_dot: r.uniform_in(4.0, 14.0),
@@ -116,7 +116,7 @@ fn random_snapshot(kind: ScenarioKind, r: &mut CounterRng, lib: &ModeLibrary) ->
             r.uniform_in(-40.0, 20.0),
             r.uniform_in(3.0, 14.0),
         ),
-        ScenarioKind::Intersection => (
+        Interaction::Crossing { .. } => (
             PathState {
                 s: r.uniform_in(-25.0, 5.0),
                 s_dot: r.uniform_in(0.5, 9.0),
@@ -337,7 +337,7 @@ fn random_requests_agree_with_the_cpu() {
         (1000, 0.1),
     ];
     for (ci, (samples, alpha)) in configs.into_iter().enumerate() {
-        for (ki, kind) in [ScenarioKind::Merge, ScenarioKind::Intersection]
+        for (ki, kind) in [ScenarioKind::MERGE, ScenarioKind::INTERSECTION]
             .into_iter()
             .enumerate()
         {
@@ -377,7 +377,7 @@ fn edge_cases_agree_with_the_cpu() {
     let lib = ModeLibrary::builtin();
     let mut r = rng(77);
     // Ties.
-    for kind in [ScenarioKind::Merge, ScenarioKind::Intersection] {
+    for kind in [ScenarioKind::MERGE, ScenarioKind::INTERSECTION] {
         let params = RiskParams {
             samples: 64,
             alpha: 0.1,
@@ -403,22 +403,22 @@ fn edge_cases_agree_with_the_cpu() {
     }
     // Zero clearance: the ego exactly level with the human, in the lane (merge) or both cars at
     // the conflict point (intersection).
-    for kind in [ScenarioKind::Merge, ScenarioKind::Intersection] {
+    for kind in [ScenarioKind::MERGE, ScenarioKind::INTERSECTION] {
         let cpu = evaluator(kind, RiskParams::default());
         let mut cases = random_cases(kind, 8, 30, 600, 2);
         let sc = Scenario::builtin(kind);
         for c in &mut cases {
-            match kind {
-                ScenarioKind::Merge => {
+            match sc.interaction() {
+                Interaction::Merge { .. } => {
                     c.snapshot.human_s = c.snapshot.ego.s;
                     c.snapshot.ego.d = 3.5;
                 }
-                ScenarioKind::Intersection => {
-                    let beliefsteer::scenario::Geometry::Intersection(g) = sc.geometry else {
-                        unreachable!()
-                    };
-                    c.snapshot.ego.s = 0.5 * (g.ego_zone.0 + g.ego_zone.1);
-                    c.snapshot.human_s = 0.5 * (g.human_zone.0 + g.human_zone.1);
+                Interaction::Crossing {
+                    ego_zone,
+                    human_zone,
+                } => {
+                    c.snapshot.ego.s = 0.5 * (ego_zone.0 + ego_zone.1);
+                    c.snapshot.human_s = 0.5 * (human_zone.0 + human_zone.1);
                 }
             }
         }
@@ -432,12 +432,12 @@ fn edge_cases_agree_with_the_cpu() {
     };
     compare(
         &ctx,
-        &evaluator(ScenarioKind::Merge, params),
-        &random_cases(ScenarioKind::Merge, 3, 30, 700, 0),
+        &evaluator(ScenarioKind::MERGE, params),
+        &random_cases(ScenarioKind::MERGE, 3, 30, 700, 0),
         "Merge S=16384",
     );
     // Feedback gains (a stabilising law on both axes).
-    let mut cpu = evaluator(ScenarioKind::Merge, RiskParams::default());
+    let mut cpu = evaluator(ScenarioKind::MERGE, RiskParams::default());
     cpu.feedback = Some(
         (0..30)
             .map(|t| {
@@ -449,7 +449,7 @@ fn edge_cases_agree_with_the_cpu() {
     compare(
         &ctx,
         &cpu,
-        &random_cases(ScenarioKind::Merge, 10, 30, 800, 3),
+        &random_cases(ScenarioKind::MERGE, 10, 30, 800, 3),
         "Merge feedback",
     );
     // The longest lookahead, a short horizon, an intent with zero probability, no filters.
@@ -459,8 +459,8 @@ fn edge_cases_agree_with_the_cpu() {
         entropy_samples: 100,
         ..RiskParams::default()
     };
-    let cpu = evaluator(ScenarioKind::Intersection, params);
-    let mut cases = random_cases(ScenarioKind::Intersection, 6, 12, 900, 1);
+    let cpu = evaluator(ScenarioKind::INTERSECTION, params);
+    let mut cases = random_cases(ScenarioKind::INTERSECTION, 6, 12, 900, 1);
     for (i, c) in cases.iter_mut().enumerate() {
         if i % 2 == 0 {
             c.snapshot.pi = vec![0.0, 0.6, 0.4];
@@ -495,8 +495,8 @@ fn results_do_not_depend_on_how_a_batch_is_split() {
     let Some(ctx) = context("results_do_not_depend_on_how_a_batch_is_split") else {
         return;
     };
-    let cpu = evaluator(ScenarioKind::Merge, RiskParams::default());
-    let mut cases = random_cases(ScenarioKind::Merge, 61, 30, 1000, 3);
+    let cpu = evaluator(ScenarioKind::MERGE, RiskParams::default());
+    let mut cases = random_cases(ScenarioKind::MERGE, 61, 30, 1000, 3);
     for (i, c) in cases.iter_mut().enumerate() {
         c.cvar = i % 5 != 1;
         c.entropy = c.entropy || !c.cvar;
@@ -545,11 +545,11 @@ fn a_hundred_thousand_requests_in_one_batch() {
         horizon: 10,
         ..RiskParams::default()
     };
-    let cpu = evaluator(ScenarioKind::Intersection, params);
+    let cpu = evaluator(ScenarioKind::INTERSECTION, params);
     let lib = ModeLibrary::builtin();
     let mut r = rng(4242);
     let snapshots: Vec<Snapshot> = (0..50)
-        .map(|_| random_snapshot(ScenarioKind::Intersection, &mut r, &lib))
+        .map(|_| random_snapshot(ScenarioKind::INTERSECTION, &mut r, &lib))
         .collect();
     let plans: Vec<Vec<PathControl>> = (0..50).map(|_| random_plan(10, &mut r)).collect();
     let n = 100_000;
@@ -610,8 +610,8 @@ fn ours_runs_the_same_episodes_on_both_backends() {
     let gpu = Backend::Wgpu(ctx);
     let mut worst: f64 = 0.0;
     let trials = (0..10)
-        .map(|t| (ScenarioKind::Merge, t))
-        .chain((0..4).map(|t| (ScenarioKind::Intersection, t)));
+        .map(|t| (ScenarioKind::MERGE, t))
+        .chain((0..4).map(|t| (ScenarioKind::INTERSECTION, t)));
     for (kind, trial) in trials {
         let (oc, tc) = run(&Backend::Cpu, kind, trial);
         let (og, tg) = run(&gpu, kind, trial);

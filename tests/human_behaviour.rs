@@ -63,7 +63,7 @@ fn before_cut_in(trace: &Trace) -> (Vec<f64>, f64) {
 }
 
 fn ambiguous_trials() -> Vec<u32> {
-    let sc = scenario_with(ScenarioKind::Merge, HumanType::Neutral, Some(0));
+    let sc = scenario_with(ScenarioKind::MERGE, HumanType::Neutral, Some(0));
     (0..200)
         .filter(|&t| {
             let ic = sc.initial_condition(0, t);
@@ -86,8 +86,8 @@ fn commit_early_makes_a_cooperative_human_yield_and_an_aggressive_one_press_on()
         "only {} trials with a gap ahead",
         trials.len()
     );
-    let coop = scenario_with(ScenarioKind::Merge, HumanType::Cooperative, Some(0));
-    let aggr = scenario_with(ScenarioKind::Merge, HumanType::Aggressive, Some(0));
+    let coop = scenario_with(ScenarioKind::MERGE, HumanType::Cooperative, Some(0));
+    let aggr = scenario_with(ScenarioKind::MERGE, HumanType::Aggressive, Some(0));
     let (mut coop_yield, mut coop_merged, mut aggr_kept, mut aggr_softer) = (0, 0, 0, 0);
     let (mut coop_dv, mut aggr_dv) = (0.0, 0.0);
     for &t in &trials {
@@ -146,7 +146,7 @@ fn commit_early_makes_a_cooperative_human_yield_and_an_aggressive_one_press_on()
 
 #[test]
 fn the_same_human_reacts_differently_to_different_egos() {
-    let coop = scenario_with(ScenarioKind::Merge, HumanType::Cooperative, Some(0));
+    let coop = scenario_with(ScenarioKind::MERGE, HumanType::Cooperative, Some(0));
     let trials = ambiguous_trials();
     let mut differ = 0;
     let mut mean_diff = 0.0;
@@ -187,9 +187,12 @@ fn at_the_intersection_only_aggressive_humans_take_the_right_of_way() {
     let mut first = [0usize; 3];
     let trials = 0..100u32;
     for ty in HumanType::ALL {
-        let sc = scenario_with(ScenarioKind::Intersection, ty, None);
-        let (zone_in, ego_out) = match &sc.geometry {
-            beliefsteer::scenario::Geometry::Intersection(g) => (g.human_zone.0, g.ego_zone.1),
+        let sc = scenario_with(ScenarioKind::INTERSECTION, ty, None);
+        let (zone_in, ego_out) = match sc.interaction() {
+            beliefsteer::scenario::Interaction::Crossing {
+                ego_zone,
+                human_zone,
+            } => (human_zone.0, ego_zone.1),
             _ => unreachable!(),
         };
         for t in trials.clone() {

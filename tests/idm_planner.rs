@@ -6,7 +6,7 @@ use beliefsteer::planner::{
     IdmPlanner, IdmPlannerParams, Observation, ObservedVehicle, Planner, PlannerContext,
     PlannerKind,
 };
-use beliefsteer::scenario::{Geometry, Scenario, ScenarioKind};
+use beliefsteer::scenario::{Interaction, Scenario, ScenarioKind};
 use beliefsteer::sim::Outcome;
 use beliefsteer::vehicle::{EgoState, UnicycleCommand};
 
@@ -15,7 +15,7 @@ fn observe<'a>(sc: &Scenario, ego: EgoState, others: &'a [ObservedVehicle]) -> O
         step: 0,
         t: 0.0,
         ego,
-        ego_path: sc.geometry.ego_path().path_state(&ego),
+        ego_path: sc.ego_path().path_state(&ego),
         last_command: UnicycleCommand::default(),
         others,
     }
@@ -33,10 +33,11 @@ fn planner(sc: &Scenario) -> IdmPlanner {
 
 #[test]
 fn merge_gap_acceptance() {
-    let sc = Scenario::builtin(ScenarioKind::Merge);
-    let Geometry::Merge(g) = sc.geometry else {
+    let sc = Scenario::builtin(ScenarioKind::MERGE);
+    let Interaction::Merge { ramp_end, .. } = sc.interaction() else {
         unreachable!()
     };
+    let main_lane = sc.initial_condition(0, 0).humans[0].lane;
     let ego = EgoState {
         x: 10.0,
         y: -3.5,
@@ -45,7 +46,7 @@ fn merge_gap_acceptance() {
     };
     let car = |s: f64, v: f64| ObservedVehicle {
         id: 0,
-        lane: g.main_lane,
+        lane: main_lane,
         s,
         v,
     };
@@ -70,7 +71,7 @@ fn merge_gap_acceptance() {
     assert!(plan.control.a_s < -1.0, "{}", plan.control.a_s);
     // Near the end of the ramp it stops short of it.
     let end = EgoState {
-        x: g.ramp_end - 2.25 - 3.0,
+        x: ramp_end - 2.25 - 3.0,
         y: -3.5,
         heading: 0.0,
         v: 8.0,
@@ -82,45 +83,41 @@ fn merge_gap_acceptance() {
 
 #[test]
 fn intersection_gap_acceptance() {
-    let sc = Scenario::builtin(ScenarioKind::Intersection);
-    let Geometry::Intersection(g) = sc.geometry else {
+    let sc = Scenario::builtin(ScenarioKind::INTERSECTION);
+    let Interaction::Crossing {
+        ego_zone,
+        human_zone,
+    } = sc.interaction()
+    else {
         unreachable!()
     };
+    let cross_lane = sc.initial_condition(0, 0).humans[0].lane;
     // The ego 10 m before its zone at 5 m/s.
     let ego = EgoState {
         x: 1.75,
-        y: g.ego_zone.0 - 10.0,
+        y: ego_zone.0 - 10.0,
         heading: std::f64::consts::FRAC_PI_2,
         v: 5.0,
     };
     let human = |s: f64, v: f64| {
         [ObservedVehicle {
             id: 0,
-            lane: g.cross_lane,
+            lane: cross_lane,
             s,
             v,
         }]
     };
     let mut d = [f64::NAN; 3];
     // The human 60 m away: it enters in 10 s; the ego clears its 18 m in about 2.6 s. Go.
-    let plan = planner(&sc).plan(
-        &observe(&sc, ego, &human(g.human_zone.0 - 60.0, 6.0)),
-        &mut d,
-    );
+    let plan = planner(&sc).plan(&observe(&sc, ego, &human(human_zone.0 - 60.0, 6.0)), &mut d);
     assert_eq!(d[0], 1.0);
     assert!(plan.control.a_s > 0.0);
     // The human arriving in 2 s: stop (IDM toward the stop line brakes).
-    let plan = planner(&sc).plan(
-        &observe(&sc, ego, &human(g.human_zone.0 - 12.0, 6.0)),
-        &mut d,
-    );
+    let plan = planner(&sc).plan(&observe(&sc, ego, &human(human_zone.0 - 12.0, 6.0)), &mut d);
     assert_eq!(d[0], 0.0);
     assert!(plan.control.a_s < -1.0, "{}", plan.control.a_s);
     // The human already past the zone: go.
-    let plan = planner(&sc).plan(
-        &observe(&sc, ego, &human(g.human_zone.1 + 0.1, 6.0)),
-        &mut d,
-    );
+    let plan = planner(&sc).plan(&observe(&sc, ego, &human(human_zone.1 + 0.1, 6.0)), &mut d);
     assert_eq!(d[0], 1.0);
     assert!(plan.control.a_s > 0.0);
 }

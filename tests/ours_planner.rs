@@ -21,7 +21,7 @@ struct Run {
 }
 
 fn run(kind: PlannerKind, trial: u32) -> Run {
-    let sc = Scenario::builtin(ScenarioKind::Merge);
+    let sc = Scenario::builtin(ScenarioKind::MERGE);
     let mut p = kind.build();
     let mut rec = TraceRecorder::default();
     let s = run_episode(&sc, p.as_mut(), 0, trial, &mut [&mut rec]);

@@ -6,7 +6,7 @@ use beliefsteer::risk::rollout::worst_indices;
 use beliefsteer::risk::{
     CpuEvaluator, Evaluation, Evaluator, Request, RequestKey, RiskParams, Snapshot, tail_size,
 };
-use beliefsteer::scenario::{Scenario, ScenarioKind};
+use beliefsteer::scenario::{Interaction, Scenario, ScenarioKind};
 use beliefsteer::vehicle::{PathControl, PathState};
 
 fn evaluator(kind: ScenarioKind, params: RiskParams) -> CpuEvaluator {
@@ -19,9 +19,9 @@ fn evaluator(kind: ScenarioKind, params: RiskParams) -> CpuEvaluator {
 }
 
 fn snapshot(kind: ScenarioKind) -> Snapshot {
-    let (ego, hs, hv) = match kind {
+    let (ego, hs, hv) = match Scenario::builtin(kind).interaction() {
         // Ego on the ramp beside and slightly ahead of the human, drifting toward the lane.
-        ScenarioKind::Merge => (
+        Interaction::Merge { .. } => (
             PathState {
                 s: -10.0,
                 s_dot: 9.0,
@@ -32,7 +32,7 @@ fn snapshot(kind: ScenarioKind) -> Snapshot {
             10.0,
         ),
         // Both about 1.5 s from the conflict zone.
-        ScenarioKind::Intersection => (
+        Interaction::Crossing { .. } => (
             PathState {
                 s: -13.0,
                 s_dot: 5.0,
@@ -271,10 +271,10 @@ fn expected_entropy_and_its_gradient() {
 
 #[test]
 fn results_do_not_depend_on_batching_or_threads() {
-    let ev = evaluator(ScenarioKind::Merge, RiskParams::default());
+    let ev = evaluator(ScenarioKind::MERGE, RiskParams::default());
     let snaps: Vec<Snapshot> = (0..6)
         .map(|k| {
-            let mut s = snapshot(ScenarioKind::Merge);
+            let mut s = snapshot(ScenarioKind::MERGE);
             s.ego.s += k as f64;
             s
         })
@@ -323,7 +323,7 @@ fn results_do_not_depend_on_batching_or_threads() {
 /// that brushes past the human has a lower CVaR than in open loop.
 #[test]
 fn feedback_gains_keep_gradients_exact_and_tighten_the_tail() {
-    let base = evaluator(ScenarioKind::Merge, RiskParams::default());
+    let base = evaluator(ScenarioKind::MERGE, RiskParams::default());
     let p = RiskParams::default();
     let problem = beliefsteer::planner::ours::feedback_problem(
         base.dt,
@@ -342,7 +342,7 @@ fn feedback_gains_keep_gradients_exact_and_tighten_the_tail() {
         feedback: Some(gains),
         ..base.clone()
     };
-    let snap = snapshot(ScenarioKind::Merge);
+    let snap = snapshot(ScenarioKind::MERGE);
     let u = plan(30, 0.8, 0.5);
     let closed = eval(&ev, &snap, 4, &u, false);
     let open = eval(&base, &snap, 4, &u, false);

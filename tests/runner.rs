@@ -10,7 +10,7 @@ fn jobs() -> Vec<Job> {
     let mut v = Vec::new();
     for trial in 0..4 {
         v.push(Job {
-            scenario: ScenarioKind::Merge,
+            scenario: ScenarioKind::MERGE,
             planner: PlannerKind::Ours,
             seed: 11,
             trial,
@@ -19,14 +19,14 @@ fn jobs() -> Vec<Job> {
     }
     for trial in 0..2 {
         v.push(Job {
-            scenario: ScenarioKind::Intersection,
+            scenario: ScenarioKind::INTERSECTION,
             planner: PlannerKind::Ours,
             seed: 11,
             trial,
             point: 0,
         });
         v.push(Job {
-            scenario: ScenarioKind::Intersection,
+            scenario: ScenarioKind::INTERSECTION,
             planner: PlannerKind::Idm,
             seed: 11,
             trial,
@@ -115,7 +115,7 @@ fn records_do_not_depend_on_batch_size_or_threads() {
 fn the_batcher_batches_across_episodes() {
     let jobs: Vec<Job> = (0..4)
         .map(|trial| Job {
-            scenario: ScenarioKind::Merge,
+            scenario: ScenarioKind::MERGE,
             planner: PlannerKind::Ours,
             seed: 11,
             trial,
@@ -124,7 +124,7 @@ fn the_batcher_batches_across_episodes() {
         .collect();
     let batcher = Lockstep::new(Backend::Cpu);
     let backend = Backend::Lockstep(batcher.clone());
-    let sc = Scenario::builtin(ScenarioKind::Merge);
+    let sc = Scenario::builtin(ScenarioKind::MERGE);
     // Four threads, one episode each, in lockstep through the same batcher.
     let records: Vec<EpisodeRecord> = std::thread::scope(|s| {
         let handles: Vec<_> = jobs
@@ -167,7 +167,7 @@ fn each_job_runs_with_its_points_configuration() {
     let configs = vec![PlannerConfig::default(), other];
     let jobs: Vec<Job> = (0..4)
         .map(|i| Job {
-            scenario: ScenarioKind::Merge,
+            scenario: ScenarioKind::MERGE,
             planner: PlannerKind::Ours,
             seed: 3,
             trial: i / 2,
@@ -186,7 +186,7 @@ fn each_job_runs_with_its_points_configuration() {
         },
         |i, r, _| got[i] = Some(r),
     );
-    let sc = Scenario::builtin(ScenarioKind::Merge);
+    let sc = Scenario::builtin(ScenarioKind::MERGE);
     for (j, r) in jobs.iter().zip(&got) {
         let alone = run_job(j, &sc, &configs[j.point as usize], &Backend::Cpu, &mut []);
         assert_eq!(

@@ -31,19 +31,31 @@ fn every_shader_parses_and_validates() {
 /// order of composition).
 #[test]
 fn each_file_validates_on_its_stated_prelude() {
-    let cases = [
-        ("rng", vec![shaders::RNG]),
-        ("rng+model", vec![shaders::RNG, shaders::MODEL]),
-        (
-            "rng+model+cvar",
-            vec![shaders::RNG, shaders::MODEL, shaders::CVAR],
-        ),
-        (
-            "rng+model+entropy",
-            vec![shaders::RNG, shaders::MODEL, shaders::ENTROPY],
-        ),
-        ("rng+draws", vec![shaders::RNG, shaders::DRAWS]),
+    let mut cases = vec![
+        ("rng".to_string(), vec![shaders::RNG]),
+        ("rng+model".to_string(), vec![shaders::RNG, shaders::MODEL]),
+        ("rng+draws".to_string(), vec![shaders::RNG, shaders::DRAWS]),
     ];
+    // A conflict kind's functions build on the model and on the entropy's dual numbers; the
+    // entry points on the model and a conflict kind.
+    for g in shaders::every_kind() {
+        let k = g.kind();
+        let kind = g.wgsl();
+        cases.push((
+            format!("rng+model+{k}+entropy"),
+            vec![shaders::RNG, shaders::MODEL, kind, shaders::ENTROPY],
+        ));
+        cases.push((
+            format!("rng+model+{k}+cvar+entropy"),
+            vec![
+                shaders::RNG,
+                shaders::MODEL,
+                kind,
+                shaders::CVAR,
+                shaders::ENTROPY,
+            ],
+        ));
+    }
     for (name, parts) in cases {
         let m = shaders::ShaderModule {
             name: "case",

@@ -41,6 +41,7 @@
 use crate::autodiff::Real;
 pub use crate::config::ConfigError;
 use crate::config::{ConfigFile, FieldError, Source};
+pub use crate::scenario::Interaction;
 use serde::Deserialize;
 
 /// Where the ego should end up relative to the human under a mode.
@@ -211,41 +212,13 @@ pub struct ModeLibrary {
 /// The shipped library, compiled in.
 pub const MODES_TOML: &str = include_str!("../../experiments/modes.toml");
 
-/// The interaction geometry the pressure feature needs, in the ego's path coordinate and the
-/// human's lane coordinate.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Interaction {
-    /// Shared longitudinal axis; the lane line at lateral `line_d` of the ego's path frame.
-    Merge { line_d: f64 },
-    /// Zone intervals (entry, exit) on the ego's path and the human's lane.
-    Crossing {
-        ego_zone: (f64, f64),
-        human_zone: (f64, f64),
-    },
-}
-
-impl Interaction {
-    /// From a scenario's geometry.
-    pub fn of(geometry: &crate::scenario::Geometry) -> Self {
-        match geometry {
-            crate::scenario::Geometry::Merge(g) => Self::Merge {
-                line_d: g.boundary_d(),
-            },
-            crate::scenario::Geometry::Intersection(g) => Self::Crossing {
-                ego_zone: g.ego_zone,
-                human_zone: g.human_zone,
-            },
-        }
-    }
-}
-
 impl FeatureParams {
     /// The ego's pressure `phi` on the conflict (module docs) from the ego's path state
     /// `(s, s_dot, d, d_dot)` and the human's `(s_h, v_h)`.
     #[inline]
     pub fn pressure<T: Real>(&self, g: &Interaction, ego: &[T; 4], sh: T, vh: T) -> T {
         match *g {
-            Interaction::Merge { line_d } => {
+            Interaction::Merge { line_d, .. } => {
                 let lat = ((ego[2] + ego[3] * self.lateral_lookahead - line_d)
                     / self.lateral_scale)
                     .sigmoid();
@@ -559,7 +532,10 @@ mod tests {
         let lib = ModeLibrary::builtin();
         let f = lib.features;
         let geoms = [
-            Interaction::Merge { line_d: 1.75 },
+            Interaction::Merge {
+                line_d: 1.75,
+                ramp_end: 100.0,
+            },
             Interaction::Crossing {
                 ego_zone: (-5.75, 2.25),
                 human_zone: (-2.25, 5.75),
@@ -607,7 +583,10 @@ mod tests {
     #[test]
     fn filter_likelihoods_in_closed_form_and_braking_reads_cooperative() {
         let lib = ModeLibrary::builtin();
-        let g = Interaction::Merge { line_d: 1.75 };
+        let g = Interaction::Merge {
+            line_d: 1.75,
+            ramp_end: 100.0,
+        };
         let ego = [0.0, 10.0, 3.5, 0.0];
         let (dt, sv) = (0.1, 0.1);
         let r = sv * sv;

@@ -127,7 +127,10 @@ mod tests {
             ego_s in -100.0..100.0f64, ego_d in -1.0..4.0f64,
         ) {
             let lib = ModeLibrary::builtin();
-            for g in [Interaction::Merge { line_d: 1.75 }, Interaction::Crossing { ego_zone: (-5.75, 2.25), human_zone: (-2.25, 5.75) }] {
+            for g in [Interaction::Merge {
+                line_d: 1.75,
+                ramp_end: 100.0,
+            }, Interaction::Crossing { ego_zone: (-5.75, 2.25), human_zone: (-2.25, 5.75) }] {
                 let mut t = BeliefTracker::new(&lib);
                 for &(s, v) in &obs {
                     let ego = PathState { s: ego_s, s_dot: 8.0, d: ego_d, d_dot: 0.0 };
@@ -141,7 +144,10 @@ mod tests {
     #[test]
     fn non_finite_observations_are_refused_and_change_nothing() {
         let lib = ModeLibrary::builtin();
-        let g = Interaction::Merge { line_d: 1.75 };
+        let g = Interaction::Merge {
+            line_d: 1.75,
+            ramp_end: 100.0,
+        };
         let ego = PathState {
             s: 0.0,
             s_dot: 8.0,

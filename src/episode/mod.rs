@@ -24,7 +24,7 @@ use crate::rng::{CounterRng, Stream};
 use crate::scenario::Scenario;
 use crate::sim::metrics::{EpisodeMetrics, MetricsAccumulator, Outcome};
 use crate::sim::world::World;
-use crate::vehicle::{EgoState, HumanState, PathControl, PathState, UnicycleCommand};
+use crate::vehicle::{EgoState, HumanState, Lane, PathControl, PathState, UnicycleCommand};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
@@ -96,9 +96,9 @@ pub fn run_episode(
     });
     let names: Vec<String> = planner.diagnostic_names();
     let mut diagnostics = vec![f64::NAN; names.len()];
-    let frame = scenario.geometry.ego_path();
-    let sensor = scenario.config.sensor();
-    let sim = scenario.config.sim();
+    let frame = scenario.ego_path();
+    let sensor = &scenario.common.sensor;
+    let sim = &scenario.common.sim;
     let settle_steps = (sim.settle_time / scenario.dt).round() as u32;
     let max_steps = scenario.max_steps();
     let gap_of = |w: &World| {
@@ -106,6 +106,20 @@ pub fn run_episode(
         scenario.gap(&w.ego, &h.lane, h.state.s)
     };
     let mut metrics = MetricsAccumulator::new(scenario.dt, gap_of(&world));
+    // The scenario's own metric columns see every recorded state.
+    let mut own = scenario.model.metrics();
+    let mut lanes: Vec<(Lane, HumanState)> = Vec::with_capacity(world.humans.len());
+    let mut observe_own = |w: &World, lanes: &mut Vec<(Lane, HumanState)>| {
+        if own.is_empty() {
+            return;
+        }
+        lanes.clear();
+        lanes.extend(w.humans.iter().map(|h| (h.lane, h.state)));
+        for m in own.iter_mut() {
+            m.observe(w.t, &w.ego, lanes);
+        }
+    };
+    observe_own(&world, &mut lanes);
     let mut observed: Vec<ObservedVehicle> = Vec::with_capacity(world.humans.len());
     let mut humans_before: Vec<HumanState> = Vec::with_capacity(world.humans.len());
     let mut decisions: Vec<CeiDecision> = Vec::with_capacity(world.humans.len());
@@ -157,6 +171,7 @@ pub fn run_episode(
         decisions.clear();
         decisions.extend(world.humans.iter().map(|h| h.last));
         // Check.
+        observe_own(&world, &mut lanes);
         let gap_after = gap_of(&world);
         let fallback = !matches!(plan.status, PlanStatus::Nominal);
         metrics.add_step(
@@ -204,19 +219,25 @@ pub fn run_episode(
             break Outcome::Success;
         }
     };
+    drop(observe_own);
+    let mut episode_metrics = metrics.finish(
+        outcome,
+        match outcome {
+            Outcome::Success => completed_at.map(|(_, t)| t),
+            _ => None,
+        },
+    );
+    episode_metrics.scenario = own
+        .iter()
+        .map(|m| (m.name().to_string(), m.value()))
+        .collect();
     let summary = EpisodeSummary {
-        scenario: scenario.kind().name().to_string(),
+        scenario: scenario.name().to_string(),
         planner: planner.name().to_string(),
         seed,
         trial,
         human_type: init.human_type,
-        metrics: metrics.finish(
-            outcome,
-            match outcome {
-                Outcome::Success => completed_at.map(|(_, t)| t),
-                _ => None,
-            },
-        ),
+        metrics: episode_metrics,
     };
     humans_before.clear();
     humans_before.extend(world.humans.iter().map(|h| h.state));

@@ -14,7 +14,7 @@ use crate::belief::modes::{Interaction, ModeLibrary};
 use crate::episode::{Recorder, StepRecord, run_episode};
 use crate::human::cei::HumanType;
 use crate::planner::PlannerKind;
-use crate::scenario::{Scenario, ScenarioConfig, ScenarioKind};
+use crate::scenario::{Scenario, ScenarioKind};
 
 /// Counts of (true type, most likely intent).
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -89,15 +89,10 @@ impl Recorder for Probe<'_> {
 }
 
 /// The scenario with every interacting human of type `ty`.
-pub fn with_type(config: &ScenarioConfig, ty: HumanType) -> Scenario {
-    let mut c = config.clone();
-    let weights = match &mut c {
-        ScenarioConfig::Merge(m) => &mut m.human.type_weights,
-        ScenarioConfig::Intersection(x) => &mut x.human.type_weights,
-    };
-    *weights = [0.0; 3];
+pub fn with_type(scenario: &Scenario, ty: HumanType) -> Scenario {
+    let mut weights = [0.0; 3];
     weights[ty.index()] = 1.0;
-    Scenario::new(c)
+    scenario.with_type_weights(weights)
 }
 
 /// The confusion matrix (module docs).
@@ -109,7 +104,7 @@ pub fn confusion_matrix(
     seed: u64,
     gamma: f64,
 ) -> ConfusionMatrix {
-    let base = ScenarioConfig::builtin(kind);
+    let base = Scenario::builtin(kind);
     let mut counts = [[0u32; 3]; 3];
     for ty in HumanType::ALL {
         let sc = with_type(&base, ty);
@@ -118,9 +113,9 @@ pub fn confusion_matrix(
             let mut probe = Probe {
                 tracker: BeliefTracker::new(library),
                 library,
-                interaction: Interaction::of(&sc.geometry),
+                interaction: sc.interaction(),
                 dt: sc.dt,
-                sensor_sd: sc.config.sensor().velocity_std.max(1e-3),
+                sensor_sd: sc.common.sensor.velocity_std.max(1e-3),
                 gamma,
                 after,
                 verdict: None,

@@ -76,6 +76,12 @@ pub struct EpisodeRecord {
     /// The evaluator backend the episode ran on (`cpu`, `wgpu`; `none` for planners that do not
     /// evaluate).
     pub backend: String,
+    /// The scenario's own metric columns: names and values (empty for the merge and the
+    /// intersection, which have none).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub scenario_metric_names: Vec<String>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub scenario_metrics: Vec<f64>,
 }
 
 impl EpisodeRecord {
@@ -111,6 +117,11 @@ impl EpisodeRecord {
                     .map(|x| x.to_bits())
                     .collect::<Vec<_>>(),
                 self.final_entropy.to_bits(),
+                &self.scenario_metric_names,
+                self.scenario_metrics
+                    .iter()
+                    .map(|x| x.to_bits())
+                    .collect::<Vec<_>>(),
             ),
         )
     }
@@ -193,6 +204,8 @@ pub fn run_job(
         fallback_steps: m.fallback_steps,
         qp_failures: collector.qp_failures,
         duration: m.duration,
+        scenario_metric_names: m.scenario.iter().map(|(n, _)| n.clone()).collect(),
+        scenario_metrics: m.scenario.iter().map(|(_, v)| *v).collect(),
         final_belief: collector.belief,
         belief_intents: collector.intents,
         final_entropy: collector.entropy,
@@ -230,12 +243,11 @@ pub fn run_jobs(
     options: &RunOptions,
     done: impl FnMut(usize, EpisodeRecord, Option<Trace>) + Send,
 ) {
-    let scenarios: Vec<(ScenarioKind, Scenario)> =
-        [ScenarioKind::Merge, ScenarioKind::Intersection]
-            .into_iter()
-            .filter(|k| jobs.iter().any(|j| j.scenario == *k))
-            .map(|k| (k, Scenario::builtin(k)))
-            .collect();
+    let scenarios: Vec<(ScenarioKind, Scenario)> = ScenarioKind::ALL
+        .into_iter()
+        .filter(|k| jobs.iter().any(|j| j.scenario == *k))
+        .map(|k| (k, Scenario::builtin(k)))
+        .collect();
     let lockstep_pays = matches!(backend, Backend::Wgpu(_));
     let batcher = Lockstep::new(backend.clone());
     let lockstep = Backend::Lockstep(batcher.clone());
@@ -251,7 +263,7 @@ pub fn run_jobs(
             let scenario = match options
                 .scenarios
                 .iter()
-                .find(|(p, sc)| *p == job.point && sc.kind() == job.scenario)
+                .find(|(p, sc)| *p == job.point && sc.kind() == Some(job.scenario))
             {
                 Some((_, sc)) => sc,
                 None => {

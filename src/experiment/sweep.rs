@@ -24,8 +24,9 @@
 //! runs, with the key, the value and what is allowed. Points of a cartesian grid are ordered with
 //! the last key varying fastest. Every point runs the same trials of the same seed (paired).
 
+use crate::config::Choice;
 use crate::planner::{PLANNER_TOML, PlannerConfig, PlannerKind};
-use crate::scenario::{PAPER, Scenario, ScenarioConfig, ScenarioKind};
+use crate::scenario::{Scenario, ScenarioKind};
 use serde::Deserialize;
 use std::path::Path;
 
@@ -53,7 +54,7 @@ pub struct RawSweep {
 }
 
 fn both() -> Vec<ScenarioKind> {
-    vec![ScenarioKind::Merge, ScenarioKind::Intersection]
+    ScenarioKind::ALL.to_vec()
 }
 
 fn ours() -> Vec<PlannerKind> {
@@ -128,10 +129,8 @@ impl Point {
     /// The scenario of `kind` at this point.
     pub fn scenario(&self, kind: ScenarioKind) -> Scenario {
         match self.scenario_files.iter().find(|(k, _)| *k == kind) {
-            Some((_, text)) => Scenario::new(
-                ScenarioConfig::from_toml_str(text, "a sweep point")
-                    .expect("validated when the sweep was read"),
-            ),
+            Some((_, text)) => Scenario::from_toml_str(text, "a sweep point")
+                .expect("validated when the sweep was read"),
             None => Scenario::builtin(kind),
         }
     }
@@ -297,11 +296,8 @@ impl ConfigFile for Sweep {
                     let at = match scenario_tables.iter().position(|(k, _)| *k == kind) {
                         Some(i) => i,
                         None => {
-                            let text = match kind {
-                                ScenarioKind::Merge => PAPER.merge,
-                                ScenarioKind::Intersection => PAPER.intersection,
-                            };
-                            let t: toml::Table = text
+                            let t: toml::Table = kind
+                                .builtin_text()
                                 .parse()
                                 .expect("the built-in scenario files are valid TOML (tested)");
                             scenario_tables.push((kind, t));
@@ -336,7 +332,7 @@ impl ConfigFile for Sweep {
                         "point {index}: cannot write its scenario file: {e}"
                     ))
                 })?;
-                ScenarioConfig::from_toml_str(&text, &format!("point {index} ({label})"))
+                Scenario::from_toml_str(&text, &format!("point {index} ({label})"))
                     .map_err(|e| fail(e.to_string()))?;
                 scenario_files.push((kind, text));
             }
@@ -425,20 +421,22 @@ fn scenario_key<'a>(
     rest: &'a str,
     scenarios: &[ScenarioKind],
 ) -> Result<(ScenarioKind, &'a str), String> {
-    let (name, path) = rest.split_once('.').ok_or_else(|| {
-        "a scenario key is `scenario.merge.` or `scenario.intersection.` and a path into that \
-         scenario file (for example `scenario.merge.initial.ego_speed`)"
-            .to_string()
-    })?;
-    let kind = match name {
-        "merge" => ScenarioKind::Merge,
-        "intersection" => ScenarioKind::Intersection,
-        other => {
-            return Err(format!(
-                "no scenario `{other}` (scenarios: `merge`, `intersection`)"
-            ));
-        }
+    let names = || {
+        ScenarioKind::ALL
+            .iter()
+            .map(|k| format!("`{k}`"))
+            .collect::<Vec<_>>()
+            .join(", ")
     };
+    let (name, path) = rest.split_once('.').ok_or_else(|| {
+        format!(
+            "a scenario key is `scenario.`, a scenario's name ({}) and a path into that \
+             scenario file (for example `scenario.merge.initial.ego_speed`)",
+            names()
+        )
+    })?;
+    let kind = ScenarioKind::from_name(name)
+        .ok_or_else(|| format!("no scenario `{name}` (scenarios: {})", names()))?;
     if !scenarios.contains(&kind) {
         return Err(format!("the sweep does not run the {name} scenario"));
     }
@@ -506,7 +504,7 @@ mod tests {
         assert_eq!(s.points.len(), 6);
         assert_eq!(
             s.scenarios,
-            [ScenarioKind::Merge, ScenarioKind::Intersection]
+            [ScenarioKind::MERGE, ScenarioKind::INTERSECTION]
         );
         assert_eq!(s.planners, [PlannerKind::Ours]);
         assert_eq!(s.seed, 2026);
@@ -582,20 +580,21 @@ mod tests {
         assert_eq!(s.points.len(), 2);
         let p = &s.points[1];
         assert_eq!(p.scenario_files.len(), 1);
-        assert_eq!(p.scenario_files[0].0, ScenarioKind::Merge);
-        let merge = p.scenario(ScenarioKind::Merge);
-        let v = merge.config.initial().ego_speed;
-        assert_eq!((v.lo, v.hi), (9.0, 10.0));
+        assert_eq!(p.scenario_files[0].0, ScenarioKind::MERGE);
+        let merge = p.scenario(ScenarioKind::MERGE);
+        let shown = format!("{:?}", merge.model);
+        let set = "ego_speed: Interval { lo: 9.0, hi: 10.0 }";
+        assert!(shown.contains(set), "{shown}");
         // Everything else is the built-in file.
-        let builtin = Scenario::builtin(ScenarioKind::Merge);
+        let builtin = Scenario::builtin(ScenarioKind::MERGE);
         assert_eq!(merge.dt, builtin.dt);
         assert_eq!(
-            merge.config.initial().human_speed,
-            builtin.config.initial().human_speed
+            shown.replace(set, "ego_speed: Interval { lo: 7.0, hi: 10.0 }"),
+            format!("{:?}", builtin.model)
         );
         assert_eq!(
-            format!("{:?}", p.scenario(ScenarioKind::Intersection).config),
-            format!("{:?}", Scenario::builtin(ScenarioKind::Intersection).config)
+            format!("{:?}", p.scenario(ScenarioKind::INTERSECTION).model),
+            format!("{:?}", Scenario::builtin(ScenarioKind::INTERSECTION).model)
         );
         assert_eq!(p.config.ours.alpha, 0.1);
     }

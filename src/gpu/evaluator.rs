@@ -26,7 +26,6 @@ use super::context::GpuContext;
 use super::layout::{
     GpuChunk, GpuDrawParams, GpuMode, GpuParams, GpuRequest, MAX_HORIZON, MAX_INTENTS, MAX_MODES,
 };
-use crate::belief::modes::Interaction;
 use crate::risk::{CpuEvaluator, Evaluation, Evaluator, Request};
 use crate::vehicle::PathControl;
 use std::num::NonZeroU64;
@@ -120,6 +119,8 @@ impl Buffers {
 /// interaction, dt, footprint, sensor noise, gamma, feedback gains).
 pub struct GpuEvaluator {
     ctx: Arc<GpuContext>,
+    /// The pipelines of the model's conflict kind.
+    pipelines: Arc<super::pipelines::EvalPipelines>,
     model: CpuEvaluator,
     base: GpuParams,
     gains: Vec<[f32; 4]>,
@@ -136,17 +137,6 @@ impl std::fmt::Debug for GpuEvaluator {
         f.debug_struct("GpuEvaluator")
             .field("adapter", &self.ctx.report.name)
             .finish()
-    }
-}
-
-/// Where the shaders' coordinates start, per interaction (see `model.wgsl`).
-fn origins(g: &Interaction, human_s: f64) -> (f64, f64) {
-    match *g {
-        Interaction::Merge { .. } => (human_s, human_s),
-        Interaction::Crossing {
-            ego_zone,
-            human_zone,
-        } => (ego_zone.0, human_zone.0),
     }
 }
 
@@ -210,21 +200,8 @@ impl GpuEvaluator {
         for (i, k) in shape.iter().enumerate() {
             sh[i / 4][i % 4] = *k as u32;
         }
-        let (crossing, geom) = match model.interaction {
-            Interaction::Merge { line_d } => (0, [line_d as f32, 0.0, 0.0, 0.0]),
-            Interaction::Crossing {
-                ego_zone,
-                human_zone,
-            } => (
-                1,
-                [
-                    0.0,
-                    (ego_zone.1 - ego_zone.0) as f32,
-                    0.0,
-                    (human_zone.1 - human_zone.0) as f32,
-                ],
-            ),
-        };
+        let geom = model.interaction.gpu_geometry();
+        let pipelines = ctx.pipelines.evaluator(&ctx.device, &model.interaction)?;
         let gains: Vec<[f32; 4]> = model
             .feedback
             .iter()
@@ -239,7 +216,7 @@ impl GpuEvaluator {
             entropy_samples: p.entropy_samples as u32,
             num_modes: nm as u32,
             num_intents: shape.len() as u32,
-            crossing,
+            _reserved: 0,
             feedback_steps: model.feedback.as_ref().map_or(0, |g| g.len() as u32),
             result_stride: 0,
             _pad0: [0; 2],
@@ -269,6 +246,7 @@ impl GpuEvaluator {
         };
         Ok(Self {
             ctx,
+            pipelines,
             model,
             base,
             gains,
@@ -353,7 +331,7 @@ impl GpuEvaluator {
         let (mut cvar_list, mut entropy_list) = (Vec::new(), Vec::new());
         for (i, r) in requests.iter().enumerate() {
             let s = r.snapshot;
-            let (oe, oh) = origins(&self.model.interaction, s.human_s);
+            let (oe, oh) = self.model.interaction.gpu_origins(s.human_s);
             let mut belief = 0u32;
             let has_filters = u32::from(s.filters.len() >= nm);
             if r.entropy {
@@ -506,7 +484,11 @@ impl GpuEvaluator {
             });
             pass.set_bind_group(0, &group0, &[]);
             for (k, (is_cvar, c)) in dispatches.iter().enumerate() {
-                pass.set_pipeline(if *is_cvar { &pl.cvar } else { &pl.entropy });
+                pass.set_pipeline(if *is_cvar {
+                    &self.pipelines.cvar
+                } else {
+                    &self.pipelines.entropy
+                });
                 pass.set_bind_group(1, &group1, &[(k as u64 * slot) as u32]);
                 pass.dispatch_workgroups(c.count, 1, 1);
             }

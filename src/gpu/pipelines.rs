@@ -1,16 +1,51 @@
-//! The compute pipelines and their bind-group layouts, compiled once per device (held by the
-//! [`GpuContext`](super::GpuContext), used by the evaluator's dispatches).
+//! The compute pipelines and their bind-group layouts (held by the
+//! [`GpuContext`](super::GpuContext), used by the evaluator's dispatches). The layouts and the
+//! draws' pipeline are compiled once per device; the evaluator's two pipelines once per device
+//! and conflict kind, when the first evaluator of that kind is created (the kind's WGSL
+//! functions are part of their module, `crate::scenario::conflict`).
 
 use super::{GpuError, shaders};
+use crate::scenario::Interaction;
+use std::sync::{Arc, Mutex};
+
+/// The evaluator's pipelines of one conflict kind.
+pub struct EvalPipelines {
+    pub(super) cvar: wgpu::ComputePipeline,
+    pub(super) entropy: wgpu::ComputePipeline,
+}
 
 /// The compiled pipelines and their layouts.
 pub struct Pipelines {
     pub(super) eval0: wgpu::BindGroupLayout,
     pub(super) eval1: wgpu::BindGroupLayout,
-    pub(super) cvar: wgpu::ComputePipeline,
-    pub(super) entropy: wgpu::ComputePipeline,
+    eval_layout: wgpu::PipelineLayout,
+    /// The evaluator's pipelines by conflict kind, compiled on first use.
+    eval: Mutex<Vec<(&'static str, Arc<EvalPipelines>)>>,
     pub(super) draws_layout: wgpu::BindGroupLayout,
     pub(super) draws: wgpu::ComputePipeline,
+}
+
+fn compute_pipeline(
+    device: &wgpu::Device,
+    layout: &wgpu::PipelineLayout,
+    module: &wgpu::ShaderModule,
+    ep: &str,
+) -> wgpu::ComputePipeline {
+    device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some(ep),
+        layout: Some(layout),
+        module,
+        entry_point: Some(ep),
+        compilation_options: wgpu::PipelineCompilationOptions::default(),
+        cache: None,
+    })
+}
+
+fn compile(device: &wgpu::Device, m: &shaders::ShaderModule) -> wgpu::ShaderModule {
+    device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some(m.name),
+        source: wgpu::ShaderSource::Wgsl(m.source.as_str().into()),
+    })
 }
 
 fn storage(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
@@ -42,14 +77,7 @@ fn uniform(binding: u32, dynamic: bool) -> wgpu::BindGroupLayoutEntry {
 impl Pipelines {
     pub(crate) fn new(device: &wgpu::Device) -> Result<Self, GpuError> {
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let compile = |m: &shaders::ShaderModule| {
-            device.create_shader_module(wgpu::ShaderModuleDescriptor {
-                label: Some(m.name),
-                source: wgpu::ShaderSource::Wgsl(m.source.as_str().into()),
-            })
-        };
-        let eval_module = compile(&shaders::evaluator_module());
-        let draws_module = compile(&shaders::draws_module());
+        let draws_module = compile(device, &shaders::draws_module());
         let eval0 = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("evaluator group 0"),
             entries: &[
@@ -72,18 +100,6 @@ impl Pipelines {
             bind_group_layouts: &[Some(&eval0), Some(&eval1)],
             immediate_size: 0,
         });
-        let pipeline = |layout: &wgpu::PipelineLayout, module: &wgpu::ShaderModule, ep: &str| {
-            device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                label: Some(ep),
-                layout: Some(layout),
-                module,
-                entry_point: Some(ep),
-                compilation_options: wgpu::PipelineCompilationOptions::default(),
-                cache: None,
-            })
-        };
-        let cvar = pipeline(&eval_layout, &eval_module, "cvar_main");
-        let entropy = pipeline(&eval_layout, &eval_module, "entropy_main");
         let draws_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("draws"),
             entries: &[
@@ -98,20 +114,47 @@ impl Pipelines {
             bind_group_layouts: &[Some(&draws_layout)],
             immediate_size: 0,
         });
-        let draws = pipeline(&dl, &draws_module, "draws_main");
+        let draws = compute_pipeline(device, &dl, &draws_module, "draws_main");
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(GpuError::Shader {
-                module: "evaluator".into(),
+                module: "draws".into(),
                 message: e.to_string(),
             });
         }
         Ok(Self {
             eval0,
             eval1,
-            cvar,
-            entropy,
+            eval_layout,
+            eval: Mutex::new(Vec::new()),
             draws_layout,
             draws,
         })
+    }
+
+    /// The evaluator's pipelines for `interaction`'s conflict kind, compiled on first use.
+    pub(crate) fn evaluator(
+        &self,
+        device: &wgpu::Device,
+        interaction: &Interaction,
+    ) -> Result<Arc<EvalPipelines>, GpuError> {
+        let kind = interaction.kind();
+        let mut cache = self.eval.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((_, p)) = cache.iter().find(|(k, _)| *k == kind) {
+            return Ok(p.clone());
+        }
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let module = compile(device, &shaders::evaluator_module(interaction));
+        let p = Arc::new(EvalPipelines {
+            cvar: compute_pipeline(device, &self.eval_layout, &module, "cvar_main"),
+            entropy: compute_pipeline(device, &self.eval_layout, &module, "entropy_main"),
+        });
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(GpuError::Shader {
+                module: format!("evaluator ({kind})"),
+                message: e.to_string(),
+            });
+        }
+        cache.push((kind, p.clone()));
+        Ok(p)
     }
 }

@@ -11,3 +11,12 @@ pub mod idm;
 
 pub use cei::{CeiDriver, CeiParams, ConflictModel, EgoView, HumanType};
 pub use idm::{IdmParams, Leader};
+
+/// How a human vehicle decides (a scenario chooses it for each of its vehicles).
+#[derive(Debug, Clone)]
+pub enum Driver {
+    /// The interacting CEI driver.
+    Cei(Box<CeiDriver>),
+    /// Car following only.
+    Idm(IdmParams),
+}

@@ -51,7 +51,6 @@ use super::mpc::{self, Check, Setting, fallback, mode_qp, observe, rollout, unre
 use super::{Observation, Plan, PlanStatus, Planner, PlannerContext};
 use crate::belief::BeliefTracker;
 use crate::belief::modes::ModeLibrary;
-use crate::scenario::Geometry;
 use crate::steering::qp::{LinearRow, SteeringQp};
 use crate::vehicle::{PathControl, PathState};
 use serde::{Deserialize, Serialize};
@@ -235,9 +234,10 @@ impl ApIhPlanner {
     /// ramp's centre and the nudge toward the lane line.
     fn candidates(&self, setting: &Setting) -> Vec<(f64, f64)> {
         let a = self.params.probe_accel;
-        let lateral: Vec<f64> = match setting.geometry {
-            Geometry::Merge(_) => vec![0.0, self.params.probe_nudge],
-            Geometry::Intersection(_) => vec![0.0],
+        let lateral: Vec<f64> = if setting.interaction.lateral() {
+            vec![0.0, self.params.probe_nudge]
+        } else {
+            vec![0.0]
         };
         let mut v = Vec::new();
         for &d in &lateral {

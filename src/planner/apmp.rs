@@ -184,7 +184,7 @@ fn positions(
     pred: &HumanPrediction,
 ) -> Placed {
     match setting.interaction {
-        Interaction::Merge { line_d } => {
+        Interaction::Merge { line_d, .. } => {
             let (ls, ld) = (setting.length * scale, setting.width * scale);
             Placed {
                 me: [ego[0] / ls, ego[2] / ld],

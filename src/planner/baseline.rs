@@ -269,7 +269,7 @@ pub fn clearance_at(
     };
     let (len, wid) = (setting.length, setting.width);
     match setting.interaction {
-        Interaction::Merge { line_d } => {
+        Interaction::Merge { line_d, .. } => {
             let sd_long = (var_t.0 + pred.var_s).sqrt();
             let sd_lat = var_t.1.sqrt();
             let need = len + m + k * sd_long;
@@ -472,7 +472,7 @@ mod tests {
 
     #[test]
     fn clearance_rows_are_exact_on_the_linear_model() {
-        let sc = Scenario::builtin(crate::scenario::ScenarioKind::Merge);
+        let sc = Scenario::builtin(crate::scenario::ScenarioKind::MERGE);
         let setting = Setting::of(&sc);
         let xi = PathState {
             s: -10.0,

@@ -26,7 +26,7 @@
 
 use super::{Observation, Plan, Planner, PlannerContext};
 use crate::human::idm::{IdmParams, Leader};
-use crate::scenario::{Geometry, IntersectionGeometry, MergeGeometry};
+use crate::scenario::Interaction;
 use crate::vehicle::{EgoLimits, Footprint};
 use serde::{Deserialize, Serialize};
 
@@ -92,7 +92,7 @@ impl Default for IdmPlannerParams {
 #[derive(Debug, Clone)]
 pub struct IdmPlanner {
     params: IdmPlannerParams,
-    geometry: Option<Geometry>,
+    interaction: Option<Interaction>,
     footprint: Footprint,
     limits: EgoLimits,
     idm: IdmParams,
@@ -105,7 +105,7 @@ impl IdmPlanner {
     pub fn new(params: IdmPlannerParams) -> Self {
         Self {
             params,
-            geometry: None,
+            interaction: None,
             footprint: Footprint {
                 length: 4.5,
                 width: 1.8,
@@ -133,7 +133,14 @@ impl IdmPlanner {
             .clamp(-p.lateral_accel_max, p.lateral_accel_max)
     }
 
-    fn plan_merge(&mut self, g: &MergeGeometry, obs: &Observation<'_>, diag: &mut [f64]) -> Plan {
+    /// The merge: `line_d` the lane line, `ramp_end` the end of the ego's lane.
+    fn plan_merge(
+        &mut self,
+        line_d: f64,
+        ramp_end: f64,
+        obs: &Observation<'_>,
+        diag: &mut [f64],
+    ) -> Plan {
         let p = self.params;
         let len = self.footprint.length;
         let xi = obs.ego_path;
@@ -159,7 +166,7 @@ impl IdmPlanner {
             (Some(g), Some(n)) => g >= frac * n,
             _ => true,
         };
-        let in_lane = xi.d > g.boundary_d();
+        let in_lane = xi.d > line_d;
         if !self.committed {
             self.committed = ok(lead_gap, need_lead, 1.0) && ok(lag_gap, need_lag, 1.0);
         } else {
@@ -186,7 +193,7 @@ impl IdmPlanner {
         let mut a = self.idm.accel(v, slot_leader);
         if !in_lane {
             a = a.max(-p.slot_decel_max);
-            let ramp_gap = g.ramp_end - x - 0.5 * len;
+            let ramp_gap = ramp_end - x - 0.5 * len;
             a = a.min(self.idm.accel(
                 v,
                 Some(Leader {
@@ -195,7 +202,7 @@ impl IdmPlanner {
                 }),
             ));
         }
-        let target = if self.committed { g.target_d() } else { 0.0 };
+        let target = if self.committed { 2.0 * line_d } else { 0.0 };
         let a_d = self.lateral(xi.d, xi.d_dot, target);
         diag[0] = f64::from(u8::from(self.committed));
         diag[1] = lead_gap.unwrap_or(f64::NAN);
@@ -205,19 +212,20 @@ impl IdmPlanner {
 
     fn plan_intersection(
         &mut self,
-        g: &IntersectionGeometry,
+        ego_zone: (f64, f64),
+        human_zone: (f64, f64),
         obs: &Observation<'_>,
         diag: &mut [f64],
     ) -> Plan {
         let p = self.params;
         let xi = obs.ego_path;
         let (s, v) = (xi.s, xi.s_dot.max(0.0));
-        let stop_line = g.ego_zone.0 - p.stop_margin;
+        let stop_line = ego_zone.0 - p.stop_margin;
         let h = obs.others[0];
         let vh = h.v.max(0.1);
-        let human_cleared = h.s >= g.human_zone.1;
-        let t_h_in = ((g.human_zone.0 - h.s) / vh).max(0.0);
-        let t_h_out = ((g.human_zone.1 - h.s) / vh).max(0.0);
+        let human_cleared = h.s >= human_zone.1;
+        let t_h_in = ((human_zone.0 - h.s) / vh).max(0.0);
+        let t_h_out = ((human_zone.1 - h.s) / vh).max(0.0);
         // Time to cover `dist` from speed v accelerating at accel_go (capped at the desired speed
         // is ignored: conservative for short distances).
         let time_to = |dist: f64| {
@@ -228,8 +236,8 @@ impl IdmPlanner {
                 (-v + (v * v + 2.0 * a * dist).sqrt()) / a
             }
         };
-        let t_e_in = time_to(g.ego_zone.0 - s);
-        let t_e_out = time_to(g.ego_zone.1 - s);
+        let t_e_in = time_to(ego_zone.0 - s);
+        let t_e_out = time_to(ego_zone.1 - s);
         let go =
             human_cleared || t_e_out + p.safety_time <= t_h_in || t_h_out + p.safety_time <= t_e_in;
         if s + 0.5 * self.footprint.length >= stop_line && v > 0.5 && (go || self.committed) {
@@ -267,7 +275,7 @@ impl Planner for IdmPlanner {
 
     fn reset(&mut self, ctx: &PlannerContext<'_>) {
         let sc = ctx.scenario;
-        self.geometry = Some(sc.geometry);
+        self.interaction = Some(sc.interaction());
         self.footprint = sc.footprint;
         self.limits = sc.limits;
         self.committed = false;
@@ -278,9 +286,14 @@ impl Planner for IdmPlanner {
             self.idm.desired_speed =
                 (obs.ego.v + self.params.speed_gain).min(self.limits.speed_max);
         }
-        match self.geometry {
-            Some(Geometry::Merge(g)) => self.plan_merge(&g, obs, diag),
-            Some(Geometry::Intersection(g)) => self.plan_intersection(&g, obs, diag),
+        match self.interaction {
+            Some(Interaction::Merge { line_d, ramp_end }) => {
+                self.plan_merge(line_d, ramp_end, obs, diag)
+            }
+            Some(Interaction::Crossing {
+                ego_zone,
+                human_zone,
+            }) => self.plan_intersection(ego_zone, human_zone, obs, diag),
             None => Plan {
                 control: crate::vehicle::PathControl {
                     a_s: self.limits.accel_min,

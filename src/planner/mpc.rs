@@ -20,14 +20,13 @@
 use super::{Plan, PlanStatus};
 use crate::belief::modes::{Interaction, Mode, ModeLibrary, Place};
 use crate::config::FieldError;
-use crate::scenario::{Geometry, Scenario};
+use crate::scenario::Scenario;
 use crate::steering::qp::{LinearRow, QpData, QpWeights, SteeringQp};
 use crate::vehicle::{EgoLimits, PathControl, PathState};
 
 /// What a planner learns about the scenario at reset.
 #[derive(Debug, Clone, Copy)]
 pub struct Setting {
-    pub geometry: Geometry,
     pub interaction: Interaction,
     pub limits: EgoLimits,
     /// Footprint length and width (m).
@@ -41,10 +40,9 @@ pub struct Setting {
 
 impl Setting {
     pub fn of(sc: &Scenario) -> Self {
-        let sensor = sc.config.sensor();
+        let sensor = &sc.common.sensor;
         Self {
-            geometry: sc.geometry,
-            interaction: Interaction::of(&sc.geometry),
+            interaction: sc.interaction(),
             limits: sc.limits,
             length: sc.footprint.length,
             width: sc.footprint.width,
@@ -57,10 +55,7 @@ impl Setting {
     /// The lane the ego keeps when it falls back: the main lane once its centre is over the
     /// lane line, else its own.
     pub fn lane_d(&self, xi: &PathState) -> f64 {
-        match self.geometry {
-            Geometry::Merge(g) if xi.d > g.boundary_d() => g.target_d(),
-            _ => 0.0,
-        }
+        self.interaction.fallback_lane(xi.d)
     }
 }
 
@@ -237,7 +232,7 @@ pub fn mode_target(
     let t = m.ego_target;
     let horizon = plan.len() as f64 * dt;
     match setting.interaction {
-        Interaction::Merge { line_d } => {
+        Interaction::Merge { line_d, .. } => {
             let reachable =
                 xi.s + xi.s_dot * horizon + 0.3 * setting.limits.accel_max * horizon * horizon;
             let ahead = sh + setting.length + t.gap;

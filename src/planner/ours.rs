@@ -1166,7 +1166,7 @@ mod tests {
     #[test]
     fn without_an_evaluator_every_step_falls_back_saying_why() {
         use crate::scenario::{Scenario, ScenarioKind};
-        let sc = Scenario::builtin(ScenarioKind::Merge);
+        let sc = Scenario::builtin(ScenarioKind::MERGE);
         let p = OursPlanner::new("ours", OursParams::default(), ModeLibrary::builtin())
             .with_backend(Backend::Cpu);
         let mut planner = NoEvaluator(p);
@@ -1194,7 +1194,7 @@ mod tests {
                 step,
                 t: f64::from(step) * sc.dt,
                 ego: world.ego,
-                ego_path: sc.geometry.ego_path().path_state(&world.ego),
+                ego_path: sc.ego_path().path_state(&world.ego),
                 last_command: world.ego_command,
                 others: &others,
             };

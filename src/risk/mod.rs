@@ -247,10 +247,10 @@ impl CpuEvaluator {
         Self {
             params,
             library,
-            interaction: Interaction::of(&scenario.geometry),
+            interaction: scenario.interaction(),
             dt: scenario.dt,
             footprint: scenario.footprint,
-            sensor_velocity_sd: scenario.config.sensor().velocity_std.max(1e-3),
+            sensor_velocity_sd: scenario.common.sensor.velocity_std.max(1e-3),
             gamma,
             feedback: None,
         }

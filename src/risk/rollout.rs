@@ -70,7 +70,7 @@ impl CostParams {
     ) -> T {
         let eps2 = self.smoothing * self.smoothing;
         let (gap, weight) = match *g {
-            Interaction::Merge { line_d } => {
+            Interaction::Merge { line_d, .. } => {
                 let ds = ego[0] - sh;
                 let gap = (ds * ds + eps2).sqrt() - length;
                 let lane_center = 2.0 * line_d;

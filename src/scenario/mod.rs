@@ -1,104 +1,56 @@
-//! The two scenarios of the paper: a lane merge and an unsignalled four-way intersection.
+//! Scenarios: a scenario is one module implementing [`ScenarioModel`] plus its TOML file.
 //!
-//! A [`Scenario`] is a validated scenario file plus the geometry derived from it. It draws a
-//! trial's initial condition from the per-trial counter-based random stream (the same seed and
-//! trial give the same start on any machine: only uniforms, which are exact in f64, are used),
-//! decides success, and defines the gap metric.
+//! A [`Scenario`] is a validated scenario file: the common sections every file has
+//! ([`config::Common`]: time step and limit, sensor, vehicle, ego limits, the human drivers'
+//! parameters) and the scenario's model, which its own module builds from its own sections. The
+//! model says everything that differs between scenarios:
 //!
-//! **Merge.** Main lane along +x centred at y = 0; on-ramp beside it centred at y = -w (w the
-//! lane width), ending at `ramp_end`. The ego's path frame runs along the ramp, so its lateral
-//! coordinate d is 0 on the ramp's centre and w on the main lane's; the lane line is at d = w / 2.
-//! The ego has merged when `|d - w| <= lateral_tolerance` and its heading is within
-//! `heading_tolerance` of the lane's, before its front reaches `ramp_end`. Time to merge is the
-//! first instant at which that holds. The gap to the interacting vehicle is the bumper-to-bumper
-//! distance along the lane, `max(0, |x_ego - x_human| - L)`, counted while the two footprints
-//! overlap laterally (`d > w - W`, the ego's side past the human's): before that the cars pass
-//! side by side and have no bumper-to-bumper gap.
+//! * its road, for figures ([`road::Road`]), and the ego's path frame (its planning coordinates);
+//! * the ego's dynamics over one step (the default: the unicycle following the path-frame
+//!   control, [`crate::vehicle::step_unicycle`]);
+//! * the collision test (the default: footprint overlap), the gap metric, and the completion
+//!   and failure rules;
+//! * the initial-condition sampler, from the per-trial counter-based random stream (the same
+//!   seed and trial give the same start on any machine);
+//! * the human drivers it holds and what they see of the ego;
+//! * its own metric columns beside the common ones ([`ScenarioMetric`]);
+//! * the conflict as the ego's models, the evaluator (CPU and GPU) and the planners read it
+//!   ([`Interaction`], one of the conflict kinds of [`conflict`]).
 //!
-//! **Intersection.** The ego drives north (+y) at x = w / 2, the human east (+x) at y = -w / 2.
-//! Their lanes share the conflict square `[0, w] x [-w, 0]`. A vehicle is in the conflict zone
-//! while its footprint's extent along its lane overlaps the square; the ego has crossed when its
-//! rear bumper has left it (y - L/2 >= 0). Time to cross is that instant. The gap is the
-//! Euclidean distance between the two footprints.
-//!
-//! Initial conditions: speeds uniform in the paper's ranges; the ego's time to reach the merge
-//! point (or the centre of the conflict square) at its initial speed uniform in
-//! `ego_arrival_time`, the human's equal to it plus `arrival_offset`; positions follow. The human's
-//! type is drawn by `type_weights`. Merge traffic is placed alternately ahead of and behind the
-//! vehicles already placed, at bumper-to-bumper headways drawn from `traffic.headway`.
+//! Nothing outside a scenario's module names its geometry. The scenarios the engine ships are
+//! listed once, in [`ScenarioKind::ALL`]: the lane merge ([`merge`]) and the unsignalled
+//! intersection ([`intersection`]). A scenario that is not listed (one a test or another crate
+//! writes) runs all the same through [`Scenario::from_model`].
 
 pub mod config;
+pub mod conflict;
+pub mod intersection;
+pub mod merge;
+pub mod road;
 
-pub use config::{ConfigError, PAPER, ScenarioConfig, ScenarioKind};
+pub use config::{Common, ConfigError, Interval};
+pub use conflict::Interaction;
+pub use road::Road;
 
-use crate::geometry::{OrientedRect, Vec2, wrap_angle};
-use crate::human::cei::HumanType;
+use crate::config::{Choice, ConfigFile, FieldError, Source};
+use crate::geometry::{OrientedRect, Vec2};
+use crate::human::Driver;
+use crate::human::cei::{ConflictModel, HumanType};
 use crate::rng::{CounterRng, Stream};
-use crate::vehicle::{EgoLimits, EgoState, Footprint, HumanState, Lane, PathFrame};
+use crate::vehicle::{
+    EgoLimits, EgoState, Footprint, HumanState, Lane, PathControl, PathFrame, PathState,
+    UnicycleCommand, command_from_path_control, step_unicycle,
+};
 use serde::{Deserialize, Serialize};
-
-/// Merge geometry.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct MergeGeometry {
-    pub lane_width: f64,
-    pub merge_point: f64,
-    pub ramp_end: f64,
-    pub lateral_tolerance: f64,
-    pub heading_tolerance: f64,
-    /// The ego's path frame, along the ramp's centre.
-    pub ego_path: PathFrame,
-    /// The main lane (all humans drive it).
-    pub main_lane: Lane,
-}
-
-impl MergeGeometry {
-    /// The main lane's centre in the ego's lateral coordinate.
-    pub fn target_d(&self) -> f64 {
-        self.lane_width
-    }
-    /// The lane line between ramp and main lane in the ego's lateral coordinate.
-    pub fn boundary_d(&self) -> f64 {
-        0.5 * self.lane_width
-    }
-}
-
-/// Intersection geometry.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct IntersectionGeometry {
-    pub lane_width: f64,
-    /// The ego's path frame (northbound lane).
-    pub ego_path: PathFrame,
-    /// The crossing human's lane (eastbound).
-    pub cross_lane: Lane,
-    /// Ego path coordinates (open interval) in which its footprint overlaps the conflict square.
-    pub ego_zone: (f64, f64),
-    /// Human lane coordinates in which its footprint overlaps the conflict square.
-    pub human_zone: (f64, f64),
-}
-
-/// A scenario's geometry.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub enum Geometry {
-    Merge(MergeGeometry),
-    Intersection(IntersectionGeometry),
-}
-
-impl Geometry {
-    /// The ego's path frame.
-    pub fn ego_path(&self) -> PathFrame {
-        match self {
-            Self::Merge(g) => g.ego_path,
-            Self::Intersection(g) => g.ego_path,
-        }
-    }
-}
+use std::fmt;
+use std::sync::Arc;
 
 /// What a human vehicle is in a trial.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub enum HumanRole {
     /// The interacting CEI driver.
     Interacting,
-    /// Main-lane traffic following with the IDM at this desired speed (m/s).
+    /// Traffic following with the IDM at this desired speed (m/s).
     Traffic { desired_speed: f64 },
 }
 
@@ -120,232 +72,368 @@ pub struct InitialCondition {
     pub humans: Vec<HumanStart>,
 }
 
-/// A validated scenario with its derived geometry.
+/// What the humans see of the ego at a step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HumanView {
+    /// The conflict as the CEI driver models it.
+    pub conflict: ConflictModel,
+    /// Whether the ego counts as a vehicle in the humans' lane (a leader for car following).
+    pub ego_in_lane: bool,
+}
+
+/// How texts name the maneuver.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Maneuver {
+    /// The verb (`merge`, `cross`).
+    pub verb: &'static str,
+    /// Its past participle (`merged`, `crossed`).
+    pub done: &'static str,
+}
+
+impl Maneuver {
+    /// `time to <verb>`.
+    pub fn time_label(&self) -> String {
+        format!("time to {}", self.verb)
+    }
+}
+
+/// A metric column of a scenario's own, recorded beside the common ones.
+pub trait ScenarioMetric: Send {
+    /// The column's name (a snake_case word; records carry it as `metric_<name>`).
+    fn name(&self) -> &str;
+    /// Sees every recorded state: the initial one and each after a step, with the time `t`, the
+    /// ego, and every human's lane and state (the interacting one first).
+    fn observe(&mut self, t: f64, ego: &EgoState, humans: &[(Lane, HumanState)]);
+    /// The column's value at the end (NaN where it was never defined).
+    fn value(&self) -> f64;
+}
+
+/// A scenario's model: everything that differs between scenarios (module docs).
+pub trait ScenarioModel: fmt::Debug + Send + Sync {
+    /// The name records carry (`merge`).
+    fn name(&self) -> &str;
+
+    /// How texts name the maneuver.
+    fn maneuver(&self) -> Maneuver;
+
+    /// The ego's path frame: its planning coordinates `(s, d)`.
+    fn ego_path(&self) -> PathFrame;
+
+    /// The ego's state after one step of `dt` under the planned path-frame control `nu`, and
+    /// the command applied (for the jerk metrics). The default is the unicycle following the
+    /// control within `limits`.
+    fn step_ego(
+        &self,
+        ego: &EgoState,
+        nu: &PathControl,
+        dt: f64,
+        limits: &EgoLimits,
+    ) -> (EgoState, UnicycleCommand) {
+        let cmd = command_from_path_control(ego, &self.ego_path(), nu, dt, limits);
+        (step_unicycle(ego, &cmd, dt), cmd)
+    }
+
+    /// A trial's initial condition, drawn from `rng` (the trial's initial-condition stream;
+    /// only uniforms, which are exact in f64, so the same seed and trial give the same start on
+    /// any machine). `common` has the human type weights ([`Common::draw_type`]).
+    fn initial_condition(&self, common: &Common, rng: &mut CounterRng) -> InitialCondition;
+
+    /// The driver of a human vehicle at its start (`human_type` is the interacting human's).
+    fn driver(&self, common: &Common, start: &HumanStart, human_type: HumanType) -> Driver;
+
+    /// What the humans see of the ego, at its path state `ego`.
+    fn human_view(&self, ego: &PathState) -> HumanView;
+
+    /// Whether the ego's footprint overlaps a human's. The default: the two rectangles' interiors
+    /// intersect.
+    fn collides(&self, footprint: &Footprint, ego: &EgoState, lane: &Lane, s: f64) -> bool {
+        ego_rect(footprint, ego).overlaps(&human_rect(footprint, lane, s))
+    }
+
+    /// The gap metric between the ego and a human; `None` while it is not defined.
+    fn gap(&self, footprint: &Footprint, ego: &EgoState, lane: &Lane, s: f64) -> Option<f64>;
+
+    /// Whether the ego has completed the maneuver.
+    fn completed(&self, footprint: &Footprint, ego: &EgoState) -> bool;
+
+    /// Whether the maneuver can no longer be completed (recorded as the outcome `ramp_end`:
+    /// the ego reached the end of its lane). The default: never.
+    fn failed(&self, _footprint: &Footprint, _ego: &EgoState) -> bool {
+        false
+    }
+
+    /// The conflict as the ego's models and planners read it.
+    fn interaction(&self) -> Interaction;
+
+    /// The road, for figures.
+    fn road(&self) -> Road;
+
+    /// Fresh accumulators of the scenario's own metric columns (none by default).
+    fn metrics(&self) -> Vec<Box<dyn ScenarioMetric>> {
+        Vec::new()
+    }
+}
+
+/// The ego's footprint.
+pub fn ego_rect(footprint: &Footprint, ego: &EgoState) -> OrientedRect {
+    footprint.rect(Vec2::new(ego.x, ego.y), ego.heading)
+}
+
+/// A human's footprint at lane coordinate `s`.
+pub fn human_rect(footprint: &Footprint, lane: &Lane, s: f64) -> OrientedRect {
+    footprint.rect(lane.point(s), lane.heading)
+}
+
+/// A shipped scenario type: its name, its built-in file and how its module reads its sections.
+pub struct ScenarioType {
+    pub name: &'static str,
+    pub about: &'static str,
+    /// The built-in file's path in the repository and its text (compiled in).
+    pub file_name: &'static str,
+    pub file: &'static str,
+    /// Builds the model from the file's own sections (the common ones removed, already
+    /// checked and passed as `common`).
+    pub load: fn(toml::Table, &Common) -> Result<Arc<dyn ScenarioModel>, FieldError>,
+}
+
+/// A shipped scenario type, by name. Ordered as listed in [`ScenarioKind::ALL`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct ScenarioKind(&'static str);
+
+impl ScenarioKind {
+    pub const MERGE: Self = Self(merge::TYPE.name);
+    pub const INTERSECTION: Self = Self(intersection::TYPE.name);
+    /// Every shipped scenario: the registry. A new scenario module adds its line here.
+    pub const ALL: [ScenarioKind; 2] = [Self::MERGE, Self::INTERSECTION];
+    const TYPES: [&'static ScenarioType; 2] = [&merge::TYPE, &intersection::TYPE];
+
+    pub fn name(self) -> &'static str {
+        self.0
+    }
+
+    fn index(self) -> usize {
+        Self::ALL
+            .iter()
+            .position(|k| k.0 == self.0)
+            .expect("a ScenarioKind is one of ALL")
+    }
+
+    /// The scenario's type (its file and loader).
+    pub fn info(self) -> &'static ScenarioType {
+        Self::TYPES[self.index()]
+    }
+
+    /// The built-in file's text.
+    pub fn builtin_text(self) -> &'static str {
+        self.info().file
+    }
+}
+
+impl PartialOrd for ScenarioKind {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl Ord for ScenarioKind {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        self.index().cmp(&other.index())
+    }
+}
+
+impl Choice for ScenarioKind {
+    const CHOICES: &'static [Self] = &Self::ALL;
+
+    fn name(self) -> &'static str {
+        self.0
+    }
+
+    fn about(self) -> &'static str {
+        self.info().about
+    }
+}
+
+impl fmt::Display for ScenarioKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.0)
+    }
+}
+
+impl Serialize for ScenarioKind {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.0)
+    }
+}
+
+impl<'de> Deserialize<'de> for ScenarioKind {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let name = String::deserialize(d)?;
+        Self::from_name(&name).ok_or_else(|| {
+            serde::de::Error::custom(format!(
+                "unknown scenario {name:?} (allowed: {})",
+                Self::names()
+            ))
+        })
+    }
+}
+
+/// A validated scenario.
 #[derive(Debug, Clone)]
 pub struct Scenario {
-    pub config: ScenarioConfig,
-    pub geometry: Geometry,
+    /// The common sections.
+    pub common: Common,
+    /// The scenario's own model.
+    pub model: Arc<dyn ScenarioModel>,
     pub footprint: Footprint,
     pub limits: EgoLimits,
     pub dt: f64,
 }
 
+impl ConfigFile for Scenario {
+    /// Read as a table first: its `scenario` key says which type the rest is.
+    type Raw = toml::Table;
+
+    fn validate(mut table: toml::Table, _source: &Source) -> Result<Self, FieldError> {
+        let kind = match table.get("scenario") {
+            None => {
+                return Err(FieldError::message(
+                    "scenario",
+                    format!("missing (allowed: {})", ScenarioKind::names()),
+                ));
+            }
+            Some(toml::Value::String(s)) if ScenarioKind::from_name(s).is_some() => {
+                ScenarioKind::from_name(s).expect("checked")
+            }
+            Some(v) => {
+                return Err(FieldError::new(
+                    "scenario",
+                    v,
+                    format!("one of {}", ScenarioKind::names()),
+                ));
+            }
+        };
+        let mut common = toml::Table::new();
+        for key in config::COMMON_KEYS {
+            if let Some(v) = table.remove(key) {
+                common.insert(key.to_string(), v);
+            }
+        }
+        let common: Common = crate::config::deserialize(toml::Value::Table(common))?;
+        common.check()?;
+        let model = (kind.info().load)(table, &common)?;
+        Ok(Self::from_model(common, model))
+    }
+}
+
 impl Scenario {
-    /// The paper's scenario of this kind.
+    /// The shipped scenario of this kind (its compiled-in file).
     pub fn builtin(kind: ScenarioKind) -> Self {
-        Self::new(ScenarioConfig::builtin(kind))
+        let info = kind.info();
+        Self::from_toml_str(info.file, info.file_name)
+            .expect("the built-in scenario files are valid (tested)")
     }
 
-    pub fn new(config: ScenarioConfig) -> Self {
-        let v = config.vehicle();
-        let footprint = Footprint {
-            length: v.length,
-            width: v.width,
-        };
-        let e = config.ego();
-        let limits = EgoLimits {
-            accel_min: e.accel_min,
-            accel_max: e.accel_max,
-            yaw_rate_max: e.yaw_rate_max,
-            speed_max: e.speed_max,
-        };
-        let geometry = match &config {
-            ScenarioConfig::Merge(m) => {
-                let w = m.road.lane_width;
-                Geometry::Merge(MergeGeometry {
-                    lane_width: w,
-                    merge_point: m.road.merge_point,
-                    ramp_end: m.road.ramp_end,
-                    lateral_tolerance: m.success.lateral_tolerance,
-                    heading_tolerance: m.success.heading_tolerance,
-                    ego_path: PathFrame {
-                        origin: Vec2::new(0.0, -w),
-                        heading: 0.0,
-                    },
-                    main_lane: Lane {
-                        origin: Vec2::new(0.0, 0.0),
-                        heading: 0.0,
-                    },
-                })
-            }
-            ScenarioConfig::Intersection(x) => {
-                let w = x.road.lane_width;
-                let half = 0.5 * footprint.length;
-                Geometry::Intersection(IntersectionGeometry {
-                    lane_width: w,
-                    ego_path: PathFrame {
-                        origin: Vec2::new(0.5 * w, 0.0),
-                        heading: std::f64::consts::FRAC_PI_2,
-                    },
-                    cross_lane: Lane {
-                        origin: Vec2::new(0.0, -0.5 * w),
-                        heading: 0.0,
-                    },
-                    ego_zone: (-w - half, half),
-                    human_zone: (-half, w + half),
-                })
-            }
-        };
-        let dt = config.sim().dt;
+    /// Reads and validates a scenario file.
+    pub fn from_path(path: &std::path::Path) -> Result<Self, ConfigError> {
+        crate::config::read(path)
+    }
+
+    /// Parses and validates scenario text; `source_name` names it in errors.
+    pub fn from_toml_str(text: &str, source_name: &str) -> Result<Self, ConfigError> {
+        crate::config::parse_named(text, source_name)
+    }
+
+    /// A scenario of any model (a shipped one or one of the caller's own).
+    pub fn from_model(common: Common, model: Arc<dyn ScenarioModel>) -> Self {
         Self {
-            config,
-            geometry,
-            footprint,
-            limits,
-            dt,
+            footprint: common.footprint(),
+            limits: common.limits(),
+            dt: common.sim.dt,
+            common,
+            model,
         }
     }
 
-    pub fn kind(&self) -> ScenarioKind {
-        self.config.kind()
+    /// The same scenario with the interacting human's type weights replaced.
+    pub fn with_type_weights(&self, weights: [f64; 3]) -> Self {
+        let mut s = self.clone();
+        s.common.human.type_weights = weights;
+        s
+    }
+
+    /// The scenario's name (`merge`).
+    pub fn name(&self) -> &str {
+        self.model.name()
+    }
+
+    /// The shipped kind of this scenario, if it is one.
+    pub fn kind(&self) -> Option<ScenarioKind> {
+        ScenarioKind::from_name(self.model.name())
     }
 
     /// Simulation steps allowed before the time limit.
     pub fn max_steps(&self) -> u32 {
-        (self.config.sim().time_limit / self.dt).round() as u32
+        (self.common.sim.time_limit / self.dt).round() as u32
+    }
+
+    /// The ego's path frame.
+    pub fn ego_path(&self) -> PathFrame {
+        self.model.ego_path()
+    }
+
+    /// The conflict as the ego's models and planners read it.
+    pub fn interaction(&self) -> Interaction {
+        self.model.interaction()
     }
 
     /// The initial condition of `trial` under experiment `seed`.
     pub fn initial_condition(&self, seed: u64, trial: u32) -> InitialCondition {
         let mut rng = CounterRng::new(seed, trial, Stream::InitialCondition, 0);
-        let init = self.config.initial();
-        let v_e = rng.uniform_in(init.ego_speed.lo, init.ego_speed.hi);
-        let t_a = rng.uniform_in(init.ego_arrival_time.lo, init.ego_arrival_time.hi);
-        let v_h = rng.uniform_in(init.human_speed.lo, init.human_speed.hi);
-        let offset = rng.uniform_in(init.arrival_offset.lo, init.arrival_offset.hi);
-        let human_type = {
-            let w = self.config.human().type_weights;
-            let u = rng.uniform() * w.iter().sum::<f64>();
-            if u < w[0] {
-                HumanType::Aggressive
-            } else if u < w[0] + w[1] || w[2] == 0.0 {
-                HumanType::Neutral
-            } else {
-                HumanType::Cooperative
-            }
-        };
-        let t_h = (t_a + offset).max(0.0);
-        match (&self.geometry, &self.config) {
-            (Geometry::Merge(g), ScenarioConfig::Merge(m)) => {
-                let start = g.ego_path.to_world(g.merge_point - v_e * t_a, 0.0);
-                let ego = EgoState {
-                    x: start.x,
-                    y: start.y,
-                    heading: g.ego_path.heading,
-                    v: v_e,
-                };
-                let mut humans = vec![HumanStart {
-                    lane: g.main_lane,
-                    state: HumanState {
-                        s: g.merge_point - v_h * t_h,
-                        v: v_h,
-                    },
-                    role: HumanRole::Interacting,
-                }];
-                let (mut front, mut back) = (humans[0].state.s, humans[0].state.s);
-                let len = self.footprint.length;
-                for j in 0..m.traffic.count {
-                    let headway = rng.uniform_in(m.traffic.headway.lo, m.traffic.headway.hi);
-                    let speed = rng.uniform_in(m.traffic.speed.lo, m.traffic.speed.hi);
-                    let s = if j % 2 == 0 {
-                        front += len + headway;
-                        front
-                    } else {
-                        back -= len + headway;
-                        back
-                    };
-                    humans.push(HumanStart {
-                        lane: g.main_lane,
-                        state: HumanState { s, v: speed },
-                        role: HumanRole::Traffic {
-                            desired_speed: speed,
-                        },
-                    });
-                }
-                InitialCondition {
-                    ego,
-                    human_type,
-                    humans,
-                }
-            }
-            (Geometry::Intersection(g), _) => {
-                let w = g.lane_width;
-                let start = g.ego_path.to_world(-0.5 * w - v_e * t_a, 0.0);
-                let ego = EgoState {
-                    x: start.x,
-                    y: start.y,
-                    heading: g.ego_path.heading,
-                    v: v_e,
-                };
-                InitialCondition {
-                    ego,
-                    human_type,
-                    humans: vec![HumanStart {
-                        lane: g.cross_lane,
-                        state: HumanState {
-                            s: 0.5 * w - v_h * t_h,
-                            v: v_h,
-                        },
-                        role: HumanRole::Interacting,
-                    }],
-                }
-            }
-            _ => unreachable!("geometry is derived from the config"),
-        }
+        self.model.initial_condition(&self.common, &mut rng)
     }
 
     /// The ego's footprint.
     pub fn ego_rect(&self, ego: &EgoState) -> OrientedRect {
-        self.footprint.rect(Vec2::new(ego.x, ego.y), ego.heading)
+        ego_rect(&self.footprint, ego)
     }
 
     /// A human's footprint.
     pub fn human_rect(&self, lane: &Lane, s: f64) -> OrientedRect {
-        self.footprint.rect(lane.point(s), lane.heading)
+        human_rect(&self.footprint, lane, s)
     }
 
-    /// The gap metric between the ego and a human (module docs); `None` while it is not
-    /// defined (merge: the ego has not yet reached into the main lane).
+    /// Whether the ego collides with the human at lane coordinate `s` of `lane`.
+    pub fn collides(&self, ego: &EgoState, lane: &Lane, s: f64) -> bool {
+        self.model.collides(&self.footprint, ego, lane, s)
+    }
+
+    /// The gap metric between the ego and a human; `None` while it is not defined.
     pub fn gap(&self, ego: &EgoState, lane: &Lane, s: f64) -> Option<f64> {
-        match &self.geometry {
-            Geometry::Merge(g) => {
-                let d = g.ego_path.path_state(ego).d;
-                if d <= g.target_d() - self.footprint.width {
-                    return None;
-                }
-                let hp = lane.point(s);
-                let along = (Vec2::new(ego.x, ego.y) - hp).dot(Vec2::from_heading(lane.heading));
-                Some((along.abs() - self.footprint.length).max(0.0))
-            }
-            Geometry::Intersection(_) => {
-                Some(self.ego_rect(ego).distance(&self.human_rect(lane, s)))
-            }
-        }
+        self.model.gap(&self.footprint, ego, lane, s)
     }
 
-    /// Whether the ego has completed the maneuver (merged into the main lane, or crossed).
+    /// Whether the ego has completed the maneuver.
     pub fn completed(&self, ego: &EgoState) -> bool {
-        match &self.geometry {
-            Geometry::Merge(g) => {
-                let xi = g.ego_path.path_state(ego);
-                (xi.d - g.target_d()).abs() <= g.lateral_tolerance
-                    && wrap_angle(ego.heading - g.ego_path.heading).abs() <= g.heading_tolerance
-            }
-            Geometry::Intersection(g) => g.ego_path.path_state(ego).s >= g.ego_zone.1,
-        }
+        self.model.completed(&self.footprint, ego)
     }
 
-    /// Whether the maneuver can no longer be completed (the ego's front reached the ramp's end
-    /// unmerged).
+    /// Whether the maneuver can no longer be completed.
     pub fn failed_geometrically(&self, ego: &EgoState) -> bool {
-        match &self.geometry {
-            Geometry::Merge(g) => {
-                let xi = g.ego_path.path_state(ego);
-                xi.s + 0.5 * self.footprint.length >= g.ramp_end && !self.completed(ego)
-            }
-            Geometry::Intersection(_) => false,
+        self.model.failed(&self.footprint, ego)
+    }
+}
+
+/// Tests every scenario module runs on its model: starts are reproducible and collision-free.
+#[cfg(test)]
+pub(crate) fn check_starts(sc: &Scenario) {
+    for trial in 0..200 {
+        let a = sc.initial_condition(42, trial);
+        assert_eq!(a, sc.initial_condition(42, trial));
+        for h in &a.humans {
+            assert!(!sc.collides(&a.ego, &h.lane, h.state.s));
         }
     }
+    assert_ne!(sc.initial_condition(42, 0), sc.initial_condition(43, 0));
 }
 
 #[cfg(test)]
@@ -353,64 +441,26 @@ mod tests {
     use super::*;
 
     #[test]
-    fn same_seed_same_start_and_starts_are_in_range() {
+    fn registry_names_and_files() {
         for kind in ScenarioKind::ALL {
             let sc = Scenario::builtin(kind);
-            let init = sc.config.initial();
-            for trial in 0..200 {
-                let a = sc.initial_condition(42, trial);
-                assert_eq!(a, sc.initial_condition(42, trial));
-                assert!(a.ego.v >= init.ego_speed.lo && a.ego.v <= init.ego_speed.hi);
-                let h = &a.humans[0];
-                assert!(h.state.v >= init.human_speed.lo && h.state.v <= init.human_speed.hi);
-                // Nobody starts in a collision.
-                let ego = sc.ego_rect(&a.ego);
-                for h in &a.humans {
-                    assert!(!ego.overlaps(&sc.human_rect(&h.lane, h.state.s)));
-                }
-                // Arrival times at the reference point are within the configured ranges.
-                let (ego_ref, human_ref) = match &sc.geometry {
-                    Geometry::Merge(g) => (g.merge_point - a.ego.x, g.merge_point - h.state.s),
-                    Geometry::Intersection(g) => (
-                        -0.5 * g.lane_width - a.ego.y,
-                        0.5 * g.lane_width - h.state.s,
-                    ),
-                };
-                let t_e = ego_ref / a.ego.v;
-                let t_h = human_ref / h.state.v;
-                assert!(
-                    t_e >= init.ego_arrival_time.lo - 1e-9
-                        && t_e <= init.ego_arrival_time.hi + 1e-9
-                );
-                let off = t_h - t_e;
-                assert!(
-                    off >= init.arrival_offset.lo - 1e-9 && off <= init.arrival_offset.hi + 1e-9
-                );
-            }
-            assert_ne!(sc.initial_condition(42, 0), sc.initial_condition(43, 0));
+            assert_eq!(sc.name(), kind.name());
+            assert_eq!(sc.kind(), Some(kind));
+            check_starts(&sc);
         }
-    }
-
-    /// The start of seed 7, trial 3 is pinned: a change to the streams or the draw order shows
-    /// up here.
-    #[test]
-    fn pinned_initial_condition() {
-        let sc = Scenario::builtin(ScenarioKind::Merge);
-        let a = sc.initial_condition(7, 3);
-        let b = sc.initial_condition(7, 3);
-        assert_eq!(a, b);
-        let got = format!(
-            "{:.6} {:.6} {:.6} {:.6} {:?}",
-            a.ego.x, a.ego.v, a.humans[0].state.s, a.humans[0].state.v, a.human_type
+        assert!(ScenarioKind::MERGE < ScenarioKind::INTERSECTION);
+        let e = Scenario::from_toml_str("scenario = \"roundabout\"", "x.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("roundabout") && e.contains("\"merge\", \"intersection\""),
+            "{e}"
         );
-        assert_eq!(got, PINNED_MERGE_7_3);
     }
-
-    const PINNED_MERGE_7_3: &str = "-17.725680 7.467875 -28.728508 11.054512 Aggressive";
 
     #[test]
     fn types_follow_their_weights() {
-        let sc = Scenario::builtin(ScenarioKind::Merge);
+        let sc = Scenario::builtin(ScenarioKind::MERGE);
         let mut counts = [0usize; 3];
         for trial in 0..3000 {
             counts[sc.initial_condition(1, trial).human_type.index()] += 1;

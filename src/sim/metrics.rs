@@ -68,6 +68,10 @@ pub struct EpisodeMetrics {
     pub fallback_steps: u32,
     /// Episode duration (s).
     pub duration: f64,
+    /// The scenario's own metric columns, (name, value), in the scenario's order (none for the
+    /// merge and the intersection).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub scenario: Vec<(String, f64)>,
 }
 
 /// Accumulates the metrics step by step (no trace needed).
@@ -157,6 +161,7 @@ impl MetricsAccumulator {
             steps: self.steps,
             fallback_steps: self.fallback_steps,
             duration: f64::from(self.steps) * self.dt,
+            scenario: Vec::new(),
         }
     }
 }

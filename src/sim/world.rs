@@ -1,22 +1,11 @@
 //! The world state and its step: every human decides from the state at `t` (simultaneously with
 //! the ego's planner), then everyone moves by `dt`.
 
-use crate::human::cei::{CeiDecision, CeiDriver, CeiParams, ConflictModel, EgoView};
-use crate::human::idm::{IdmParams, Leader};
-use crate::scenario::{Geometry, HumanRole, InitialCondition, Scenario, ScenarioConfig};
-use crate::vehicle::{
-    EgoState, HumanState, Lane, PathControl, UnicycleCommand, command_from_path_control,
-    step_unicycle,
-};
-
-/// How a human vehicle decides.
-#[derive(Debug, Clone)]
-pub enum Driver {
-    /// The interacting CEI driver.
-    Cei(Box<CeiDriver>),
-    /// Car following only.
-    Idm(IdmParams),
-}
+pub use crate::human::Driver;
+use crate::human::cei::{CeiDecision, EgoView};
+use crate::human::idm::Leader;
+use crate::scenario::{InitialCondition, Scenario};
+use crate::vehicle::{EgoState, HumanState, Lane, PathControl, UnicycleCommand};
 
 /// A human vehicle.
 #[derive(Debug, Clone)]
@@ -43,34 +32,13 @@ pub struct World {
 impl World {
     /// The world at the start of a trial.
     pub fn new(scenario: &Scenario, init: &InitialCondition) -> Self {
-        let h = scenario.config.human();
         let humans = init
             .humans
             .iter()
             .map(|start| {
-                let driver = match start.role {
-                    HumanRole::Interacting => {
-                        Driver::Cei(Box::new(CeiDriver::new(CeiParams::from_config(
-                            h,
-                            init.human_type,
-                            start.state.v,
-                            scenario.dt,
-                            scenario.footprint.length,
-                        ))))
-                    }
-                    HumanRole::Traffic { desired_speed } => {
-                        let ScenarioConfig::Merge(m) = &scenario.config else {
-                            unreachable!("only the merge has traffic")
-                        };
-                        Driver::Idm(IdmParams {
-                            desired_speed,
-                            time_headway: m.traffic.time_headway,
-                            accel_max: m.traffic.accel_max,
-                            decel_comfort: m.traffic.decel_comfort,
-                            min_gap: m.traffic.min_gap,
-                        })
-                    }
-                };
+                let driver = scenario
+                    .model
+                    .driver(&scenario.common, start, init.human_type);
                 Human {
                     lane: start.lane,
                     state: start.state,
@@ -92,26 +60,13 @@ impl World {
     /// unicycle command.
     pub fn step(&mut self, scenario: &Scenario, nu: &PathControl) -> UnicycleCommand {
         let dt = scenario.dt;
-        let frame = scenario.geometry.ego_path();
-        let xi = frame.path_state(&self.ego);
+        let xi = scenario.ego_path().path_state(&self.ego);
         let len = scenario.footprint.length;
         // 1. Humans decide from the state at t.
-        let (conflict, ego_in_lane) = match &scenario.geometry {
-            Geometry::Merge(g) => (
-                ConflictModel::Merge {
-                    lane_boundary: g.boundary_d(),
-                    lane_center: g.target_d(),
-                },
-                xi.d > g.boundary_d(),
-            ),
-            Geometry::Intersection(g) => (
-                ConflictModel::Crossing {
-                    human_zone: g.human_zone,
-                    ego_zone: g.ego_zone,
-                },
-                false,
-            ),
-        };
+        let crate::scenario::HumanView {
+            conflict,
+            ego_in_lane,
+        } = scenario.model.human_view(&xi);
         let view = EgoView {
             s: xi.s,
             v: xi.s_dot,
@@ -156,9 +111,9 @@ impl World {
             h.last = decision;
             accels.push(decision.accel);
         }
-        // 2. The ego's planned control becomes a unicycle command.
-        let cmd = command_from_path_control(&self.ego, &frame, nu, dt, &scenario.limits);
-        self.ego = step_unicycle(&self.ego, &cmd, dt);
+        // 2. The ego follows its planned control by the scenario's dynamics.
+        let (ego, cmd) = scenario.model.step_ego(&self.ego, nu, dt, &scenario.limits);
+        self.ego = ego;
         self.ego_command = cmd;
         // 3. Everyone moves.
         for (h, a) in self.humans.iter_mut().zip(accels) {
@@ -171,9 +126,8 @@ impl World {
 
     /// The index of the first human whose footprint overlaps the ego's.
     pub fn collision(&self, scenario: &Scenario) -> Option<usize> {
-        let ego = scenario.ego_rect(&self.ego);
         self.humans
             .iter()
-            .position(|h| ego.overlaps(&scenario.human_rect(&h.lane, h.state.s)))
+            .position(|h| scenario.collides(&self.ego, &h.lane, h.state.s))
     }
 }

@@ -3,14 +3,11 @@
 
 use beliefsteer::human::HumanType;
 use beliefsteer::planner::{Observation, Plan, Planner, PlannerContext};
-use beliefsteer::scenario::{PAPER, Scenario, ScenarioConfig, ScenarioKind};
+use beliefsteer::scenario::{Scenario, ScenarioKind};
 
 /// The paper's scenario with every interacting human of type `ty` and `traffic` further cars.
 pub fn scenario_with(kind: ScenarioKind, ty: HumanType, traffic: Option<u32>) -> Scenario {
-    let base = match kind {
-        ScenarioKind::Merge => PAPER.merge,
-        ScenarioKind::Intersection => PAPER.intersection,
-    };
+    let base = kind.builtin_text();
     let weights = match ty {
         HumanType::Aggressive => "[1.0, 0.0, 0.0]",
         HumanType::Neutral => "[0.0, 1.0, 0.0]",
@@ -23,7 +20,7 @@ pub fn scenario_with(kind: ScenarioKind, ty: HumanType, traffic: Option<u32>) ->
     if let Some(n) = traffic {
         text = text.replace("count = 2", &format!("count = {n}"));
     }
-    Scenario::new(ScenarioConfig::from_toml_str(&text, "test").unwrap())
+    Scenario::from_toml_str(&text, "test").unwrap()
 }
 
 /// An ego following a fixed rule: longitudinal acceleration `a_s` until `until` seconds (then
