@@ -24,6 +24,9 @@ pub enum RecordsError {
 /// The prefix of the final-belief columns (`belief_cooperative`, ...).
 pub const BELIEF_PREFIX: &str = "belief_";
 
+/// The prefix of a scenario's own metric columns (`metric_entry_speed`, ...).
+pub const METRIC_PREFIX: &str = "metric_";
+
 /// The records as a frame (one row per record, in order).
 pub fn to_frame(records: &[EpisodeRecord]) -> PolarsResult<DataFrame> {
     let strings = |f: fn(&EpisodeRecord) -> &str| -> Vec<&str> { records.iter().map(f).collect() };
@@ -73,6 +76,26 @@ pub fn to_frame(records: &[EpisodeRecord]) -> PolarsResult<DataFrame> {
             })
             .collect();
         df.with_column(Column::new(format!("{BELIEF_PREFIX}{name}").into(), v))?;
+    }
+    // The scenarios' own metric columns (`metric_<name>`, null where a record's scenario has no
+    // such column), in the order first met.
+    let mut metrics: Vec<&str> = Vec::new();
+    for r in records {
+        for n in &r.scenario_metric_names {
+            if !metrics.contains(&n.as_str()) {
+                metrics.push(n);
+            }
+        }
+    }
+    for name in metrics {
+        let v: Vec<Option<f64>> = records
+            .iter()
+            .map(|r| {
+                let k = r.scenario_metric_names.iter().position(|n| n == name)?;
+                r.scenario_metrics.get(k).copied()
+            })
+            .collect();
+        df.with_column(Column::new(format!("{METRIC_PREFIX}{name}").into(), v))?;
     }
     Ok(df)
 }
@@ -213,10 +236,15 @@ pub fn keep_trials(df: DataFrame, seed: u64, trials: u32) -> PolarsResult<DataFr
 
 /// The final-belief columns of a frame: `(intent, values)` in column order.
 fn belief_columns(df: &DataFrame) -> PolarsResult<Vec<(String, Float64Chunked)>> {
+    prefixed_columns(df, BELIEF_PREFIX)
+}
+
+/// The f64 columns whose names start with `prefix`, the prefix stripped.
+fn prefixed_columns(df: &DataFrame, prefix: &str) -> PolarsResult<Vec<(String, Float64Chunked)>> {
     df.columns()
         .iter()
         .filter_map(|c| {
-            let name = c.name().strip_prefix(BELIEF_PREFIX)?;
+            let name = c.name().strip_prefix(prefix)?;
             Some(c.f64().map(|v| (name.to_string(), v.clone())))
         })
         .collect()
@@ -282,6 +310,7 @@ pub fn from_frame(df: &DataFrame) -> PolarsResult<Vec<EpisodeRecord>> {
     let ent = f("final_entropy")?;
     let backend = s("backend")?;
     let beliefs = belief_columns(df)?;
+    let own_metrics = prefixed_columns(df, METRIC_PREFIX)?;
     // Files of the first format held the belief as two list columns.
     let lists = match (df.column("final_belief"), df.column("belief_intents")) {
         (Ok(b), Ok(n)) => Some((b.list()?.clone(), n.list()?.clone())),
@@ -303,6 +332,13 @@ pub fn from_frame(df: &DataFrame) -> PolarsResult<Vec<EpisodeRecord>> {
             }
             if let Some(s) = nl.get_as_series(i) {
                 n.extend(s.str()?.iter().map(|x| x.unwrap_or("").to_string()));
+            }
+        }
+        let (mut mn, mut mv) = (Vec::new(), Vec::new());
+        for (name, col) in &own_metrics {
+            if let Some(x) = col.get(i) {
+                mn.push(name.clone());
+                mv.push(x);
             }
         }
         out.push(EpisodeRecord {
@@ -328,6 +364,8 @@ pub fn from_frame(df: &DataFrame) -> PolarsResult<Vec<EpisodeRecord>> {
             belief_intents: n,
             final_entropy: ent[i],
             backend: backend[i].clone(),
+            scenario_metric_names: mn,
+            scenario_metrics: mv,
         });
     }
     Ok(out)
@@ -361,4 +399,64 @@ pub fn whole_then_parts(whole: &Path, parts: &Path) -> Result<Vec<PathBuf>, Reco
         files.extend(parquet_files(parts)?);
     }
     Ok(files)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn record(scenario: &str, metrics: &[(&str, f64)]) -> EpisodeRecord {
+        EpisodeRecord {
+            scenario: scenario.into(),
+            planner: "idm".into(),
+            seed: 1,
+            trial: 2,
+            human_type: "neutral".into(),
+            success: true,
+            outcome: "success".into(),
+            time_to_complete: Some(3.5),
+            min_gap: None,
+            mean_velocity: 8.0,
+            mean_abs_long_jerk: 0.1,
+            mean_abs_angular_jerk: 0.0,
+            planner_ms_mean: 0.5,
+            planner_ms_max: 1.0,
+            steps: 70,
+            fallback_steps: 0,
+            qp_failures: 0,
+            duration: 3.5,
+            final_belief: Vec::new(),
+            belief_intents: Vec::new(),
+            final_entropy: f64::NAN,
+            backend: "none".into(),
+            scenario_metric_names: metrics.iter().map(|(n, _)| n.to_string()).collect(),
+            scenario_metrics: metrics.iter().map(|(_, v)| *v).collect(),
+        }
+    }
+
+    /// A scenario's own columns become `metric_<name>` (null for records of scenarios without
+    /// them) and come back as they went in, through a Parquet file.
+    #[test]
+    fn scenario_metric_columns_round_trip() {
+        let recs = vec![
+            record("merge", &[]),
+            record("y-junction", &[("entry_speed", 7.25)]),
+        ];
+        let df = to_frame(&recs).unwrap();
+        let col = df.column("metric_entry_speed").unwrap().f64().unwrap();
+        assert_eq!(col.get(0), None);
+        assert_eq!(col.get(1), Some(7.25));
+        let path = std::env::temp_dir().join(format!(
+            "beliefsteer-metric-columns-{}.parquet",
+            std::process::id()
+        ));
+        write_parquet(&path, &recs).unwrap();
+        let back = from_frame(&read_parquet(&path).unwrap()).unwrap();
+        let _ = std::fs::remove_file(&path);
+        assert_eq!(back.len(), 2);
+        for (a, b) in recs.iter().zip(&back) {
+            assert_eq!(a.outcome_key(), b.outcome_key());
+        }
+        assert_eq!(back[1].scenario_metric_names, vec!["entry_speed"]);
+    }
 }

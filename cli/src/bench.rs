@@ -571,7 +571,7 @@ pub fn evaluator_table(
             devices.push(BenchDevice::wgpu(r));
         }
     }
-    let scenario = Scenario::builtin(ScenarioKind::Merge);
+    let scenario = Scenario::builtin(ScenarioKind::MERGE);
     let library = ModeLibrary::builtin();
     let largest = counts.last().copied().unwrap_or(0);
     let workload = Workload::new(&library, largest.clamp(1, DISTINCT_SNAPSHOTS), horizon);
@@ -694,7 +694,7 @@ pub fn evaluator_table(
         };
     }
     EvaluatorBench {
-        scenario: ScenarioKind::Merge.name().into(),
+        scenario: ScenarioKind::MERGE.name().into(),
         horizon,
         repeats,
         budget_s: options.budget_s,

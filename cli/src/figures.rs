@@ -129,8 +129,8 @@ pub fn figures(inputs: &FigureInputs<'_>) -> anyhow::Result<Vec<PathBuf>> {
     let mut made: Vec<Made> = Vec::new();
     let mut skipped: Vec<String> = Vec::new();
 
-    if let Some(records) = inputs.records.get(&ScenarioKind::Merge) {
-        let merge = Scenario::builtin(ScenarioKind::Merge);
+    if let Some(records) = inputs.records.get(&ScenarioKind::MERGE) {
+        let merge = Scenario::builtin(ScenarioKind::MERGE);
         let anchor = pick_trial(records, "ours");
         match anchor {
             Some(trial) => {
@@ -173,8 +173,8 @@ pub fn figures(inputs: &FigureInputs<'_>) -> anyhow::Result<Vec<PathBuf>> {
         skipped.push("Fig. 1 and Fig. 3: the merge did not run".into());
     }
 
-    if let Some(records) = inputs.records.get(&ScenarioKind::Intersection) {
-        let x = Scenario::builtin(ScenarioKind::Intersection);
+    if let Some(records) = inputs.records.get(&ScenarioKind::INTERSECTION) {
+        let x = Scenario::builtin(ScenarioKind::INTERSECTION);
         match pick_trial(records, "ours") {
             Some(trial) => {
                 eprintln!("figures: Fig. 2 from intersection trial {trial}");
@@ -200,10 +200,9 @@ pub fn figures(inputs: &FigureInputs<'_>) -> anyhow::Result<Vec<PathBuf>> {
     }
 
     for (kind, records) in inputs.records {
-        let (stem, label) = match kind {
-            ScenarioKind::Merge => ("hist_time_to_merge", "time to merge (s)"),
-            ScenarioKind::Intersection => ("hist_time_to_cross", "time to cross (s)"),
-        };
+        let maneuver = Scenario::builtin(*kind).model.maneuver();
+        let stem = format!("hist_time_to_{}", maneuver.verb);
+        let label = format!("{} (s)", maneuver.time_label());
         let groups = histogram_groups(records);
         if groups.is_empty() {
             continue;

@@ -266,10 +266,12 @@ pub fn reproduce(plan: &Plan, backend: &Backend) -> anyhow::Result<Vec<ScenarioT
         let df = df.expect("at least one planner");
         let df = records::keep_trials(df, plan.seed, plan.trials)?;
         let table = ScenarioTable::new(scenario.name(), &df)?;
-        let stem = match scenario {
-            ScenarioKind::Merge => "table1_merge",
-            ScenarioKind::Intersection => "table2_intersection",
-        };
+        // The paper's tables in registry order: table1_merge, table2_intersection.
+        let number = ScenarioKind::ALL
+            .iter()
+            .position(|k| k == scenario)
+            .map_or(0, |i| i + 1);
+        let stem = format!("table{number}_{}", scenario.name());
         let w = |name: String, text: String| -> anyhow::Result<()> {
             beliefsteer::output::write_atomic(&tables_dir.join(name), text.as_bytes())?;
             Ok(())

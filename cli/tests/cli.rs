@@ -29,7 +29,7 @@ fn assert_one_line(out: &Output) {
 
 /// The paper's merge file with `from` replaced by `to`, written into `dir`.
 fn edited(dir: &Path, from: &str, to: &str) -> String {
-    let text = beliefsteer::scenario::PAPER.merge;
+    let text = beliefsteer::scenario::ScenarioKind::MERGE.builtin_text();
     assert!(text.contains(from), "{from}");
     let path = dir.join("edited.toml");
     std::fs::write(&path, text.replacen(from, to, 1)).unwrap();
@@ -106,8 +106,8 @@ fn no_arguments_runs_the_default_merge() {
 fn a_config_file_replaces_the_builtin_scenario() {
     let dir = tempfile::tempdir().unwrap();
     // A longer ramp and no traffic: still a valid merge.
-    let text = beliefsteer::scenario::PAPER
-        .merge
+    let text = beliefsteer::scenario::ScenarioKind::MERGE
+        .builtin_text()
         .replace("ramp_end = 90.0", "ramp_end = 150.0")
         .replace("count = 2", "count = 0");
     std::fs::write(dir.path().join("m.toml"), text).unwrap();

@@ -219,7 +219,6 @@ pub fn run_episode(
             break Outcome::Success;
         }
     };
-    drop(observe_own);
     let mut episode_metrics = metrics.finish(
         outcome,
         match outcome {

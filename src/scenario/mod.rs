@@ -184,6 +184,10 @@ pub fn human_rect(footprint: &Footprint, lane: &Lane, s: f64) -> OrientedRect {
     footprint.rect(lane.point(s), lane.heading)
 }
 
+/// How a scenario module builds its model from its own sections (the common ones removed,
+/// already checked and passed as `common`).
+pub type LoadModel = fn(toml::Table, &Common) -> Result<Arc<dyn ScenarioModel>, FieldError>;
+
 /// A shipped scenario type: its name, its built-in file and how its module reads its sections.
 pub struct ScenarioType {
     pub name: &'static str,
@@ -191,9 +195,8 @@ pub struct ScenarioType {
     /// The built-in file's path in the repository and its text (compiled in).
     pub file_name: &'static str,
     pub file: &'static str,
-    /// Builds the model from the file's own sections (the common ones removed, already
-    /// checked and passed as `common`).
-    pub load: fn(toml::Table, &Common) -> Result<Arc<dyn ScenarioModel>, FieldError>,
+    /// Builds the model from the file's own sections.
+    pub load: LoadModel,
 }
 
 /// A shipped scenario type, by name. Ordered as listed in [`ScenarioKind::ALL`].

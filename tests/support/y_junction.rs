@@ -97,11 +97,7 @@ impl YJunction {
 /// The common sections: the intersection's, with a 0.05 s step and a 20 s limit.
 pub fn common() -> Common {
     let mut t: toml::Table = ScenarioKind::INTERSECTION.builtin_text().parse().unwrap();
-    t.retain(|k, _| {
-        beliefsteer::scenario::config::COMMON_KEYS
-            .iter()
-            .any(|c| k == *c)
-    });
+    t.retain(|k, _| beliefsteer::scenario::config::COMMON_KEYS.contains(&k));
     t.insert("scenario".into(), "y-junction".into());
     let sim = t.get_mut("sim").unwrap().as_table_mut().unwrap();
     sim.insert("dt".into(), 0.05.into());

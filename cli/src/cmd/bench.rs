@@ -62,7 +62,7 @@ pub struct BenchPlannerArgs {
     #[arg(long, default_value_t = 5)]
     episodes: u32,
     /// Scenario.
-    #[arg(long, value_parser = choice::<ScenarioKind>(), default_value_t = ScenarioKind::Merge)]
+    #[arg(long, value_parser = choice::<ScenarioKind>(), default_value_t = ScenarioKind::MERGE)]
     scenario: ScenarioKind,
     /// Planner.
     #[arg(long, value_parser = choice::<PlannerKind>(), default_value_t = PlannerKind::Ours)]

@@ -54,7 +54,7 @@ pub fn run(args: ReproduceArgs) -> anyhow::Result<()> {
     let started = std::time::Instant::now();
     let planner_config = load_planner_config(args.planner_config.as_ref())?;
     let scenarios = if args.scenario.is_empty() {
-        vec![ScenarioKind::Merge, ScenarioKind::Intersection]
+        vec![ScenarioKind::MERGE, ScenarioKind::INTERSECTION]
     } else {
         let mut v = args.scenario.clone();
         v.dedup();

@@ -9,7 +9,7 @@ use beliefsteer::backend::BackendChoice;
 use beliefsteer::episode::{TraceRecorder, run_episode};
 use beliefsteer::output;
 use beliefsteer::planner::PlannerKind;
-use beliefsteer::scenario::{Scenario, ScenarioConfig, ScenarioKind};
+use beliefsteer::scenario::{Scenario, ScenarioKind};
 use clap::Args;
 use std::path::PathBuf;
 
@@ -73,24 +73,23 @@ fn load_scenario(
     scenario: Option<ScenarioKind>,
     config: Option<&PathBuf>,
 ) -> anyhow::Result<Scenario> {
-    let cfg = match config {
+    Ok(match config {
         Some(path) => {
-            let cfg = ScenarioConfig::from_path(path)?;
+            let sc = Scenario::from_path(path)?;
             if let Some(kind) = scenario
-                && kind != cfg.kind()
+                && Some(kind) != sc.kind()
             {
                 return Err(UsageError(format!(
                     "--scenario {kind} contradicts {}, which describes scenario \"{}\" (drop --scenario or pick the matching file)",
                     path.display(),
-                    cfg.kind()
+                    sc.name()
                 ))
                 .into());
             }
-            cfg
+            sc
         }
-        None => ScenarioConfig::builtin(scenario.unwrap_or(ScenarioKind::Merge)),
-    };
-    Ok(Scenario::new(cfg))
+        None => Scenario::builtin(scenario.unwrap_or(ScenarioKind::MERGE)),
+    })
 }
 
 pub fn run(args: RunArgs) -> anyhow::Result<()> {
@@ -109,7 +108,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
     );
     let stem = format!(
         "{}-{}-s{}-t{}",
-        scenario.kind(),
+        scenario.name(),
         args.planner,
         args.seed,
         args.trial
@@ -127,10 +126,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         wrote.push(png.display().to_string());
     }
     let m = &summary.metrics;
-    let done = match scenario.kind() {
-        ScenarioKind::Merge => "time to merge",
-        ScenarioKind::Intersection => "time to cross",
-    };
+    let done = scenario.model.maneuver().time_label();
     let t = m
         .time_to_complete
         .map_or("-".to_string(), |t| format!("{t:.2} s"));
