@@ -77,7 +77,9 @@ fn rerun(
     traces_dir: &Path,
 ) -> anyhow::Result<Trace> {
     let job = Job {
-        scenario: scenario.kind(),
+        scenario: scenario
+            .kind()
+            .expect("the figures re-run the shipped scenarios"),
         planner,
         seed: inputs.seed,
         trial,
@@ -97,7 +99,7 @@ fn rerun(
             eprintln!(
                 "warning: {} {} trial {trial} re-ran differently from its record \
                  (recorded {}, re-run {})",
-                scenario.kind().name(),
+                scenario.name(),
                 planner.name(),
                 r.outcome,
                 record.outcome
@@ -106,7 +108,7 @@ fn rerun(
     }
     let path = traces_dir.join(format!(
         "{}-{}-s{}-t{trial}.trace.csv",
-        scenario.kind().name(),
+        scenario.name(),
         planner.name(),
         inputs.seed
     ));
@@ -209,16 +211,16 @@ pub fn figures(inputs: &FigureInputs<'_>) -> anyhow::Result<Vec<PathBuf>> {
         }
         render_histograms(
             &groups,
-            label,
+            &label,
             &format!(
                 "{}: {label} of the successful episodes, seed {}",
                 kind.name(),
                 inputs.seed
             ),
-            &dir.join(stem),
+            &dir.join(&stem),
         )?;
         made.push(Made {
-            stem: stem.into(),
+            stem,
             what: format!(
                 "{label} per planner, every successful {} episode",
                 kind.name()

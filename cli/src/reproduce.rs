@@ -269,7 +269,7 @@ pub fn reproduce(plan: &Plan, backend: &Backend) -> anyhow::Result<Vec<ScenarioT
         // The paper's tables in registry order: table1_merge, table2_intersection.
         let number = ScenarioKind::ALL
             .iter()
-            .position(|k| k == scenario)
+            .position(|k| *k == scenario)
             .map_or(0, |i| i + 1);
         let stem = format!("table{number}_{}", scenario.name());
         let w = |name: String, text: String| -> anyhow::Result<()> {

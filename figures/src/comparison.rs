@@ -7,12 +7,12 @@
 use crate::PlotError;
 use crate::panel::{
     Bounds, Drawing, Format, Grid, HUMAN, TRAFFIC, TimeAxes, X_LABELS, broken_line, dashed,
-    draw_legend, equal_aspect, err, finite_corners, finite_max, footprint, lane_width, legend_line,
+    draw_legend, equal_aspect, err, finite_corners, finite_max, footprint, label_room, legend_line,
     legend_position, line, outcome_text, planner_colors, plot_dims, refuse, road_bounds,
-    runs_inside, time_chart, time_range, titled, top_down, verbs, vline, write_pair,
+    runs_inside, time_chart, time_range, titled, top_down, vline, write_pair,
 };
 use beliefsteer::episode::Trace;
-use beliefsteer::scenario::{Geometry, Scenario};
+use beliefsteer::scenario::{Road, Scenario};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::ops::Range;
@@ -20,6 +20,10 @@ use std::path::Path;
 
 /// Size of [`render_comparison`]'s figure in pixels.
 pub const COMPARISON_SIZE: (u32, u32) = (1400, 1200);
+
+/// A road label gets room in the view when the paths come this near its point (m, along either
+/// axis).
+const LABEL_NEAR: f64 = 30.0;
 
 /// Draws the paper's Fig. 3 into `{stem}.png` and `{stem}.svg` ([`COMPARISON_SIZE`]): the ego
 /// trajectories of several planners (`(name, trace)`, normally the same seed and trial) on one
@@ -54,6 +58,7 @@ struct Run<'a> {
 
 struct Comparison<'a> {
     scenario: &'a Scenario,
+    road: Road,
     runs: Vec<Run<'a>>,
     title: String,
     t_range: Range<f64>,
@@ -63,7 +68,7 @@ struct Comparison<'a> {
 impl<'a> Comparison<'a> {
     fn new(traces: &'a [(String, Trace)], scenario: &'a Scenario) -> Self {
         let colors = planner_colors(traces.iter().map(|(n, _)| n.as_str()));
-        let kind = scenario.kind();
+        let maneuver = scenario.model.maneuver();
         let runs: Vec<Run<'a>> = traces
             .iter()
             .zip(colors)
@@ -77,7 +82,7 @@ impl<'a> Comparison<'a> {
                     Some((t, (r.ego.x, r.ego.y)))
                 });
                 let legend = match &trace.summary {
-                    Some(s) => format!("{name}: {}", outcome_text(&s.metrics, kind)),
+                    Some(s) => format!("{name}: {}", outcome_text(&s.metrics, maneuver)),
                     None => name.clone(),
                 };
                 Run {
@@ -112,10 +117,11 @@ impl<'a> Comparison<'a> {
                 s.human_type.name(),
                 runs.len()
             ),
-            None => format!("Fig. 3 · {} · {} planners", kind, runs.len()),
+            None => format!("Fig. 3 · {} · {} planners", scenario.name(), runs.len()),
         };
         Self {
             scenario,
+            road: scenario.model.road(),
             runs,
             title,
             t_range: t0..t1,
@@ -142,7 +148,6 @@ impl<'a> Comparison<'a> {
 
     fn draw_scene<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> Result<(), String> {
         let human = self.human_path();
-        let w = lane_width(self.scenario);
         let mut b = Bounds::new();
         for r in &self.runs {
             for row in &r.trace.rows {
@@ -156,14 +161,19 @@ impl<'a> Comparison<'a> {
         for c in start.corners() {
             b.add((c.x, c.y));
         }
-        road_bounds(self.scenario, &mut b);
-        if let Geometry::Merge(g) = &self.scenario.geometry
-            && b.x.1 > g.ramp_end - 30.0
-        {
-            // The ramp's end and its label, when the paths come near it.
-            b.add((g.ramp_end + 14.0, 0.5 * w + 1.0));
+        road_bounds(&self.road, &mut b);
+        // The road's labels (the merge's ramp end), when the paths come near them.
+        let seen = b;
+        for l in &self.road.labels {
+            let (x, y) = (l.at.x, l.at.y);
+            let dx = (seen.x.0 - x).max(x - seen.x.1);
+            let dy = (seen.y.0 - y).max(y - seen.y.1);
+            if dx.max(dy) < LABEL_NEAR {
+                label_room(l, &mut b);
+            }
         }
-        let (xr, yr) = b.ranges(2.0, (-50.0..50.0, -1.5 * w - 1.0..0.5 * w + 1.0));
+        let (lo, hi) = self.road.view;
+        let (xr, yr) = b.ranges(2.0, (lo.x - 50.0..hi.x + 50.0, lo.y..hi.y));
         let (aw, ah) = area.dim_in_pixel();
         let (pw, ph) = plot_dims(aw, ah, X_LABELS, 0);
         let (dx, dy) = (xr.end - xr.start, yr.end - yr.start);
@@ -178,7 +188,7 @@ impl<'a> Comparison<'a> {
         let mut points = Vec::new();
         let mut chart = top_down(
             area,
-            self.scenario,
+            &self.road,
             &xr,
             &yr,
             &ydesc,
@@ -229,7 +239,10 @@ impl<'a> Comparison<'a> {
         chart
             .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())
             .map_err(err)?
-            .label(format!("where the ego {}", verbs(self.scenario.kind()).1))
+            .label(format!(
+                "where the ego {}",
+                self.scenario.model.maneuver().done
+            ))
             .legend(|(x, y)| Circle::new((x + 12, y), 5, BLACK.filled()));
         let fh = (0.06 * (self.runs.len() + 2) as f64).min(0.9);
         let pos = legend_position(&points, &xr, &yr, 0.36, fh);
@@ -248,7 +261,7 @@ impl<'a> Comparison<'a> {
                 Some(s) => format!(
                     "{}: {}",
                     r.name,
-                    outcome_text(&s.metrics, self.scenario.kind())
+                    outcome_text(&s.metrics, self.scenario.model.maneuver())
                 ),
                 None => r.name.to_string(),
             };

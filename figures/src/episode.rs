@@ -8,15 +8,15 @@
 
 use crate::PlotError;
 use crate::panel::{
-    Bounds, CONFLICT, Chart2d, Drawing, EGO, FONT, Format, Grid, HUMAN, TRAFFIC, TimeAxes,
-    X_LABELS, draw_legend, ensure_font, episode_title, equal_aspect, err, footprint, lane_width,
-    legend_box, legend_line, legend_position, line, plot_dims, scene_height, time_chart, titled,
-    top_down, verbs, vline, write_file,
+    Bounds, Chart2d, Drawing, EGO, FONT, Format, Grid, HUMAN, TRAFFIC, TimeAxes, X_LABELS,
+    draw_legend, ensure_font, episode_title, equal_aspect, err, footprint, label_room,
+    legend_areas, legend_line, legend_position, line, plot_dims, road_bounds, road_label_boxes,
+    road_span, scene_height, time_chart, titled, top_down, vline, write_file,
 };
 use beliefsteer::episode::Trace;
 use beliefsteer::episode::trace::TraceRow;
 use beliefsteer::geometry::Vec2;
-use beliefsteer::scenario::{Geometry, Scenario};
+use beliefsteer::scenario::{Road, Scenario};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
@@ -28,6 +28,14 @@ pub const FIGURE_SIZE: (u32, u32) = (1400, 1000);
 
 /// Footprints are drawn at this many evenly spaced instants (first and last row included).
 const SNAPSHOTS: usize = 5;
+
+/// The gap between the side of a road and the snapshot labels beside it (m).
+const LABEL_GAP: f64 = 0.6;
+/// Room kept in the scene beyond the anchors of the ego's snapshot labels (m).
+const EGO_LABEL_ROOM: f64 = 2.4;
+/// The same for the interacting human's (labelled in Fig. 1), whose short labels stack in the
+/// gaps the ego's leave and take a little more.
+const HUMAN_LABEL_ROOM: f64 = 3.4;
 
 /// Draws the episode figure (top-down view and speed profiles) to `path`, a `.png` or `.svg`
 /// file; the format follows the extension. The file is replaced atomically: on error `path` is
@@ -66,8 +74,9 @@ impl Track {
 }
 
 /// Everything the figure shows, extracted from the trace.
-pub(crate) struct Figure<'a> {
-    pub(crate) scenario: &'a Scenario,
+pub(crate) struct Figure {
+    /// The scenario's road.
+    road: Road,
     title: String,
     ego: Track,
     /// Human 0 (the interacting driver) first, then traffic.
@@ -88,8 +97,8 @@ fn finite(p: &(f64, f64)) -> bool {
     p.0.is_finite() && p.1.is_finite()
 }
 
-impl<'a> Figure<'a> {
-    pub(crate) fn new(trace: &Trace, scenario: &'a Scenario) -> Self {
+impl Figure {
+    pub(crate) fn new(trace: &Trace, scenario: &Scenario) -> Self {
         let rows = &trace.rows;
         let n = rows.len();
         let mut snap_rows: Vec<usize> = (0..SNAPSHOTS)
@@ -153,15 +162,15 @@ impl<'a> Figure<'a> {
             })
             .collect();
 
-        let verb = verbs(scenario.kind());
+        let done = scenario.model.maneuver().done;
         let title = episode_title(trace, scenario);
         let completed = trace
             .summary
             .as_ref()
             .and_then(|s| s.metrics.time_to_complete)
-            .map(|t| (t, verb.1));
+            .map(|t| (t, done));
         Self {
-            scenario,
+            road: scenario.model.road(),
             title,
             ego,
             humans,
@@ -178,7 +187,8 @@ impl<'a> Figure<'a> {
         self.humans.iter().rev().chain(std::iter::once(&self.ego))
     }
 
-    /// The scene's bounding box in metres: every path and footprint, plus the road's width.
+    /// The scene's bounding box in metres: every path and footprint, the road's view, room for
+    /// each of the road's labels and for the snapshot labels beside the road.
     pub(crate) fn scene_bounds(&self) -> (Range<f64>, Range<f64>) {
         let mut b = Bounds::new();
         for t in self.tracks() {
@@ -189,24 +199,114 @@ impl<'a> Figure<'a> {
                 b.add((c.x, c.y));
             }
         }
-        let half = 0.5 * self.scenario.footprint.length;
-        match &self.scenario.geometry {
-            Geometry::Merge(g) => {
-                let w = g.lane_width;
-                // The ramp's end and its label.
-                b.add((g.ramp_end + 2.0 * half + 12.0, 0.5 * w + 1.0));
-                // Room for the time labels below the ramp.
-                b.add((g.ramp_end, -1.5 * w - 3.0));
-            }
-            Geometry::Intersection(g) => {
-                let w = g.lane_width;
-                // The junction and a little of each approach.
-                b.add((-w - 5.0, -w - 5.0));
-                b.add((w + 5.0, w + 5.0));
+        road_bounds(&self.road, &mut b);
+        // The road as far as the scene reaches so far: the snapshot labels go beside it.
+        let (xr, yr) = (b.x.0..b.x.1, b.y.0..b.y.1);
+        for l in &self.road.labels {
+            label_room(l, &mut b);
+        }
+        let ego_x = self.ego_along_x();
+        for (c, _, human) in self.label_jobs() {
+            if let Some(spot) = self.label_spot(c, human, ego_x, &xr, &yr) {
+                let room = if human {
+                    HUMAN_LABEL_ROOM
+                } else {
+                    EGO_LABEL_ROOM
+                };
+                b.add((
+                    spot.anchor.0 + room * spot.out.0,
+                    spot.anchor.1 + room * spot.out.1,
+                ));
             }
         }
         let pad = 2.0;
         (b.x.0 - pad..b.x.1 + pad, b.y.0 - pad..b.y.1 + pad)
+    }
+
+    /// The footprints that get a snapshot label, with its text and whether it is the
+    /// interacting human's: the ego's, and with `label_humans` the interacting human's (the
+    /// text of `snap_labels` up to its first space).
+    fn label_jobs(&self) -> Vec<(&[Vec2; 4], String, bool)> {
+        let mut jobs: Vec<(&[Vec2; 4], String, bool)> = self
+            .ego
+            .snapshots
+            .iter()
+            .zip(self.snap_labels.iter().cloned())
+            .map(|(c, text)| (c, text, false))
+            .collect();
+        if self.label_humans
+            && let Some(h) = self.humans.first()
+        {
+            for (c, text) in h.snapshots.iter().zip(&self.snap_labels) {
+                let short = text.split(' ').next().unwrap_or_default().to_string();
+                jobs.push((c, short, true));
+            }
+        }
+        jobs
+    }
+
+    /// Whether most of the ego's footprints point along x rather than y.
+    fn ego_along_x(&self) -> bool {
+        let (x, y) = self
+            .ego
+            .snapshots
+            .iter()
+            .filter_map(along_x)
+            .fold((0, 0), |(x, y), a| if a { (x + 1, y) } else { (x, y + 1) });
+        x >= y
+    }
+
+    /// Where the snapshot label of footprint `c` (the interacting human's when `human`) goes
+    /// on a chart over `xr` x `yr`: beside the road it drives along ([`road_span`]), across its
+    /// direction of travel, below a road along x and right of a road along y; the human's on
+    /// the other side when it travels the way the ego does (`ego_along_x`), so that the two
+    /// rows of labels stay apart. Off the road, beside the footprint itself. `None` for a
+    /// footprint that is not finite.
+    fn label_spot(
+        &self,
+        c: &[Vec2; 4],
+        human: bool,
+        ego_along_x: bool,
+        xr: &Range<f64>,
+        yr: &Range<f64>,
+    ) -> Option<LabelSpot> {
+        let centre = Vec2::new(
+            0.25 * (c[0].x + c[1].x + c[2].x + c[3].x),
+            0.25 * (c[0].y + c[1].y + c[2].y + c[3].y),
+        );
+        if !(centre.x.is_finite() && centre.y.is_finite()) {
+            return None;
+        }
+        let ax = along_x(c)?;
+        let (lo, hi) = road_span(&self.road, xr, yr, centre, ax).unwrap_or_else(|| {
+            let across = c.iter().map(|p| if ax { p.y } else { p.x });
+            across.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+                (lo.min(v), hi.max(v))
+            })
+        });
+        let flip = human && ax == ego_along_x;
+        Some(match (ax, flip) {
+            (true, false) => LabelSpot {
+                anchor: (centre.x, lo - LABEL_GAP),
+                out: (0.0, -1.0),
+                pos: Pos::new(HPos::Center, VPos::Top),
+            },
+            (true, true) => LabelSpot {
+                anchor: (centre.x, hi + LABEL_GAP),
+                out: (0.0, 1.0),
+                pos: Pos::new(HPos::Center, VPos::Bottom),
+            },
+            (false, false) => LabelSpot {
+                anchor: (hi + LABEL_GAP, centre.y),
+                out: (1.0, 0.0),
+                pos: Pos::new(HPos::Left, VPos::Center),
+            },
+            (false, true) => LabelSpot {
+                anchor: (lo - LABEL_GAP, centre.y),
+                out: (-1.0, 0.0),
+                pos: Pos::new(HPos::Right, VPos::Center),
+            },
+        })
     }
 
     fn draw_figure<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
@@ -233,7 +333,7 @@ impl<'a> Figure<'a> {
         let mut legend_points = Vec::new();
         let mut chart = top_down(
             area,
-            self.scenario,
+            &self.road,
             &xr,
             &yr,
             "y (m)",
@@ -260,44 +360,19 @@ impl<'a> Figure<'a> {
         draw_legend(&mut chart, pos, 15, 10)
     }
 
-    /// The snapshot labels ("t=… s") next to each of the ego's footprints (and, with
-    /// `label_humans`, the short labels next to the interacting human's), each moved along until
-    /// it overlaps no earlier label.
+    /// The snapshot labels ("t=… s") beside the road next to each of the ego's footprints (and,
+    /// with `label_humans`, the short labels next to the interacting human's; where each goes:
+    /// [`Self::label_spot`]), each moved further out until it overlaps no earlier label and none
+    /// of the road's.
     fn draw_time_labels<DB: DrawingBackend>(
         &self,
         chart: &mut Chart2d<'_, DB>,
         area: &DrawingArea<DB, Shift>,
     ) -> Result<(), String> {
-        let mut placed: Vec<(i32, i32, i32, i32)> = Vec::new();
-        let w = lane_width(self.scenario);
-        let merge = matches!(self.scenario.geometry, Geometry::Merge(_));
-        // Below the ramp for the merge, to the right of the northbound lane at the
-        // intersection; further out when that spot is taken.
-        let ego_labels = self
-            .ego
-            .snapshots
-            .iter()
-            .zip(self.snap_labels.iter().cloned());
-        let mut jobs: Vec<(&[Vec2; 4], String, bool)> =
-            ego_labels.map(|(c, text)| (c, text, false)).collect();
-        if self.label_humans
-            && let Some(h) = self.humans.first()
-        {
-            for (c, text) in h.snapshots.iter().zip(&self.snap_labels) {
-                let short = text.split(' ').next().unwrap_or_default().to_string();
-                jobs.push((c, short, true));
-            }
-        }
-        if let Geometry::Merge(g) = &self.scenario.geometry {
-            // The "merge point" label (drawn with the road) is taken.
-            let style = (FONT, 13).into_font().color(&BLACK);
-            let (tw, th) = area
-                .estimate_text_size("merge point", &style)
-                .map_err(err)?;
-            let (x, y) = chart.backend_coord(&(g.merge_point, 0.5 * w + 0.4));
-            let half = tw as i32 / 2 + 2;
-            placed.push((x - half, y - th as i32, x + half, y));
-        }
+        // The road's labels are taken.
+        let mut placed = road_label_boxes(chart, &self.road)?;
+        let (xr, yr) = (chart.x_range(), chart.y_range());
+        let ego_x = self.ego_along_x();
         // Pixels per metre, from a span wide enough to be exact to a pixel.
         let (px0, py0) = chart.backend_coord(&(0.0, 0.0));
         let (px1, py1) = chart.backend_coord(&(100.0, 100.0));
@@ -306,43 +381,25 @@ impl<'a> Figure<'a> {
         if sx == 0.0 || sy == 0.0 {
             return Ok(());
         }
-        for (c, text, human) in jobs {
+        for (c, text, human) in self.label_jobs() {
             let color = if human { HUMAN } else { EGO };
             let style = (FONT, 14).into_font().color(&color);
             let (tw, th) = area.estimate_text_size(&text, &style).map_err(err)?;
             let (tw, th) = (tw as i32, th as i32);
-            let centre = Vec2::new(
-                0.25 * (c[0].x + c[1].x + c[2].x + c[3].x),
-                0.25 * (c[0].y + c[1].y + c[2].y + c[3].y),
-            );
-            if !(centre.x.is_finite() && centre.y.is_finite()) {
+            let Some(LabelSpot { anchor, out, pos }) = self.label_spot(c, human, ego_x, &xr, &yr)
+            else {
                 continue;
-            }
-            let (anchor, step, pos) = match (merge, human) {
-                (true, false) => (
-                    (centre.x, -1.5 * w - 0.6),
-                    (0, th + 2),
-                    Pos::new(HPos::Center, VPos::Top),
-                ),
-                (true, true) => (
-                    (centre.x, 0.5 * w + 0.6),
-                    (0, -(th + 2)),
-                    Pos::new(HPos::Center, VPos::Bottom),
-                ),
-                (false, false) => (
-                    (w + 0.6, centre.y),
-                    (tw + 8, 0),
-                    Pos::new(HPos::Left, VPos::Center),
-                ),
-                (false, true) => (
-                    (centre.x, -w - 0.6),
-                    (0, th + 2),
-                    Pos::new(HPos::Center, VPos::Top),
-                ),
+            };
+            // Further out, in pixels (y grows downwards), when the spot is taken.
+            let step = if out.0 != 0.0 {
+                ((tw + 8) * out.0.signum() as i32, 0)
+            } else {
+                (0, -(th + 2) * out.1.signum() as i32)
             };
             let base = chart.backend_coord(&anchor);
             let boxed = |(x, y): (i32, i32)| match (pos.h_pos, pos.v_pos) {
                 (HPos::Left, _) => (x, y - th / 2, x + tw, y + th / 2),
+                (HPos::Right, _) => (x - tw, y - th / 2, x, y + th / 2),
                 (_, VPos::Bottom) => (x - tw / 2, y - th, x + tw / 2, y),
                 _ => (x - tw / 2, y, x + tw / 2, y + th),
             };
@@ -368,7 +425,8 @@ impl<'a> Figure<'a> {
     }
 
     /// Registers the legend, in reading order (ego, interacting human, traffic, and in the top
-    /// view of the intersection the conflict zone), as series that draw nothing.
+    /// view the road's shaded areas, such as the intersection's conflict zone), as series that
+    /// draw nothing.
     fn legend_entries<DB: DrawingBackend>(
         &self,
         chart: &mut Chart2d<'_, DB>,
@@ -378,8 +436,8 @@ impl<'a> Figure<'a> {
             let Some(label) = &track.label else { continue };
             legend_line(chart, label, track.color.stroke_width(track.width()))?;
         }
-        if scene && matches!(self.scenario.geometry, Geometry::Intersection(_)) {
-            legend_box(chart, "conflict zone", CONFLICT.mix(0.55))?;
+        if scene {
+            legend_areas(chart, &self.road)?;
         }
         Ok(())
     }
@@ -448,7 +506,7 @@ impl<'a> Figure<'a> {
     }
 }
 
-impl Drawing for Figure<'_> {
+impl Drawing for Figure {
     fn draw<DB: DrawingBackend>(
         &self,
         root: &DrawingArea<DB, Shift>,
@@ -456,6 +514,23 @@ impl Drawing for Figure<'_> {
     ) -> Result<(), String> {
         self.draw_figure(root)
     }
+}
+
+/// Where a snapshot label goes ([`Figure::label_spot`]).
+struct LabelSpot {
+    /// Its anchor (m).
+    anchor: (f64, f64),
+    /// The unit direction, along x or y, in which it moves out when its spot is taken.
+    out: (f64, f64),
+    pos: Pos,
+}
+
+/// Whether a footprint (front-left, rear-left, rear-right, front-right) points more along x
+/// than along y; `None` when it is not finite.
+fn along_x(c: &[Vec2; 4]) -> Option<bool> {
+    let dx = (c[0].x + c[3].x) - (c[1].x + c[2].x);
+    let dy = (c[0].y + c[3].y) - (c[1].y + c[2].y);
+    (dx.is_finite() && dy.is_finite()).then_some(dx.abs() >= dy.abs())
 }
 
 fn overlaps(a: (i32, i32, i32, i32), b: (i32, i32, i32, i32)) -> bool {
@@ -551,11 +626,17 @@ mod tests {
                 svg.contains(&last),
                 "{kind}: last snapshot label {last:?} missing"
             );
-            match kind {
-                ScenarioKind::Merge => {
-                    assert!(svg.contains("ramp end") && svg.contains("traffic"));
-                }
-                ScenarioKind::Intersection => assert!(svg.contains("conflict zone")),
+            // The road's labels and the legend entries of its areas.
+            let road = scenario.model.road();
+            let texts = road.labels.iter().map(|l| &l.text);
+            for text in texts.chain(road.areas.iter().map(|a| &a.name)) {
+                assert!(svg.contains(text.as_str()), "{kind}: {text:?} missing");
+            }
+            if kind == ScenarioKind::MERGE {
+                assert!(svg.contains("ramp end") && svg.contains("merge point"));
+                assert!(svg.contains("traffic"));
+            } else {
+                assert!(svg.contains("conflict zone"));
             }
         }
         let mut want: Vec<String> = ScenarioKind::ALL
@@ -569,7 +650,7 @@ mod tests {
     #[test]
     fn failures_leave_nothing_behind() {
         let dir = tempfile::tempdir().unwrap();
-        let (trace, scenario) = episode(ScenarioKind::Merge);
+        let (trace, scenario) = episode(ScenarioKind::MERGE);
 
         // A directory that does not exist.
         for name in ["fig.png", "fig.svg"] {
@@ -600,7 +681,7 @@ mod tests {
     #[test]
     fn failed_render_keeps_the_old_file() {
         let dir = tempfile::tempdir().unwrap();
-        let (trace, scenario) = episode(ScenarioKind::Intersection);
+        let (trace, scenario) = episode(ScenarioKind::INTERSECTION);
         let p = dir.path().join("fig.svg");
         render_episode(&trace, &scenario, &p).unwrap();
         let before = std::fs::read(&p).unwrap();
@@ -612,7 +693,7 @@ mod tests {
     #[test]
     fn single_row_trace_without_summary_still_renders() {
         let dir = tempfile::tempdir().unwrap();
-        let (mut trace, scenario) = episode(ScenarioKind::Merge);
+        let (mut trace, scenario) = episode(ScenarioKind::MERGE);
         trace.rows.truncate(1);
         trace.summary = None;
         let p = dir.path().join("one.svg");

@@ -14,7 +14,7 @@ use crate::panel::{
     titled, vline, write_pair,
 };
 use beliefsteer::episode::Trace;
-use beliefsteer::scenario::{Geometry, Scenario};
+use beliefsteer::scenario::Scenario;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
@@ -46,8 +46,8 @@ pub fn render_fig1(trace: &Trace, scenario: &Scenario, stem: &Path) -> Result<()
     write_pair(&fig, FIG1_SIZE, stem)
 }
 
-struct Fig1<'a> {
-    scene: Figure<'a>,
+struct Fig1 {
+    scene: Figure,
     title: String,
     t_range: Range<f64>,
     snap_times: Vec<f64>,
@@ -65,8 +65,8 @@ struct Fig1<'a> {
     a_d: Vec<(f64, f64)>,
 }
 
-impl<'a> Fig1<'a> {
-    fn new(trace: &Trace, scenario: &'a Scenario) -> Self {
+impl Fig1 {
+    fn new(trace: &Trace, scenario: &Scenario) -> Self {
         let rows = &trace.rows;
         let mut scene = Figure::new(trace, scenario);
         let snap_times = scene.snap_times.clone();
@@ -291,18 +291,15 @@ impl<'a> Fig1<'a> {
     }
 }
 
-impl Drawing for Fig1<'_> {
+impl Drawing for Fig1 {
     fn draw<DB: DrawingBackend>(
         &self,
         root: &DrawingArea<DB, Shift>,
         format: Format,
     ) -> Result<(), String> {
         let body = titled(root, &self.title, 22)?;
-        let (xr, mut yr) = self.scene.scene_bounds();
-        if let Geometry::Merge(_) = self.scene.scenario.geometry {
-            // Room for the labels above the human's footprints.
-            yr.end += 3.0;
-        }
+        // With room for the labels of the human's footprints too (`label_humans`).
+        let (xr, yr) = self.scene.scene_bounds();
         let top_h = scene_height(body.dim_in_pixel(), &xr, &yr, (0.16, 0.42));
         let (top, rest) = body.split_vertically(top_h);
         self.scene.draw_scene(&top, xr, yr)?;

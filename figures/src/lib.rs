@@ -13,8 +13,11 @@
 //!   against one key with intervals.
 //!
 //! All of them are drawn with one panel toolkit (`panel.rs`: colours, the road, footprints,
-//! axes, legends, writing). Text is set in DejaVu Sans, embedded in the binary
-//! (`assets/fonts/`, license alongside), so no system fonts are needed.
+//! axes, legends, writing). No figure knows which scenario it draws: the road, its labels and
+//! shaded areas, and the words for the maneuver are the data the scenario's model gives
+//! (`beliefsteer::scenario::Road`, `Maneuver`), and the few layout choices that differ between
+//! scenarios follow that data and the kind of conflict. Text is set in DejaVu Sans, embedded in
+//! the binary (`assets/fonts/`, license alongside), so no system fonts are needed.
 //!
 //! A figure is written whole or not at all: it is drawn into temporary siblings of its paths
 //! and renamed into place once complete (every figure but the episode's writes `{stem}.png` and

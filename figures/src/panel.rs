@@ -2,16 +2,19 @@
 //! whole-or-nothing writing of a figure (one file, or a `{stem}.png` and `{stem}.svg` pair),
 //! the layout of a titled figure and of its panels, tick text and the words for an episode, the
 //! data read from a trace (runs of finite points, the belief over intents, time spans), the
-//! top-down view of the road (lanes, markings, the conflict square, vehicle footprints), panels
-//! over time, and legends placed where the data leaves room.
+//! top-down view of any scenario's road (its paved surfaces clipped to the view, shaded areas,
+//! edges, markings, barriers, reference lines and labels, vehicle footprints), panels over time,
+//! and legends placed where the data leaves room.
+//!
+//! Nothing here knows which scenario it draws: the road is the data the scenario's model gives
+//! ([`Road`]), and the words for the maneuver are the model's ([`Maneuver`]).
 
 use crate::PlotError;
 use beliefsteer::episode::Trace;
 use beliefsteer::episode::trace::TraceRow;
 use beliefsteer::geometry::Vec2;
-use beliefsteer::scenario::{
-    Geometry, IntersectionGeometry, MergeGeometry, Scenario, ScenarioKind,
-};
+use beliefsteer::scenario::road::{Anchor, LineStyle, Road, RoadLabel};
+use beliefsteer::scenario::{Maneuver, Scenario};
 use beliefsteer::sim::{EpisodeMetrics, Outcome};
 use plotters::coord::Shift;
 use plotters::coord::types::RangedCoordf64;
@@ -34,8 +37,11 @@ const GRASS: RGBColor = RGBColor(236, 242, 230);
 const ROAD: RGBColor = RGBColor(204, 204, 204);
 const MARKING: RGBColor = RGBColor(255, 255, 255);
 const EDGE: RGBColor = RGBColor(120, 120, 120);
-pub(crate) const CONFLICT: RGBColor = RGBColor(255, 190, 60);
-const RAMP_END: RGBColor = RGBColor(150, 30, 30);
+/// Shaded road areas (the intersection's conflict zone), at [`AREA_ALPHA`].
+const AREA: RGBColor = RGBColor(255, 190, 60);
+const AREA_ALPHA: f64 = 0.55;
+/// Barriers (the end of a lane, the merge's ramp end) and their labels.
+const BARRIER: RGBColor = RGBColor(150, 30, 30);
 
 /// Distinct colours for intents and planners the figures have no colour of their own for.
 const PALETTE: [RGBColor; 8] = [
@@ -354,18 +360,10 @@ pub(crate) fn axis_tick(v: &f64, span: f64) -> String {
     }
 }
 
-/// The maneuver's verb for a scenario kind: ("merge", "merged") or ("cross", "crossed").
-pub(crate) fn verbs(kind: ScenarioKind) -> (&'static str, &'static str) {
-    match kind {
-        ScenarioKind::Merge => ("merge", "merged"),
-        ScenarioKind::Intersection => ("cross", "crossed"),
-    }
-}
-
 /// The outcome in words: "success, time to merge 3.6 s", "collision", ...
-pub(crate) fn outcome_text(metrics: &EpisodeMetrics, kind: ScenarioKind) -> String {
+pub(crate) fn outcome_text(metrics: &EpisodeMetrics, maneuver: Maneuver) -> String {
     match (metrics.outcome, metrics.time_to_complete) {
-        (Outcome::Success, Some(t)) => format!("success, time to {} {t:.1} s", verbs(kind).0),
+        (Outcome::Success, Some(t)) => format!("success, {} {t:.1} s", maneuver.time_label()),
         (o, _) => o.name().replace('_', " "),
     }
 }
@@ -376,7 +374,7 @@ pub(crate) fn episode_title(trace: &Trace, scenario: &Scenario) -> String {
     match &trace.summary {
         Some(s) => {
             let m = &s.metrics;
-            let outcome = outcome_text(m, scenario.kind());
+            let outcome = outcome_text(m, scenario.model.maneuver());
             let gap = m
                 .min_gap
                 .map_or(String::new(), |g| format!(" · min gap {g:.1} m"));
@@ -389,7 +387,7 @@ pub(crate) fn episode_title(trace: &Trace, scenario: &Scenario) -> String {
                 s.human_type.name(),
             )
         }
-        None => format!("{} · episode trace (no summary)", scenario.kind()),
+        None => format!("{} · episode trace (no summary)", scenario.name()),
     }
 }
 
@@ -540,26 +538,28 @@ impl Bounds {
     }
 }
 
-/// The width of one lane of the scenario's road.
-pub(crate) fn lane_width(scenario: &Scenario) -> f64 {
-    match &scenario.geometry {
-        Geometry::Merge(g) => g.lane_width,
-        Geometry::Intersection(g) => g.lane_width,
-    }
+/// The region of the road that every top-down view shows ([`Road::view`]).
+pub(crate) fn road_bounds(road: &Road, b: &mut Bounds) {
+    let (lo, hi) = road.view;
+    b.add((lo.x, lo.y));
+    b.add((hi.x, hi.y));
 }
 
-/// The road's extent that every top-down view shows: the merge's lanes around the merge point
-/// up to the ramp's end, the intersection's junction with a little of each approach.
-pub(crate) fn road_bounds(scenario: &Scenario, b: &mut Bounds) {
-    let w = lane_width(scenario);
-    match &scenario.geometry {
-        Geometry::Merge(g) => {
-            b.add((g.merge_point, 0.5 * w + 1.0));
-            b.add((g.merge_point, -1.5 * w - 1.0));
-        }
-        Geometry::Intersection(_) => {
-            b.add((-w - 5.0, -w - 5.0));
-            b.add((w + 5.0, w + 5.0));
+/// The width (m) a scene reserves per character of a road label's text beside its point.
+const LABEL_CHAR: f64 = 2.0;
+
+/// Makes room in `b` for a road label: its point and, beside it, the width its text is taken to
+/// span ([`LABEL_CHAR`] per character: to the right of a label anchored at its left end,
+/// centred on one anchored below; its height fits in the views' margins).
+pub(crate) fn label_room(label: &RoadLabel, b: &mut Bounds) {
+    let w = LABEL_CHAR * label.text.chars().count() as f64;
+    let (x, y) = (label.at.x, label.at.y);
+    b.add((x, y));
+    match label.anchor {
+        Anchor::Left => b.add((x + w, y)),
+        Anchor::Below => {
+            b.add((x - 0.5 * w, y));
+            b.add((x + 0.5 * w, y));
         }
     }
 }
@@ -567,7 +567,7 @@ pub(crate) fn road_bounds(scenario: &Scenario, b: &mut Bounds) {
 // ---------------------------------------------------------------------------------------------
 // Lines and notes
 
-/// The dash pattern of lane markings and of the merge point's line: (dash, gap) in pixels.
+/// The dash pattern of lane markings and of reference lines: (dash, gap) in pixels.
 const MARKING_DASH: (i32, i32) = (12, 10);
 
 /// A polyline.
@@ -753,13 +753,12 @@ pub(crate) enum Grid {
     OverRoad,
 }
 
-/// A top-down chart of `scenario` over `xr` x `yr` (metres) on `area`: grass, the road with
-/// its markings and the merge point and ramp end or the conflict square (sample points of the
-/// road go to `points`, for legend placement), and a faint grid with the axes ("x (m)",
-/// `y_desc`), under or over the road as `grid` says.
+/// A top-down chart of `road` over `xr` x `yr` (metres) on `area`: grass, the road as
+/// [`draw_road`] draws it (sample points of its surfaces go to `points`, for legend placement),
+/// and a faint grid with the axes ("x (m)", `y_desc`), under or over the road as `grid` says.
 pub(crate) fn top_down<'a, DB: DrawingBackend>(
     area: &'a DrawingArea<DB, Shift>,
-    scenario: &Scenario,
+    road: &Road,
     xr: &Range<f64>,
     yr: &Range<f64>,
     y_desc: &str,
@@ -790,121 +789,376 @@ pub(crate) fn top_down<'a, DB: DrawingBackend>(
     if grid == Grid::UnderRoad {
         mesh(&mut chart)?;
     }
-    match &scenario.geometry {
-        Geometry::Merge(g) => draw_merge_road(&mut chart, g, xr, points)?,
-        Geometry::Intersection(g) => draw_intersection_road(&mut chart, g, xr, yr, points)?,
-    }
+    draw_road(&mut chart, road, xr, yr, points)?;
     if grid == Grid::OverRoad {
         mesh(&mut chart)?;
     }
     Ok(chart)
 }
 
-/// A stretch of road: the rectangle `[x0, x1] x [y0, y1]`, sampled into `points`.
-fn road<DB: DrawingBackend>(
+/// Draws `road` on a chart over `xr` x `yr`: its paved surfaces clipped to the chart (each
+/// sampled into `points`, for legend placement), its shaded areas over them, its lines over
+/// those ([`road_line`]) and the labels whose point is in view ([`label_font`]).
+fn draw_road<DB: DrawingBackend>(
     chart: &mut Chart2d<'_, DB>,
-    (x0, x1): (f64, f64),
-    (y0, y1): (f64, f64),
-    points: &mut Vec<(f64, f64)>,
-) -> Result<(), String> {
-    sample_rect(points, (x0, x1), (y0, y1));
-    chart
-        .draw_series(std::iter::once(Rectangle::new(
-            [(x0, y0), (x1, y1)],
-            ROAD.filled(),
-        )))
-        .map_err(err)?;
-    Ok(())
-}
-
-/// Main lane (centre y = 0) and on-ramp (centre y = -w) ending at `ramp_end`.
-fn draw_merge_road<DB: DrawingBackend>(
-    chart: &mut Chart2d<'_, DB>,
-    g: &MergeGeometry,
-    xr: &Range<f64>,
-    points: &mut Vec<(f64, f64)>,
-) -> Result<(), String> {
-    let w = g.lane_width;
-    let (x0, x1) = (xr.start, xr.end);
-    let end = g.ramp_end.clamp(x0, x1);
-    road(chart, (x0, x1), (-0.5 * w, 0.5 * w), points)?;
-    road(chart, (x0, end), (-1.5 * w, -0.5 * w), points)?;
-    let edge = EDGE.stroke_width(2);
-    line(chart, vec![(x0, 0.5 * w), (x1, 0.5 * w)], edge)?;
-    line(chart, vec![(x0, -1.5 * w), (end, -1.5 * w)], edge)?;
-    line(chart, vec![(end, -0.5 * w), (x1, -0.5 * w)], edge)?;
-    dashed(
-        chart,
-        vec![(x0, -0.5 * w), (end, -0.5 * w)],
-        MARKING_DASH,
-        MARKING.stroke_width(2),
-    )?;
-    if g.ramp_end <= x1 {
-        line(
-            chart,
-            vec![(end, -1.5 * w), (end, -0.5 * w)],
-            RAMP_END.stroke_width(4),
-        )?;
-        let style = (FONT, 14).into_font().color(&RAMP_END);
-        chart
-            .draw_series(std::iter::once(Text::new(
-                "ramp end",
-                (end + 0.8, -w),
-                style.pos(Pos::new(HPos::Left, VPos::Center)),
-            )))
-            .map_err(err)?;
-    }
-    if (x0..x1).contains(&g.merge_point) {
-        let style = (FONT, 13).into_font().color(&BLACK.mix(0.6));
-        dashed(
-            chart,
-            vec![(g.merge_point, -1.5 * w), (g.merge_point, 0.5 * w)],
-            MARKING_DASH,
-            BLACK.mix(0.35).stroke_width(1),
-        )?;
-        chart
-            .draw_series(std::iter::once(Text::new(
-                "merge point",
-                (g.merge_point, 0.5 * w + 0.4),
-                style.pos(Pos::new(HPos::Center, VPos::Bottom)),
-            )))
-            .map_err(err)?;
-    }
-    Ok(())
-}
-
-/// Two perpendicular two-lane roads crossing at the origin, the conflict square shaded.
-fn draw_intersection_road<DB: DrawingBackend>(
-    chart: &mut Chart2d<'_, DB>,
-    g: &IntersectionGeometry,
+    road: &Road,
     xr: &Range<f64>,
     yr: &Range<f64>,
     points: &mut Vec<(f64, f64)>,
 ) -> Result<(), String> {
-    let w = g.lane_width;
-    let (x0, x1, y0, y1) = (xr.start, xr.end, yr.start, yr.end);
-    road(chart, (x0, x1), (-w, w), points)?;
-    road(chart, (-w, w), (y0, y1), points)?;
-    let edge = EDGE.stroke_width(2);
-    for &s in &[-w, w] {
-        // Edges of the east-west road, broken by the north-south one, and vice versa.
-        line(chart, vec![(x0, s), (-w, s)], edge)?;
-        line(chart, vec![(w, s), (x1, s)], edge)?;
-        line(chart, vec![(s, y0), (s, -w)], edge)?;
-        line(chart, vec![(s, w), (s, y1)], edge)?;
+    for surface in &road.surfaces {
+        let poly = clip_polygon(surface, xr, yr);
+        if poly.is_empty() {
+            continue;
+        }
+        sample_polygon(points, &poly);
+        fill_polygon(chart, poly, ROAD.filled())?;
     }
-    let mark = MARKING.stroke_width(2);
-    dashed(chart, vec![(x0, 0.0), (-w, 0.0)], MARKING_DASH, mark)?;
-    dashed(chart, vec![(w, 0.0), (x1, 0.0)], MARKING_DASH, mark)?;
-    dashed(chart, vec![(0.0, y0), (0.0, -w)], MARKING_DASH, mark)?;
-    dashed(chart, vec![(0.0, w), (0.0, y1)], MARKING_DASH, mark)?;
-    chart
-        .draw_series(std::iter::once(Rectangle::new(
-            [(0.0, -w), (w, 0.0)],
-            CONFLICT.mix(0.55).filled(),
-        )))
-        .map_err(err)?;
+    for area in &road.areas {
+        let poly = clip_polygon(&area.polygon, xr, yr);
+        if !poly.is_empty() {
+            fill_polygon(chart, poly, AREA.mix(AREA_ALPHA).filled())?;
+        }
+    }
+    for l in &road.lines {
+        for run in clip_polyline(&l.points, xr, yr) {
+            road_line(chart, run, l.style)?;
+        }
+    }
+    for l in road.labels.iter().filter(|l| label_shown(l, xr, yr)) {
+        let pos = match l.anchor {
+            Anchor::Left => Pos::new(HPos::Left, VPos::Center),
+            Anchor::Below => Pos::new(HPos::Center, VPos::Bottom),
+        };
+        chart
+            .draw_series(std::iter::once(Text::new(
+                l.text.clone(),
+                (l.at.x, l.at.y),
+                label_font(l.style).pos(pos),
+            )))
+            .map_err(err)?;
+    }
     Ok(())
+}
+
+/// A road line in its style: edges solid, lane markings dashed white, barriers thick in their
+/// colour, reference lines thin, dashed and grey.
+fn road_line<DB: DrawingBackend>(
+    chart: &mut Chart2d<'_, DB>,
+    pts: Vec<(f64, f64)>,
+    style: LineStyle,
+) -> Result<(), String> {
+    match style {
+        LineStyle::Edge => line(chart, pts, EDGE.stroke_width(2)),
+        LineStyle::Marking => dashed(chart, pts, MARKING_DASH, MARKING.stroke_width(2)),
+        LineStyle::Barrier => line(chart, pts, BARRIER.stroke_width(4)),
+        LineStyle::Reference => dashed(chart, pts, MARKING_DASH, BLACK.mix(0.35).stroke_width(1)),
+    }
+}
+
+/// The font of a road label, in the colour of the line style it names: barriers' 14 points in
+/// the barrier colour, the others' 13 points in grey (edges in the edge colour).
+fn label_font(style: LineStyle) -> TextStyle<'static> {
+    let font = |size: u32, color: RGBAColor| (FONT, size).into_font().color(&color);
+    match style {
+        LineStyle::Barrier => font(14, BARRIER.to_rgba()),
+        LineStyle::Edge => font(13, EDGE.to_rgba()),
+        LineStyle::Marking | LineStyle::Reference => font(13, BLACK.mix(0.6)),
+    }
+}
+
+/// Whether a road label is drawn on a chart over `xr` x `yr`: when its point is in view.
+fn label_shown(label: &RoadLabel, xr: &Range<f64>, yr: &Range<f64>) -> bool {
+    xr.contains(&label.at.x) && yr.contains(&label.at.y)
+}
+
+/// The pixel boxes `(left, top, right, bottom)` of the road's labels that `chart` shows, for
+/// text placed later to keep clear of.
+pub(crate) fn road_label_boxes<DB: DrawingBackend>(
+    chart: &Chart2d<'_, DB>,
+    road: &Road,
+) -> Result<Vec<(i32, i32, i32, i32)>, String> {
+    let (xr, yr) = (chart.x_range(), chart.y_range());
+    let mut boxes = Vec::new();
+    for l in road.labels.iter().filter(|l| label_shown(l, &xr, &yr)) {
+        let (tw, th) = chart
+            .plotting_area()
+            .estimate_text_size(&l.text, &label_font(l.style))
+            .map_err(err)?;
+        let (tw, th) = (tw as i32, th as i32);
+        let (x, y) = chart.backend_coord(&(l.at.x, l.at.y));
+        boxes.push(match l.anchor {
+            Anchor::Left => (x - 2, y - th / 2 - 1, x + tw + 2, y + th / 2 + 1),
+            Anchor::Below => {
+                let half = tw / 2 + 2;
+                (x - half, y - th, x + half, y)
+            }
+        });
+    }
+    Ok(boxes)
+}
+
+/// Registers a legend entry (a filled box) for each of the road's shaded areas, once per name.
+pub(crate) fn legend_areas<DB: DrawingBackend>(
+    chart: &mut Chart2d<'_, DB>,
+    road: &Road,
+) -> Result<(), String> {
+    let mut seen: Vec<&str> = Vec::new();
+    for a in &road.areas {
+        if !seen.contains(&a.name.as_str()) {
+            seen.push(&a.name);
+            legend_box(chart, &a.name, AREA.mix(AREA_ALPHA))?;
+        }
+    }
+    Ok(())
+}
+
+/// Fills a clipped polygon: as a rectangle when it is one (the usual straight road), else as a
+/// polygon.
+fn fill_polygon<DB: DrawingBackend>(
+    chart: &mut Chart2d<'_, DB>,
+    poly: Vec<(f64, f64)>,
+    style: ShapeStyle,
+) -> Result<(), String> {
+    match as_rect(&poly) {
+        Some(corners) => chart
+            .draw_series(std::iter::once(Rectangle::new(corners, style)))
+            .map_err(err)?,
+        None => chart
+            .draw_series(std::iter::once(Polygon::new(poly, style)))
+            .map_err(err)?,
+    };
+    Ok(())
+}
+
+/// The bounding box `((x0, x1), (y0, y1))` of points; `None` when there are none.
+pub(crate) fn bbox(poly: &[(f64, f64)]) -> Option<((f64, f64), (f64, f64))> {
+    let first = *poly.first()?;
+    Some(poly.iter().fold(
+        ((first.0, first.0), (first.1, first.1)),
+        |((x0, x1), (y0, y1)), &(x, y)| ((x0.min(x), x1.max(x)), (y0.min(y), y1.max(y))),
+    ))
+}
+
+/// The lower-left and upper-right corners of a polygon that is an axis-aligned rectangle.
+fn as_rect(poly: &[(f64, f64)]) -> Option<[(f64, f64); 2]> {
+    let ((x0, x1), (y0, y1)) = bbox(poly)?;
+    let corner = |&(x, y): &(f64, f64)| (x == x0 || x == x1) && (y == y0 || y == y1);
+    (poly.len() == 4 && x0 < x1 && y0 < y1 && poly.iter().all(corner))
+        .then_some([(x0, y0), (x1, y1)])
+}
+
+/// Samples a clipped polygon for the legend placement: the grid [`sample_rect`] lays over its
+/// bounding box, the points inside it kept (all of them for a rectangle).
+fn sample_polygon(out: &mut Vec<(f64, f64)>, poly: &[(f64, f64)]) {
+    let Some((xs, ys)) = bbox(poly) else { return };
+    let mut grid = Vec::new();
+    sample_rect(&mut grid, xs, ys);
+    if as_rect(poly).is_some() {
+        out.extend(grid);
+    } else {
+        let tol = 1e-9 * (xs.1 - xs.0 + ys.1 - ys.0);
+        out.extend(grid.into_iter().filter(|&p| inside_convex(poly, p, tol)));
+    }
+}
+
+/// Whether `p` is in the convex polygon `poly` (either orientation), within `tol`.
+fn inside_convex(poly: &[(f64, f64)], p: (f64, f64), tol: f64) -> bool {
+    let n = poly.len();
+    let (mut neg, mut pos) = (false, false);
+    for i in 0..n {
+        let (a, b) = (poly[i], poly[(i + 1) % n]);
+        let len = (b.0 - a.0).hypot(b.1 - a.1);
+        let cross = (b.0 - a.0) * (p.1 - a.1) - (b.1 - a.1) * (p.0 - a.0);
+        neg |= cross < -tol * len;
+        pos |= cross > tol * len;
+    }
+    !(neg && pos)
+}
+
+/// One side of the clipping rectangle: the coordinate (0 for x, 1 for y) it bounds, its value,
+/// and whether the inside is above it.
+type ClipEdge = (usize, f64, bool);
+
+/// The four sides of `xr` x `yr`.
+fn clip_edges(xr: &Range<f64>, yr: &Range<f64>) -> [ClipEdge; 4] {
+    [
+        (0, xr.start, true),
+        (0, xr.end, false),
+        (1, yr.start, true),
+        (1, yr.end, false),
+    ]
+}
+
+/// The convex polygon `poly` clipped to `xr` x `yr` (Sutherland–Hodgman), with repeated and
+/// collinear vertices dropped; empty when nothing of it with an area is inside (or a vertex is
+/// non-finite).
+pub(crate) fn clip_polygon(poly: &[Vec2], xr: &Range<f64>, yr: &Range<f64>) -> Vec<(f64, f64)> {
+    if !poly.iter().all(|p| p.x.is_finite() && p.y.is_finite()) {
+        return Vec::new();
+    }
+    let coord = |p: (f64, f64), axis: usize| if axis == 0 { p.0 } else { p.1 };
+    let mut out: Vec<(f64, f64)> = poly.iter().map(|p| (p.x, p.y)).collect();
+    for (axis, v, above) in clip_edges(xr, yr) {
+        let inside = |p: (f64, f64)| {
+            let c = coord(p, axis);
+            if above { c >= v } else { c <= v }
+        };
+        // Where the side crosses the edge from `a` to `b` (which lie on either side of it).
+        let cross = |a: (f64, f64), b: (f64, f64)| {
+            let t = (v - coord(a, axis)) / (coord(b, axis) - coord(a, axis));
+            if axis == 0 {
+                (v, a.1 + t * (b.1 - a.1))
+            } else {
+                (a.0 + t * (b.0 - a.0), v)
+            }
+        };
+        let input = std::mem::take(&mut out);
+        for (i, &cur) in input.iter().enumerate() {
+            let prev = input[(i + input.len() - 1) % input.len()];
+            match (inside(prev), inside(cur)) {
+                (true, true) => out.push(cur),
+                (true, false) => out.push(cross(prev, cur)),
+                (false, true) => {
+                    out.push(cross(prev, cur));
+                    out.push(cur);
+                }
+                (false, false) => {}
+            }
+        }
+    }
+    simplify(out)
+}
+
+/// A closed polygon without repeated or collinear vertices; empty when fewer than three remain
+/// (no area).
+fn simplify(mut poly: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
+    loop {
+        let n = poly.len();
+        if n < 3 {
+            return Vec::new();
+        }
+        let drop = (0..n).find(|&i| {
+            let (a, b, c) = (poly[(i + n - 1) % n], poly[i], poly[(i + 1) % n]);
+            b == a || (b.0 - a.0) * (c.1 - a.1) - (b.1 - a.1) * (c.0 - a.0) == 0.0
+        });
+        match drop {
+            Some(i) => {
+                poly.remove(i);
+            }
+            None => return poly,
+        }
+    }
+}
+
+/// The part of the segment from `a` to `b` inside `xr` x `yr` (Liang–Barsky); `None` when
+/// none of it is (or a point is non-finite).
+pub(crate) fn clip_segment(
+    a: (f64, f64),
+    b: (f64, f64),
+    xr: &Range<f64>,
+    yr: &Range<f64>,
+) -> Option<((f64, f64), (f64, f64))> {
+    if ![a.0, a.1, b.0, b.1].iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+    let (mut t0, mut t1) = (0.0_f64, 1.0_f64);
+    for (p, q) in [
+        (-dx, a.0 - xr.start),
+        (dx, xr.end - a.0),
+        (-dy, a.1 - yr.start),
+        (dy, yr.end - a.1),
+    ] {
+        if p == 0.0 {
+            // Parallel to this side: inside it entirely or not at all.
+            if q < 0.0 {
+                return None;
+            }
+        } else if p < 0.0 {
+            t0 = t0.max(q / p);
+        } else {
+            t1 = t1.min(q / p);
+        }
+    }
+    if t0 > t1 {
+        return None;
+    }
+    // The given ends kept exact; interpolated ones held to the rectangle against rounding.
+    let at = |t: f64| {
+        (
+            (a.0 + t * dx).clamp(xr.start, xr.end),
+            (a.1 + t * dy).clamp(yr.start, yr.end),
+        )
+    };
+    let p = if t0 == 0.0 { a } else { at(t0) };
+    let q = if t1 == 1.0 { b } else { at(t1) };
+    Some((p, q))
+}
+
+/// A polyline clipped to `xr` x `yr`: the runs of its pieces inside, each of at least two
+/// distinct points.
+pub(crate) fn clip_polyline(
+    points: &[Vec2],
+    xr: &Range<f64>,
+    yr: &Range<f64>,
+) -> Vec<Vec<(f64, f64)>> {
+    let mut runs: Vec<Vec<(f64, f64)>> = Vec::new();
+    for w in points.windows(2) {
+        let Some((p, q)) = clip_segment((w[0].x, w[0].y), (w[1].x, w[1].y), xr, yr) else {
+            continue;
+        };
+        if p == q {
+            continue;
+        }
+        match runs.last_mut() {
+            Some(run) if run.last() == Some(&p) => run.push(q),
+            _ => runs.push(vec![p, q]),
+        }
+    }
+    runs
+}
+
+/// The extent across a direction of travel (y for travel along x, x for travel along y) of the
+/// road through `at`, as a chart over `xr` x `yr` shows it: of the paved surfaces that run that
+/// way there (longer than wide along it once clipped), those whose extent across holds `at`
+/// and, in turn, those touching them across (a lane beside the lane). `None` when no such
+/// surface holds `at`.
+pub(crate) fn road_span(
+    road: &Road,
+    xr: &Range<f64>,
+    yr: &Range<f64>,
+    at: Vec2,
+    along_x: bool,
+) -> Option<(f64, f64)> {
+    let spans: Vec<(f64, f64)> = road
+        .surfaces
+        .iter()
+        .filter_map(|s| {
+            let (xs, ys) = bbox(&clip_polygon(s, xr, yr))?;
+            let runs_x = xs.1 - xs.0 >= ys.1 - ys.0;
+            (runs_x == along_x).then_some(if along_x { ys } else { xs })
+        })
+        .collect();
+    let v = if along_x { at.y } else { at.x };
+    const EPS: f64 = 1e-9;
+    let touches = |s: &(f64, f64), lo: f64, hi: f64| s.0 <= hi + EPS && s.1 >= lo - EPS;
+    let mut span = spans
+        .iter()
+        .filter(|s| touches(s, v, v))
+        .fold(None, |acc: Option<(f64, f64)>, s| {
+            Some(acc.map_or(*s, |(lo, hi)| (lo.min(s.0), hi.max(s.1))))
+        })?;
+    loop {
+        let grown = spans
+            .iter()
+            .filter(|s| touches(s, span.0, span.1))
+            .fold(span, |(lo, hi), s| (lo.min(s.0), hi.max(s.1)));
+        if grown == span {
+            return Some(span);
+        }
+        span = grown;
+    }
 }
 
 /// The footprint `c` as a filled polygon (`alpha` opaque) with an outline and a thick front
@@ -1040,6 +1294,148 @@ mod tests {
         let r = finite_runs([(0.0, 1.0), (1.0, nan), (2.0, 2.0), (3.0, 3.0), (nan, 0.0)]);
         assert_eq!(r, vec![vec![(0.0, 1.0)], vec![(2.0, 2.0), (3.0, 3.0)]]);
         assert!(finite_runs([(nan, nan)]).is_empty());
+    }
+
+    fn v(x: f64, y: f64) -> Vec2 {
+        Vec2::new(x, y)
+    }
+
+    #[test]
+    fn polygons_clip_to_the_view() {
+        let (xr, yr) = (-10.0..30.0, -5.0..5.0);
+        // A long strip: the rectangle inside the view, drawn as one.
+        let strip = Road::rect(-1e4, 1e4, -1.75, 1.75);
+        let c = clip_polygon(&strip, &xr, &yr);
+        assert_eq!(as_rect(&c), Some([(-10.0, -1.75), (30.0, 1.75)]), "{c:?}");
+        // Ending inside the view.
+        let c = clip_polygon(&Road::rect(-1e4, 20.0, -5.25, -1.75), &xr, &yr);
+        assert_eq!(as_rect(&c), Some([(-10.0, -5.0), (20.0, -1.75)]), "{c:?}");
+        // Outside, or touching the view along a side only: nothing.
+        assert!(clip_polygon(&Road::rect(40.0, 50.0, -1.0, 1.0), &xr, &yr).is_empty());
+        assert!(clip_polygon(&Road::rect(30.0, 50.0, -1.0, 1.0), &xr, &yr).is_empty());
+        assert!(clip_polygon(&[v(0.0, 0.0), v(f64::NAN, 1.0), v(1.0, 1.0)], &xr, &yr).is_empty());
+        // A diamond cut by the top and the right side: a polygon, its vertices in view.
+        let diamond = [v(25.0, -4.0), v(35.0, 0.0), v(25.0, 10.0), v(15.0, 0.0)];
+        let c = clip_polygon(&diamond, &xr, &yr);
+        assert!(as_rect(&c).is_none());
+        for &(x, y) in &c {
+            let inside = (xr.start..=xr.end).contains(&x) && (yr.start..=yr.end).contains(&y);
+            assert!(inside, "{c:?}");
+        }
+        // Its area (by the shoelace formula): less than the diamond's, more than half of it.
+        let area = |p: &[(f64, f64)]| {
+            let n = p.len();
+            0.5 * (0..n)
+                .map(|i| p[i].0 * p[(i + 1) % n].1 - p[(i + 1) % n].0 * p[i].1)
+                .sum::<f64>()
+                .abs()
+        };
+        let whole: Vec<(f64, f64)> = diamond.iter().map(|p| (p.x, p.y)).collect();
+        assert!(area(&c) < area(&whole) && area(&c) > 0.5 * area(&whole));
+        let mut pts = Vec::new();
+        sample_polygon(&mut pts, &c);
+        assert!(!pts.is_empty() && pts.iter().all(|&p| inside_convex(&c, p, 1e-6)));
+    }
+
+    #[test]
+    fn segments_clip_to_the_view() {
+        let (xr, yr) = (0.0..10.0, 0.0..10.0);
+        assert_eq!(
+            clip_segment((-5.0, 5.0), (15.0, 5.0), &xr, &yr),
+            Some(((0.0, 5.0), (10.0, 5.0)))
+        );
+        assert_eq!(
+            clip_segment((2.0, 3.0), (4.0, 5.0), &xr, &yr),
+            Some(((2.0, 3.0), (4.0, 5.0)))
+        );
+        let (p, q) = clip_segment((-5.0, -5.0), (15.0, 15.0), &xr, &yr).unwrap();
+        assert!(
+            (p.0 - 0.0).abs() < 1e-12 && (p.1 - 0.0).abs() < 1e-12,
+            "{p:?}"
+        );
+        assert!(
+            (q.0 - 10.0).abs() < 1e-12 && (q.1 - 10.0).abs() < 1e-12,
+            "{q:?}"
+        );
+        assert_eq!(clip_segment((-5.0, 11.0), (15.0, 11.0), &xr, &yr), None);
+        assert_eq!(clip_segment((11.0, 0.0), (20.0, 9.0), &xr, &yr), None);
+        assert_eq!(clip_segment((f64::NAN, 1.0), (2.0, 2.0), &xr, &yr), None);
+        // A polyline leaving and re-entering the view: two runs.
+        let path = [
+            v(1.0, 1.0),
+            v(5.0, 1.0),
+            v(5.0, 20.0),
+            v(8.0, 20.0),
+            v(8.0, 2.0),
+        ];
+        let runs = clip_polyline(&path, &xr, &yr);
+        assert_eq!(
+            runs,
+            vec![
+                vec![(1.0, 1.0), (5.0, 1.0), (5.0, 10.0)],
+                vec![(8.0, 10.0), (8.0, 2.0)]
+            ]
+        );
+    }
+
+    /// A road like the merge's: a main lane and a ramp beside it that ends at x = 20.
+    fn two_lanes() -> Road {
+        Road {
+            lane_width: 3.5,
+            surfaces: vec![
+                Road::rect(-1e4, 1e4, -1.75, 1.75),
+                Road::rect(-1e4, 20.0, -5.25, -1.75),
+            ],
+            ..Road::default()
+        }
+    }
+
+    #[test]
+    fn the_road_beside_a_vehicle_spans_its_lanes() {
+        let (xr, yr) = (-50.0..50.0, -20.0..20.0);
+        let road = two_lanes();
+        // Along x, in either lane (also past the ramp's end): both lanes.
+        for at in [v(0.0, 0.0), v(0.0, -3.5), v(40.0, 0.0)] {
+            assert_eq!(road_span(&road, &xr, &yr, at, true), Some((-5.25, 1.75)));
+        }
+        // Off the road, or along y where no road runs that way.
+        assert_eq!(road_span(&road, &xr, &yr, v(0.0, 10.0), true), None);
+        assert_eq!(road_span(&road, &xr, &yr, v(0.0, 0.0), false), None);
+        // A crossing road: each direction finds its own.
+        let cross = Road {
+            surfaces: vec![
+                Road::rect(-1e4, 1e4, -3.5, 3.5),
+                Road::rect(-3.5, 3.5, -1e4, 1e4),
+            ],
+            ..Road::default()
+        };
+        assert_eq!(
+            road_span(&cross, &xr, &yr, v(1.75, -10.0), false),
+            Some((-3.5, 3.5))
+        );
+        assert_eq!(
+            road_span(&cross, &xr, &yr, v(-10.0, -1.75), true),
+            Some((-3.5, 3.5))
+        );
+    }
+
+    #[test]
+    fn labels_get_room_beside_their_point() {
+        let label = |anchor| RoadLabel {
+            text: "ramp end".into(),
+            at: v(10.0, -3.5),
+            anchor,
+            style: LineStyle::Barrier,
+        };
+        let mut b = Bounds::new();
+        label_room(&label(Anchor::Left), &mut b);
+        assert_eq!((b.x, b.y), ((10.0, 10.0 + 8.0 * LABEL_CHAR), (-3.5, -3.5)));
+        let mut b = Bounds::new();
+        label_room(&label(Anchor::Below), &mut b);
+        assert_eq!(b.x, (10.0 - 4.0 * LABEL_CHAR, 10.0 + 4.0 * LABEL_CHAR));
+        let mut b = Bounds::new();
+        road_bounds(&two_lanes(), &mut b);
+        assert_eq!((b.x, b.y), ((0.0, 0.0), (0.0, 0.0)), "the default view");
     }
 
     #[test]

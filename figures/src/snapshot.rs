@@ -1,37 +1,54 @@
-//! The paper's Fig. 2: the scene at one step of an episode. The road (at the intersection with
-//! its conflict square), every vehicle's footprint with an arrow for its velocity labelled with
-//! its speed, the paths driven so far, and a box with the belief over intents at that step; the
-//! box and the legend go to the corners the scene leaves empty.
+//! The paper's Fig. 2: the scene at one step of an episode. The road (with its shaded areas,
+//! such as the intersection's conflict square), every vehicle's footprint with an arrow for its
+//! velocity labelled with its speed, the paths driven so far, and a box with the belief over
+//! intents at that step; the box and the legend go to the corners the scene leaves empty. The
+//! view follows the cars along the road where their conflict runs along a shared axis (the
+//! merge) and shows the road's whole view otherwise (the intersection's junction).
 
 use crate::PlotError;
 use crate::panel::{
-    Bounds, CONFLICT, Drawing, EGO, FONT, Format, Grid, HUMAN, TRAFFIC, X_LABELS, belief_at,
-    draw_legend, equal_aspect, err, finite_corners, footprint, intent_color, intents, lane_width,
-    legend_box, legend_line, legend_position, line, plot_dims, refuse, road_bounds, runs_inside,
-    sample_rect, titled, top_down, write_pair,
+    Bounds, Drawing, EGO, FONT, Format, Grid, HUMAN, TRAFFIC, X_LABELS, belief_at, draw_legend,
+    equal_aspect, err, finite_corners, footprint, intent_color, intents, legend_areas, legend_line,
+    legend_position, line, plot_dims, refuse, road_bounds, runs_inside, sample_rect, titled,
+    top_down, write_pair,
 };
 use beliefsteer::episode::Trace;
 use beliefsteer::geometry::Vec2;
-use beliefsteer::scenario::{Geometry, Scenario, ScenarioKind};
+use beliefsteer::scenario::{Road, Scenario};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::ops::Range;
 use std::path::Path;
 
-/// Size of [`render_snapshot`]'s figure in pixels: wide for the merge, square for the
-/// intersection.
-pub fn snapshot_size(kind: ScenarioKind) -> (u32, u32) {
-    match kind {
-        ScenarioKind::Merge => (1400, 700),
-        ScenarioKind::Intersection => (1000, 1000),
+/// Size of [`render_snapshot`]'s figure of `scenario` in pixels: wide where the conflict plays
+/// out along a shared axis ([`beliefsteer::scenario::Interaction::lateral`]: the merge), where
+/// the view follows the cars along a long road; square for crossing paths (the intersection),
+/// where it shows the junction.
+pub fn snapshot_size(scenario: &Scenario) -> (u32, u32) {
+    if follows_cars(scenario) {
+        (1400, 700)
+    } else {
+        (1000, 1000)
     }
 }
 
+/// Whether the snapshot's view follows the cars along the road rather than showing the road's
+/// whole view: in a shared-axis conflict the place of interaction moves with them.
+fn follows_cars(scenario: &Scenario) -> bool {
+    scenario.interaction().lateral()
+}
+
+/// How far the view that follows the cars reaches behind and ahead of them along the ego's
+/// direction of travel, and beyond the road's view across it (m).
+const BEHIND: f64 = 15.0;
+const AHEAD: f64 = 8.0;
+const ACROSS: f64 = 1.5;
+
 /// Draws the scene at row `step` of the trace (the paper's Fig. 2) into `{stem}.png` and
-/// `{stem}.svg` ([`snapshot_size`] of the scenario's kind): the road and, at the intersection,
-/// the conflict square; every vehicle's footprint with an arrow for its velocity (the distance
-/// covered in one second) labelled with its speed; the ego's path so far (and, faint, the
+/// `{stem}.svg` ([`snapshot_size`] of the scenario): the road with its shaded areas (the
+/// intersection's conflict square); every vehicle's footprint with an arrow for its velocity
+/// (the distance covered in one second) labelled with its speed; the ego's path so far (and, faint, the
 /// humans'); and, when the trace has `pi_*` diagnostics, a box with the belief over intents at
 /// that step (at the last step with one when this step has none). A step past the trace's end,
 /// or an empty trace, is an error.
@@ -55,7 +72,7 @@ pub fn render_snapshot(
         ));
     }
     let fig = Snapshot::new(trace, scenario, step);
-    write_pair(&fig, snapshot_size(scenario.kind()), stem)
+    write_pair(&fig, snapshot_size(scenario), stem)
 }
 
 /// An intent's name, probability and colour.
@@ -74,6 +91,7 @@ struct Vehicle {
 
 struct Snapshot<'a> {
     scenario: &'a Scenario,
+    road: Road,
     trace: &'a Trace,
     step: usize,
     title: String,
@@ -97,7 +115,7 @@ impl<'a> Snapshot<'a> {
                 s.trial,
                 s.human_type.name()
             ),
-            None => format!("{} · {when}", scenario.kind()),
+            None => format!("{} · {when}", scenario.name()),
         };
         let ints = intents(trace);
         let belief = trace.rows[..=step].iter().rev().find_map(|r| {
@@ -113,6 +131,7 @@ impl<'a> Snapshot<'a> {
         });
         Self {
             scenario,
+            road: scenario.model.road(),
             trace,
             step,
             title,
@@ -154,8 +173,11 @@ impl<'a> Snapshot<'a> {
         out
     }
 
+    /// The view: the ego and the interacting human with their arrows; then, when the view
+    /// follows the cars ([`follows_cars`]), [`BEHIND`] and [`AHEAD`] of them along the ego's
+    /// direction of travel and the road's view across it, widened by [`ACROSS`]; else the
+    /// road's view and the ego's path so far.
     fn bounds(&self) -> (Range<f64>, Range<f64>) {
-        let w = lane_width(self.scenario);
         let mut b = Bounds::new();
         let rows = &self.trace.rows[..=self.step];
         let vehicles = self.vehicles();
@@ -168,21 +190,36 @@ impl<'a> Snapshot<'a> {
             let tip = v.centre + v.dir * v.speed.abs().min(50.0);
             b.add((tip.x, tip.y));
         }
-        let fallback = match &self.scenario.geometry {
-            Geometry::Merge(g) => {
-                b.add((b.x.0 - 15.0, -1.5 * w - 2.5));
-                b.add((b.x.1 + 8.0, 0.5 * w + 2.5));
-                (g.merge_point - 40.0..g.merge_point + 40.0, -20.0..20.0)
+        let (lo, hi) = self.road.view;
+        let centre = (lo + hi) * 0.5;
+        let half = |a: f64, b: f64| (0.5 * (b - a)).max(25.0);
+        let (hx, hy) = (half(lo.x, hi.x), half(lo.y, hi.y));
+        let fallback = (centre.x - hx..centre.x + hx, centre.y - hy..centre.y + hy);
+        if follows_cars(self.scenario) {
+            let dir = vehicles.last().map_or(Vec2::new(1.0, 0.0), |ego| ego.dir);
+            // Along x unless clearly along y (a heading that is not finite counts as along x).
+            let finite = dir.x.is_finite() && dir.y.is_finite();
+            let along_x = !finite || dir.x.abs() >= dir.y.abs();
+            let (forward, s) = if along_x { (dir.x, b.x) } else { (dir.y, b.y) };
+            let (back, ahead) = if forward < 0.0 {
+                (s.1 + BEHIND, s.0 - AHEAD)
+            } else {
+                (s.0 - BEHIND, s.1 + AHEAD)
+            };
+            if along_x {
+                b.add((back, lo.y - ACROSS));
+                b.add((ahead, hi.y + ACROSS));
+            } else {
+                b.add((lo.x - ACROSS, back));
+                b.add((hi.x + ACROSS, ahead));
             }
-            Geometry::Intersection(_) => {
-                road_bounds(self.scenario, &mut b);
-                // The ego's path so far.
-                for r in rows {
-                    b.add((r.ego.x, r.ego.y));
-                }
-                (-25.0..25.0, -25.0..25.0)
+        } else {
+            road_bounds(&self.road, &mut b);
+            // The ego's path so far.
+            for r in rows {
+                b.add((r.ego.x, r.ego.y));
             }
-        };
+        }
         b.ranges(2.0, fallback)
     }
 
@@ -283,7 +320,7 @@ impl Drawing for Snapshot<'_> {
         let mut points = Vec::new();
         let mut chart = top_down(
             &body,
-            self.scenario,
+            &self.road,
             &xr,
             &yr,
             "y (m)",
@@ -414,9 +451,7 @@ impl Drawing for Snapshot<'_> {
         for (l, color, width) in labels.iter().rev() {
             legend_line(&mut chart, l, color.stroke_width(*width))?;
         }
-        if matches!(self.scenario.geometry, Geometry::Intersection(_)) {
-            legend_box(&mut chart, "conflict zone", CONFLICT.mix(0.55))?;
-        }
+        legend_areas(&mut chart, &self.road)?;
         legend_line(
             &mut chart,
             "velocity (1 s of travel)",

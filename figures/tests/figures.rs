@@ -37,8 +37,8 @@ fn run(kind: PlannerKind, scenario: &Scenario) -> Trace {
 fn episodes() -> &'static Episodes {
     static EPISODES: OnceLock<Episodes> = OnceLock::new();
     EPISODES.get_or_init(|| {
-        let merge = Scenario::builtin(ScenarioKind::Merge);
-        let intersection = Scenario::builtin(ScenarioKind::Intersection);
+        let merge = Scenario::builtin(ScenarioKind::MERGE);
+        let intersection = Scenario::builtin(ScenarioKind::INTERSECTION);
         let ((ours_merge, idm_merge), (ours_intersection, idm_intersection)) = rayon::join(
             || {
                 (
@@ -271,7 +271,7 @@ fn fig2_snapshot_of_the_intersection() {
     let t = format!("t = {:.1} s (step {mid})", trace.rows[mid].t);
     check_pair(
         &stem,
-        snapshot_size(ScenarioKind::Intersection),
+        snapshot_size(&e.intersection),
         &[
             "intersection · ours · seed 0 trial 0",
             &t,
@@ -294,7 +294,7 @@ fn fig2_snapshot_of_the_intersection() {
         render_snapshot(trace, &e.intersection, step, &stem).unwrap();
         check_pair(
             &stem,
-            snapshot_size(ScenarioKind::Intersection),
+            snapshot_size(&e.intersection),
             &["belief over intents", "cooperative"],
         );
     }
@@ -303,14 +303,18 @@ fn fig2_snapshot_of_the_intersection() {
     render_snapshot(m, &e.merge, m.rows.len() / 3, &stem).unwrap();
     check_pair(
         &stem,
-        snapshot_size(ScenarioKind::Merge),
+        snapshot_size(&e.merge),
         &["merge · ours", "belief over intents"],
     );
     // Without pi_* diagnostics: no belief box.
     let stem = dir.path().join("idm");
     render_snapshot(&e.idm_merge, &e.merge, 10, &stem).unwrap();
-    let text = check_pair(&stem, snapshot_size(ScenarioKind::Merge), &["merge · idm"]);
+    let text = check_pair(&stem, snapshot_size(&e.merge), &["merge · idm"]);
     assert!(!text.contains("belief over intents"));
+
+    // The shipped scenarios' sizes: wide for the merge, square for the intersection.
+    assert_eq!(snapshot_size(&e.merge), (1400, 700));
+    assert_eq!(snapshot_size(&e.intersection), (1000, 1000));
 
     let before = names_in(dir.path());
     assert_refused(

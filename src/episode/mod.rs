@@ -5,8 +5,9 @@
 //!     observe  every human's (s, v) plus N(0, sensor sd^2) noise, drawn from the counter-based
 //!              stream (seed, trial, SensorNoise, k) so the noise does not depend on the planner
 //!     plan     planner.plan(observation) -> nu, timed
-//!     apply    humans decide from the state at t; the ego's nu becomes a unicycle command; all move
-//!     check    collision (any human), completion, ramp end
+//!     apply    humans decide from the state at t; the ego follows nu by the scenario's dynamics
+//!              (the unicycle, or the scenario's own); all move
+//!     check    collision (any human), completion, the scenario's geometric failure
 //!     record   every recorder sees the step
 //! ```
 //!

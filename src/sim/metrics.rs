@@ -26,7 +26,8 @@ pub enum Outcome {
     Success,
     /// The ego's footprint overlapped a human's.
     Collision,
-    /// The ego reached the end of the ramp unmerged.
+    /// The scenario's geometric failure ([`crate::scenario::ScenarioModel::failed`]): in the
+    /// merge, the ego reached the end of the ramp unmerged.
     RampEnd,
     /// The time limit passed before completion.
     TimeLimit,
