@@ -88,7 +88,7 @@ fn evaluator(c: &mut Criterion) {
         .num_threads(1)
         .build()
         .expect("a one-thread pool");
-    for kind in ScenarioKind::ALL {
+    for kind in ScenarioKind::PAPER {
         let (ev, snapshot, plan) = setup(kind);
         let mut out = Vec::new();
         let cached = requests(&ev, &snapshot, &plan, 0);

@@ -12,7 +12,7 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 
 fn episodes(c: &mut Criterion) {
-    for kind in ScenarioKind::ALL {
+    for kind in ScenarioKind::PAPER {
         let scenario = Scenario::builtin(kind);
         let mut planner = PlannerKind::Idm.build();
         let mut trial = 0u32;
@@ -26,7 +26,7 @@ fn episodes(c: &mut Criterion) {
 }
 
 fn world_step(c: &mut Criterion) {
-    for kind in ScenarioKind::ALL {
+    for kind in ScenarioKind::PAPER {
         let scenario = Scenario::builtin(kind);
         let init = scenario.initial_condition(0, 0);
         let world = World::new(&scenario, &init);

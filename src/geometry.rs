@@ -143,6 +143,34 @@ pub fn point_segment_distance(p: Vec2, a: Vec2, b: Vec2) -> f64 {
     (p - (a + ab * t)).norm()
 }
 
+/// The intersection of the polygon `subject` with the convex polygon `clip` (counter-clockwise),
+/// by Sutherland-Hodgman clipping against each of `clip`'s edges; empty when they do not meet.
+pub fn clip_convex(subject: &[Vec2], clip: &[Vec2]) -> Vec<Vec2> {
+    let mut out: Vec<Vec2> = subject.to_vec();
+    for i in 0..clip.len() {
+        if out.is_empty() {
+            break;
+        }
+        let (a, b) = (clip[i], clip[(i + 1) % clip.len()]);
+        let edge = b - a;
+        // > 0: left of the edge (inside a counter-clockwise polygon).
+        let side = |p: Vec2| edge.x * (p.y - a.y) - edge.y * (p.x - a.x);
+        let input = std::mem::take(&mut out);
+        for j in 0..input.len() {
+            let (p, q) = (input[j], input[(j + 1) % input.len()]);
+            let (sp, sq) = (side(p), side(q));
+            if sp >= 0.0 {
+                out.push(p);
+            }
+            if (sp >= 0.0) != (sq >= 0.0) {
+                let t = sp / (sp - sq);
+                out.push(p + (q - p) * t);
+            }
+        }
+    }
+    out
+}
+
 /// Wraps an angle to (-pi, pi].
 pub fn wrap_angle(a: f64) -> f64 {
     let t = std::f64::consts::TAU;
@@ -190,6 +218,28 @@ mod tests {
         assert!((a.distance(&b) - 0.1).abs() < 1e-9, "{}", a.distance(&b));
         let c = car(2.25 + dx - 0.1, dy, std::f64::consts::FRAC_PI_4);
         assert!(a.overlaps(&c));
+    }
+
+    #[test]
+    fn convex_clipping() {
+        let sq = |x0: f64, y0: f64, side: f64| {
+            vec![
+                Vec2::new(x0, y0),
+                Vec2::new(x0 + side, y0),
+                Vec2::new(x0 + side, y0 + side),
+                Vec2::new(x0, y0 + side),
+            ]
+        };
+        // Two unit squares overlapping in a 0.5 x 0.5 square.
+        let c = clip_convex(&sq(0.0, 0.0, 1.0), &sq(0.5, 0.5, 1.0));
+        let area: f64 = (0..c.len())
+            .map(|i| {
+                let (p, q) = (c[i], c[(i + 1) % c.len()]);
+                0.5 * (p.x * q.y - q.x * p.y)
+            })
+            .sum();
+        assert!((area - 0.25).abs() < 1e-12, "{c:?}");
+        assert!(clip_convex(&sq(0.0, 0.0, 1.0), &sq(2.0, 2.0, 1.0)).is_empty());
     }
 
     #[test]

@@ -57,12 +57,39 @@ pub struct EgoLimits {
     pub speed_max: f64,
 }
 
-/// A straight reference path: the frame in which `s` runs along `heading` from `origin` and `d`
-/// is the signed lateral offset (positive to the left).
+/// A reference path: the frame in which `s` runs along `heading` from `origin` and `d` is the
+/// signed lateral offset (positive to the left). With a [`Bend`] the path turns once, at `s =
+/// bend.at`, onto `bend.heading` (a polyline of two straights); without one it is straight.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PathFrame {
     pub origin: Vec2,
     pub heading: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bend: Option<Bend>,
+}
+
+/// Where a path or a lane turns: at `at` metres along it, onto `heading`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Bend {
+    pub at: f64,
+    pub heading: f64,
+}
+
+impl Bend {
+    /// Which straight of a bent polyline from `origin` along `heading` the point `p` belongs to,
+    /// and its `(s, d)` there: the second once it is past the corner along the second straight.
+    fn locate(&self, origin: Vec2, heading: f64, p: Vec2) -> (f64, f64, f64) {
+        let corner = origin + Vec2::from_heading(heading) * self.at;
+        let t2 = Vec2::from_heading(self.heading);
+        let rel2 = p - corner;
+        if rel2.dot(t2) >= 0.0 {
+            (self.at + rel2.dot(t2), rel2.dot(t2.perp()), self.heading)
+        } else {
+            let t1 = Vec2::from_heading(heading);
+            let rel = p - origin;
+            (rel.dot(t1), rel.dot(t1.perp()), heading)
+        }
+    }
 }
 
 /// The ego's planning state `xi = (s, s_dot, d, d_dot)` in its path frame.
@@ -82,23 +109,59 @@ pub struct PathControl {
 }
 
 impl PathFrame {
+    /// A straight path.
+    pub fn straight(origin: Vec2, heading: f64) -> Self {
+        Self {
+            origin,
+            heading,
+            bend: None,
+        }
+    }
+
+    /// The tangent of the path's first straight.
     pub fn tangent(&self) -> Vec2 {
         Vec2::from_heading(self.heading)
     }
 
+    /// The path's heading at `s`.
+    pub fn heading_at(&self, s: f64) -> f64 {
+        match self.bend {
+            Some(b) if s > b.at => b.heading,
+            _ => self.heading,
+        }
+    }
+
     /// World point at path coordinates `(s, d)`.
     pub fn to_world(&self, s: f64, d: f64) -> Vec2 {
-        self.origin + self.tangent() * s + self.tangent().perp() * d
+        match self.bend {
+            Some(b) if s > b.at => {
+                let corner = self.origin + self.tangent() * b.at;
+                let t2 = Vec2::from_heading(b.heading);
+                corner + t2 * (s - b.at) + t2.perp() * d
+            }
+            _ => self.origin + self.tangent() * s + self.tangent().perp() * d,
+        }
     }
 
     /// The ego's planning state in this frame.
     pub fn path_state(&self, ego: &EgoState) -> PathState {
-        let rel = Vec2::new(ego.x, ego.y) - self.origin;
-        let psi = ego.heading - self.heading;
+        let p = Vec2::new(ego.x, ego.y);
+        let (s, d, heading) = match self.bend {
+            None => {
+                let rel = p - self.origin;
+                (
+                    rel.dot(self.tangent()),
+                    rel.dot(self.tangent().perp()),
+                    self.heading,
+                )
+            }
+            Some(b) => b.locate(self.origin, self.heading, p),
+        };
+        let psi = ego.heading - heading;
         PathState {
-            s: rel.dot(self.tangent()),
+            s,
             s_dot: ego.v * psi.cos(),
-            d: rel.dot(self.tangent().perp()),
+            d,
             d_dot: ego.v * psi.sin(),
         }
     }
@@ -115,7 +178,7 @@ impl PathFrame {
         EgoState {
             x: p.x,
             y: p.y,
-            heading: self.heading + psi,
+            heading: self.heading_at(xi.s) + psi,
             v,
         }
     }
@@ -227,17 +290,44 @@ pub fn step_unicycle(ego: &EgoState, cmd: &UnicycleCommand, dt: f64) -> EgoState
     }
 }
 
-/// A straight lane that a human drives along.
+/// A lane that a human drives along: straight from `origin` along `heading`, turning once onto
+/// `bend.heading` at `bend.at` metres when it has a [`Bend`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Lane {
     pub origin: Vec2,
     pub heading: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bend: Option<Bend>,
 }
 
 impl Lane {
+    /// A straight lane.
+    pub fn straight(origin: Vec2, heading: f64) -> Self {
+        Self {
+            origin,
+            heading,
+            bend: None,
+        }
+    }
+
     /// World position of the point `s` metres along the lane.
     pub fn point(&self, s: f64) -> Vec2 {
-        self.origin + Vec2::from_heading(self.heading) * s
+        match self.bend {
+            Some(b) if s > b.at => {
+                self.origin
+                    + Vec2::from_heading(self.heading) * b.at
+                    + Vec2::from_heading(b.heading) * (s - b.at)
+            }
+            _ => self.origin + Vec2::from_heading(self.heading) * s,
+        }
+    }
+
+    /// The lane's heading at `s`.
+    pub fn heading_at(&self, s: f64) -> f64 {
+        match self.bend {
+            Some(b) if s > b.at => b.heading,
+            _ => self.heading,
+        }
     }
 }
 
@@ -383,6 +473,7 @@ mod tests {
         let frame = PathFrame {
             origin: Vec2::new(0.0, 0.0),
             heading: 0.0,
+            bend: None,
         };
         let model = LinearPathModel::exact(0.1);
         let lim = limits();
@@ -442,6 +533,7 @@ mod tests {
         let frame = PathFrame {
             origin: Vec2::new(0.0, 0.0),
             heading: 0.0,
+            bend: None,
         };
         let lim = limits();
         let e = EgoState {

@@ -31,7 +31,7 @@ fn trace_hash(scenario: &Scenario, trial: u32) -> u64 {
 
 #[test]
 fn episodes_are_identical_in_any_thread_and_order() {
-    for kind in ScenarioKind::ALL {
+    for kind in ScenarioKind::PAPER {
         let sc = Scenario::builtin(kind);
         let serial: Vec<u64> = (0..16).map(|t| trace_hash(&sc, t)).collect();
         // Reverse order, four threads at once.

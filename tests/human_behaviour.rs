@@ -222,7 +222,7 @@ fn at_the_intersection_only_aggressive_humans_take_the_right_of_way() {
 
 #[test]
 fn a_run_is_bit_for_bit_repeatable() {
-    for kind in ScenarioKind::ALL {
+    for kind in ScenarioKind::PAPER {
         let sc = Scenario::builtin(kind);
         for trial in [0, 1, 17] {
             let a = run(&sc, commit_early(), trial).0.to_csv();

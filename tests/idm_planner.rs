@@ -49,6 +49,7 @@ fn merge_gap_acceptance() {
         lane: main_lane,
         s,
         v,
+        a: 0.0,
     };
     let mut d = [f64::NAN; 3];
     // Empty main lane: it steers left at once.
@@ -105,6 +106,7 @@ fn intersection_gap_acceptance() {
             lane: cross_lane,
             s,
             v,
+            a: 0.0,
         }]
     };
     let mut d = [f64::NAN; 3];
@@ -124,7 +126,7 @@ fn intersection_gap_acceptance() {
 
 #[test]
 fn idm_never_collides_over_200_trials() {
-    for kind in ScenarioKind::ALL {
+    for kind in ScenarioKind::PAPER {
         let sc = Scenario::builtin(kind);
         let mut p = PlannerKind::Idm.build();
         let mut outcomes = std::collections::BTreeMap::new();

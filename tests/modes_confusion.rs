@@ -8,7 +8,7 @@ use beliefsteer::scenario::ScenarioKind;
 #[test]
 fn the_right_intent_wins_in_most_episodes() {
     let lib = ModeLibrary::builtin();
-    let matrices: Vec<_> = ScenarioKind::ALL
+    let matrices: Vec<_> = ScenarioKind::PAPER
         .iter()
         .map(|&kind| (kind, confusion_matrix(kind, &lib, 100, 3.0, 0, 0.95)))
         .collect();

@@ -204,7 +204,7 @@ fn pin_path() -> PathBuf {
 
 #[test]
 fn records_and_traces_match_the_pin() {
-    let jobs: Vec<(ScenarioKind, PlannerKind, u64, u32)> = ScenarioKind::ALL
+    let jobs: Vec<(ScenarioKind, PlannerKind, u64, u32)> = ScenarioKind::PAPER
         .into_iter()
         .flat_map(|k| {
             PLANNERS

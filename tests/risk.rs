@@ -113,7 +113,7 @@ fn worst_indices_match_a_brute_force_sort_including_ties() {
 
 #[test]
 fn cvar_var_and_mean_against_brute_force() {
-    for kind in ScenarioKind::ALL {
+    for kind in ScenarioKind::PAPER {
         for (alpha, samples) in [(0.05, 100), (0.07, 100), (0.2, 37), (0.5, 1), (0.05, 1000)] {
             let params = RiskParams {
                 alpha,
@@ -163,7 +163,7 @@ fn cvar_var_and_mean_against_brute_force() {
 /// crossing another sample's cost).
 #[test]
 fn cvar_gradient_matches_central_differences() {
-    for kind in ScenarioKind::ALL {
+    for kind in ScenarioKind::PAPER {
         let ev = evaluator(kind, RiskParams::default());
         let snap = snapshot(kind);
         let u = plan(30, 0.8, 0.5);
@@ -205,7 +205,7 @@ fn cvar_gradient_matches_central_differences() {
 
 #[test]
 fn expected_entropy_and_its_gradient() {
-    for kind in ScenarioKind::ALL {
+    for kind in ScenarioKind::PAPER {
         let ev = evaluator(kind, RiskParams::default());
         let snap = snapshot(kind);
         let u = plan(30, 0.8, 0.5);

@@ -577,7 +577,7 @@ mod tests {
     #[test]
     fn renders_png_and_svg_for_both_scenarios() {
         let dir = tempfile::tempdir().unwrap();
-        for kind in ScenarioKind::ALL {
+        for kind in ScenarioKind::PAPER {
             let (trace, scenario) = episode(kind);
             assert!(trace.rows.len() >= 2);
             let summary = trace
@@ -639,7 +639,7 @@ mod tests {
                 assert!(svg.contains("conflict zone"));
             }
         }
-        let mut want: Vec<String> = ScenarioKind::ALL
+        let mut want: Vec<String> = ScenarioKind::PAPER
             .iter()
             .flat_map(|k| [format!("{k}.png"), format!("{k}.svg")])
             .collect();
@@ -713,7 +713,7 @@ mod tests {
     #[test]
     #[ignore]
     fn write_sample_figures() {
-        for kind in ScenarioKind::ALL {
+        for kind in ScenarioKind::PAPER {
             let (trace, scenario) = episode(kind);
             let p = std::env::temp_dir().join(format!("plot_{kind}.png"));
             render_episode(&trace, &scenario, &p).unwrap();

@@ -155,7 +155,7 @@ impl<'a> Snapshot<'a> {
             out.push(Vehicle {
                 corners: rect.corners(),
                 centre: rect.center,
-                dir: Vec2::from_heading(lane.heading),
+                dir: Vec2::from_heading(lane.heading_at(h.s)),
                 speed: h.v,
                 color,
                 label,

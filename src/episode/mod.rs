@@ -137,6 +137,7 @@ pub fn run_episode(
                 lane: h.lane,
                 s: h.state.s + sensor.position_std * ns,
                 v: (h.state.v + sensor.velocity_std * nv).max(0.0),
+                a: scenario.model.net_acceleration(h.last.accel, h.state.v),
             });
         }
         let ego_before = world.ego;
@@ -206,7 +207,9 @@ pub fn run_episode(
             break Outcome::Collision;
         }
         if completed_at.is_none() {
-            if scenario.completed(&world.ego) {
+            lanes.clear();
+            lanes.extend(world.humans.iter().map(|h| (h.lane, h.state)));
+            if scenario.completed(&world.ego, &lanes) {
                 completed_at = Some((world.step, world.t));
             } else if scenario.failed_geometrically(&world.ego) {
                 break Outcome::RampEnd;
@@ -227,10 +230,7 @@ pub fn run_episode(
             _ => None,
         },
     );
-    episode_metrics.scenario = own
-        .iter()
-        .map(|m| (m.name().to_string(), m.value()))
-        .collect();
+    episode_metrics.scenario = own.iter().flat_map(|m| m.columns()).collect();
     let summary = EpisodeSummary {
         scenario: scenario.name().to_string(),
         planner: planner.name().to_string(),

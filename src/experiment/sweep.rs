@@ -54,7 +54,7 @@ pub struct RawSweep {
 }
 
 fn both() -> Vec<ScenarioKind> {
-    ScenarioKind::ALL.to_vec()
+    ScenarioKind::PAPER.to_vec()
 }
 
 fn ours() -> Vec<PlannerKind> {

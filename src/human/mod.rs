@@ -6,6 +6,7 @@
 //! ([`crate::belief::modes`]); they never read these drivers' internals.
 
 pub mod cei;
+pub mod cei_agent;
 pub mod config;
 pub mod idm;
 
@@ -19,4 +20,7 @@ pub enum Driver {
     Cei(Box<CeiDriver>),
     /// Car following only.
     Idm(IdmParams),
+    /// The CEI agent of the original model ([`cei_agent`]), in a conflict of travelled
+    /// distances.
+    Agent(Box<cei_agent::CeiAgent>),
 }

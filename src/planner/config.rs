@@ -6,6 +6,7 @@
 use super::apih::ApIhParams;
 use super::apmp::ApMpParams;
 use super::ccmpc::CcMpcParams;
+use super::cei::CeiPlannerParams;
 use super::ours::OursParams;
 use crate::backend::BackendChoice;
 use crate::belief::ModeLibrary;
@@ -40,6 +41,8 @@ pub struct PlannerConfig {
     pub cc_mpc: CcMpcParams,
     /// `ap-mp` ([`super::apmp`]).
     pub ap_mp: ApMpParams,
+    /// `cei` ([`super::cei`]).
+    pub cei: CeiPlannerParams,
 }
 
 impl Default for PlannerConfig {
@@ -52,6 +55,7 @@ impl Default for PlannerConfig {
             ap_ih: ApIhParams::default(),
             cc_mpc: CcMpcParams::default(),
             ap_mp: ApMpParams::default(),
+            cei: CeiPlannerParams::default(),
         }
     }
 }
@@ -72,6 +76,8 @@ pub struct RawPlannerConfig {
     pub cc_mpc: CcMpcParams,
     #[serde(default, rename = "ap-mp")]
     pub ap_mp: ApMpParams,
+    #[serde(default)]
+    pub cei: CeiPlannerParams,
 }
 
 impl ConfigFile for PlannerConfig {
@@ -82,6 +88,7 @@ impl ConfigFile for PlannerConfig {
         raw.ap_ih.validate()?;
         raw.cc_mpc.validate()?;
         raw.ap_mp.validate()?;
+        raw.cei.validate()?;
         let modes = raw.modes.unwrap_or_else(|| EXPERT_MODES.to_string());
         let library = if modes == EXPERT_MODES {
             ModeLibrary::builtin()
@@ -103,6 +110,7 @@ impl ConfigFile for PlannerConfig {
             ap_ih: raw.ap_ih,
             cc_mpc: raw.cc_mpc,
             ap_mp: raw.ap_mp,
+            cei: raw.cei,
         })
     }
 }

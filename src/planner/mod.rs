@@ -55,6 +55,7 @@ pub mod apih;
 pub mod apmp;
 pub mod baseline;
 pub mod ccmpc;
+pub mod cei;
 pub mod config;
 pub mod idm;
 pub mod mpc;
@@ -66,6 +67,7 @@ use crate::vehicle::{EgoState, Lane, PathControl, PathState, UnicycleCommand};
 pub use apih::{ApIhParams, ApIhPlanner};
 pub use apmp::{ApMpParams, ApMpPlanner};
 pub use ccmpc::{CcMpcParams, CcMpcPlanner};
+pub use cei::{CeiPlanner, CeiPlannerParams};
 pub use config::{PLANNER_TOML, PlannerConfig};
 pub use idm::{IdmPlanner, IdmPlannerParams};
 pub use ours::{OursParams, OursPlanner};
@@ -106,6 +108,9 @@ pub struct ObservedVehicle {
     pub s: f64,
     /// Observed speed (m/s), with sensor noise, never negative.
     pub v: f64,
+    /// Its net acceleration (m/s^2): the command it applied over the last step less the
+    /// scenario's resistance at its current speed (0 before the first step). Noise-free.
+    pub a: f64,
 }
 
 /// What the ego knows at a step.
@@ -190,11 +195,13 @@ pub enum PlannerKind {
     /// Baseline: probing with flat multimodal predictions and a Wasserstein risk threshold
     /// (Gadginmath et al. 2025).
     ApMp,
+    /// The ego driven by the CEI agent of the simulated human (CEI against CEI in `cei-merge`).
+    Cei,
 }
 
 impl PlannerKind {
     /// Every planner this build ships, in the order help lists them.
-    pub const ALL: [PlannerKind; 8] = [
+    pub const ALL: [PlannerKind; 9] = [
         Self::Idm,
         Self::Ours,
         Self::OursNoprobe,
@@ -203,6 +210,7 @@ impl PlannerKind {
         Self::ApIh,
         Self::CcMpc,
         Self::ApMp,
+        Self::Cei,
     ];
 
     pub fn name(self) -> &'static str {
@@ -215,14 +223,15 @@ impl PlannerKind {
             Self::ApIh => "ap-ih",
             Self::CcMpc => "cc-mpc",
             Self::ApMp => "ap-mp",
+            Self::Cei => "cei",
         }
     }
 
     /// Whether planners of this kind run the Monte Carlo evaluator (and so care about the
-    /// evaluator backend): the `ours` family and `ap-mp` (its `E[H]`) do; `idm`, `ap-ih` and
-    /// `cc-mpc` (closed-form predictions only) do not.
+    /// evaluator backend): the `ours` family and `ap-mp` (its `E[H]`) do; `idm`, `ap-ih`,
+    /// `cc-mpc` (closed-form predictions only) and `cei` do not.
     pub fn evaluates(self) -> bool {
-        !matches!(self, Self::Idm | Self::ApIh | Self::CcMpc)
+        !matches!(self, Self::Idm | Self::ApIh | Self::CcMpc | Self::Cei)
     }
 
     /// A fresh planner of this kind with its default parameters, evaluating on the CPU.
@@ -263,6 +272,7 @@ impl PlannerKind {
             Self::ApMp => {
                 Box::new(ApMpPlanner::new(config.ap_mp, lib()).with_backend(backend.clone()))
             }
+            Self::Cei => Box::new(CeiPlanner::new(config.cei)),
         }
     }
 }
@@ -294,6 +304,9 @@ impl crate::config::Choice for PlannerKind {
             Self::ApMp => {
                 "Baseline: probing with flat multimodal predictions and a Wasserstein risk \
                  threshold (Gadginmath et al. 2025)"
+            }
+            Self::Cei => {
+                "The ego driven by the simulated human's CEI agent (CEI against CEI in cei-merge)"
             }
         }
     }

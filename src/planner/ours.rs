@@ -1186,6 +1186,7 @@ mod tests {
                 lane: h.lane,
                 s: h.state.s,
                 v: h.state.v,
+                a: 0.0,
             })
             .collect();
         let mut diagnostics = vec![f64::NAN; planner.diagnostic_names().len()];

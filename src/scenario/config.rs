@@ -128,7 +128,11 @@ pub struct Common {
     pub sensor: SensorConfig,
     pub vehicle: VehicleConfig,
     pub ego: EgoConfig,
-    pub human: HumanConfig,
+    /// The CEI-style drivers' parameters (`[human]`): required by the scenarios whose humans are
+    /// those drivers (the merge, the intersection); a scenario with drivers of its own (the
+    /// symmetric merge's CEI agents) has none.
+    #[serde(default)]
+    pub human: Option<HumanConfig>,
 }
 
 /// The keys of the common sections (everything else in a file is the scenario's own).
@@ -153,9 +157,13 @@ impl Common {
         }
     }
 
-    /// The interacting human's type, drawn by `human.type_weights` from one uniform of `rng`.
+    /// The interacting human's type, drawn by `human.type_weights` from one uniform of `rng`
+    /// (neutral without a `[human]` section).
     pub fn draw_type(&self, rng: &mut CounterRng) -> HumanType {
-        let w = self.human.type_weights;
+        let w = self
+            .human
+            .as_ref()
+            .map_or([0.0, 1.0, 0.0], |h| h.type_weights);
         let u = rng.uniform() * w.iter().sum::<f64>();
         if u < w[0] {
             HumanType::Aggressive
@@ -239,11 +247,23 @@ impl Common {
             e.speed_max > 0.0 && e.speed_max <= 70.0,
             "must be in (0, 70] m/s",
         )?;
-        self.validate_human(&c)
+        match &self.human {
+            Some(h) => Self::validate_human(h, &c),
+            None => Ok(()),
+        }
     }
 
-    fn validate_human(&self, c: &Checker) -> Result<(), FieldError> {
-        let h = &self.human;
+    /// The `[human]` section, which a scenario whose humans are CEI-style drivers requires.
+    pub fn require_human(&self, scenario: &str) -> Result<&HumanConfig, FieldError> {
+        self.human.as_ref().ok_or_else(|| {
+            FieldError::message(
+                "human",
+                format!("missing (the {scenario} scenario's drivers are set there)"),
+            )
+        })
+    }
+
+    fn validate_human(h: &HumanConfig, c: &Checker) -> Result<(), FieldError> {
         c.check(
             "human.plan_horizon",
             h.plan_horizon,

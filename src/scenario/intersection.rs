@@ -68,6 +68,7 @@ pub struct Intersection {
 }
 
 fn load(table: toml::Table, common: &Common) -> Result<Arc<dyn ScenarioModel>, FieldError> {
+    common.require_human("intersection")?;
     let config: IntersectionConfig = crate::config::deserialize(toml::Value::Table(table))?;
     config.initial.check(common.ego.speed_max)?;
     let r = &config.road;
@@ -89,10 +90,12 @@ impl Intersection {
             ego_path: PathFrame {
                 origin: Vec2::new(0.5 * w, 0.0),
                 heading: std::f64::consts::FRAC_PI_2,
+                bend: None,
             },
             cross_lane: Lane {
                 origin: Vec2::new(0.0, -0.5 * w),
                 heading: 0.0,
+                bend: None,
             },
             ego_zone: (-w - half, half),
             human_zone: (-half, w + half),
@@ -147,7 +150,10 @@ impl ScenarioModel for Intersection {
 
     fn driver(&self, common: &Common, start: &HumanStart, human_type: HumanType) -> Driver {
         Driver::Cei(Box::new(CeiDriver::new(CeiParams::from_config(
-            &common.human,
+            common
+                .human
+                .as_ref()
+                .expect("the file has a [human] section (checked when read)"),
             human_type,
             start.state.v,
             common.sim.dt,
@@ -170,7 +176,12 @@ impl ScenarioModel for Intersection {
     }
 
     /// The ego's rear bumper has left the conflict square.
-    fn completed(&self, _footprint: &Footprint, ego: &EgoState) -> bool {
+    fn completed(
+        &self,
+        _footprint: &Footprint,
+        ego: &EgoState,
+        _humans: &[(Lane, HumanState)],
+    ) -> bool {
         self.ego_path.path_state(ego).s >= self.ego_zone.1
     }
 

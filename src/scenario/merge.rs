@@ -94,6 +94,7 @@ pub struct Merge {
 }
 
 fn load(table: toml::Table, common: &Common) -> Result<Arc<dyn ScenarioModel>, FieldError> {
+    common.require_human("merge")?;
     let config: MergeConfig = crate::config::deserialize(toml::Value::Table(table))?;
     config.check(common)?;
     Ok(Arc::new(Merge::new(config)))
@@ -181,10 +182,12 @@ impl Merge {
             ego_path: PathFrame {
                 origin: Vec2::new(0.0, -w),
                 heading: 0.0,
+                bend: None,
             },
             main_lane: Lane {
                 origin: Vec2::new(0.0, 0.0),
                 heading: 0.0,
+                bend: None,
             },
         }
     }
@@ -279,7 +282,10 @@ impl ScenarioModel for Merge {
         match start.role {
             HumanRole::Interacting => {
                 Driver::Cei(Box::new(CeiDriver::new(CeiParams::from_config(
-                    &common.human,
+                    common
+                        .human
+                        .as_ref()
+                        .expect("the file has a [human] section (checked when read)"),
                     human_type,
                     start.state.v,
                     common.sim.dt,
@@ -319,7 +325,12 @@ impl ScenarioModel for Merge {
         Some((along.abs() - footprint.length).max(0.0))
     }
 
-    fn completed(&self, _footprint: &Footprint, ego: &EgoState) -> bool {
+    fn completed(
+        &self,
+        _footprint: &Footprint,
+        ego: &EgoState,
+        _humans: &[(Lane, HumanState)],
+    ) -> bool {
         self.merged(ego)
     }
 

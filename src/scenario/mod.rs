@@ -22,6 +22,7 @@
 //! intersection ([`intersection`]). A scenario that is not listed (one a test or another crate
 //! writes) runs all the same through [`Scenario::from_model`].
 
+pub mod cei_merge;
 pub mod config;
 pub mod conflict;
 pub mod intersection;
@@ -36,6 +37,7 @@ use crate::config::{Choice, ConfigFile, FieldError, Source};
 use crate::geometry::{OrientedRect, Vec2};
 use crate::human::Driver;
 use crate::human::cei::{ConflictModel, HumanType};
+use crate::human::cei_agent::CeiConflict;
 use crate::rng::{CounterRng, Stream};
 use crate::vehicle::{
     EgoLimits, EgoState, Footprint, HumanState, Lane, PathControl, PathFrame, PathState,
@@ -97,15 +99,14 @@ impl Maneuver {
     }
 }
 
-/// A metric column of a scenario's own, recorded beside the common ones.
+/// Metric columns of a scenario's own, recorded beside the common ones.
 pub trait ScenarioMetric: Send {
-    /// The column's name (a snake_case word; records carry it as `metric_<name>`).
-    fn name(&self) -> &str;
     /// Sees every recorded state: the initial one and each after a step, with the time `t`, the
     /// ego, and every human's lane and state (the interacting one first).
     fn observe(&mut self, t: f64, ego: &EgoState, humans: &[(Lane, HumanState)]);
-    /// The column's value at the end (NaN where it was never defined).
-    fn value(&self) -> f64;
+    /// The columns at the end: (name, value), names snake_case words (Parquet carries them as
+    /// `metric_<name>`), NaN where a value was never defined.
+    fn columns(&self) -> Vec<(String, f64)>;
 }
 
 /// A scenario's model: everything that differs between scenarios (module docs).
@@ -153,13 +154,37 @@ pub trait ScenarioModel: fmt::Debug + Send + Sync {
     /// The gap metric between the ego and a human; `None` while it is not defined.
     fn gap(&self, footprint: &Footprint, ego: &EgoState, lane: &Lane, s: f64) -> Option<f64>;
 
-    /// Whether the ego has completed the maneuver.
-    fn completed(&self, footprint: &Footprint, ego: &EgoState) -> bool;
+    /// Whether the run is complete: the ego has completed the maneuver (or, in a scenario that
+    /// ends when any car finishes, one of `humans`, each with its lane, has).
+    fn completed(
+        &self,
+        footprint: &Footprint,
+        ego: &EgoState,
+        humans: &[(Lane, HumanState)],
+    ) -> bool;
 
     /// Whether the maneuver can no longer be completed (recorded as the outcome `ramp_end`:
     /// the ego reached the end of its lane). The default: never.
     fn failed(&self, _footprint: &Footprint, _ego: &EgoState) -> bool {
         false
+    }
+
+    /// A human's state after one step of `dt` under acceleration `accel`. The default: constant
+    /// acceleration, stopping rather than reversing ([`HumanState::step`]).
+    fn step_human(&self, state: &HumanState, accel: f64, dt: f64) -> HumanState {
+        state.step(accel, dt)
+    }
+
+    /// The net acceleration of a car holding command acceleration `command` at speed `v` (what
+    /// the others observe of it). The default: the command (no resistance).
+    fn net_acceleration(&self, command: f64, _v: f64) -> f64 {
+        command
+    }
+
+    /// What a CEI agent needs of the world, where the conflict is one of travelled distances
+    /// (its collision bounds and the cars' dynamics, [`CeiConflict`]); `None` by default.
+    fn cei_conflict(&self) -> Option<CeiConflict> {
+        None
     }
 
     /// The conflict as the ego's models and planners read it.
@@ -181,7 +206,7 @@ pub fn ego_rect(footprint: &Footprint, ego: &EgoState) -> OrientedRect {
 
 /// A human's footprint at lane coordinate `s`.
 pub fn human_rect(footprint: &Footprint, lane: &Lane, s: f64) -> OrientedRect {
-    footprint.rect(lane.point(s), lane.heading)
+    footprint.rect(lane.point(s), lane.heading_at(s))
 }
 
 /// How a scenario module builds its model from its own sections (the common ones removed,
@@ -206,9 +231,13 @@ pub struct ScenarioKind(&'static str);
 impl ScenarioKind {
     pub const MERGE: Self = Self(merge::TYPE.name);
     pub const INTERSECTION: Self = Self(intersection::TYPE.name);
+    pub const CEI_MERGE: Self = Self(cei_merge::TYPE.name);
     /// Every shipped scenario: the registry. A new scenario module adds its line here.
-    pub const ALL: [ScenarioKind; 2] = [Self::MERGE, Self::INTERSECTION];
-    const TYPES: [&'static ScenarioType; 2] = [&merge::TYPE, &intersection::TYPE];
+    pub const ALL: [ScenarioKind; 3] = [Self::MERGE, Self::INTERSECTION, Self::CEI_MERGE];
+    const TYPES: [&'static ScenarioType; 3] = [&merge::TYPE, &intersection::TYPE, &cei_merge::TYPE];
+    /// The paper's two scenarios: what `reproduce`, sweeps, `bench` and `confusion` run by
+    /// default.
+    pub const PAPER: [ScenarioKind; 2] = [Self::MERGE, Self::INTERSECTION];
 
     pub fn name(self) -> &'static str {
         self.0
@@ -360,7 +389,9 @@ impl Scenario {
     /// The same scenario with the interacting human's type weights replaced.
     pub fn with_type_weights(&self, weights: [f64; 3]) -> Self {
         let mut s = self.clone();
-        s.common.human.type_weights = weights;
+        if let Some(h) = &mut s.common.human {
+            h.type_weights = weights;
+        }
         s
     }
 
@@ -415,9 +446,9 @@ impl Scenario {
         self.model.gap(&self.footprint, ego, lane, s)
     }
 
-    /// Whether the ego has completed the maneuver.
-    pub fn completed(&self, ego: &EgoState) -> bool {
-        self.model.completed(&self.footprint, ego)
+    /// Whether the run is complete (the ego, or in some scenarios any car, has finished).
+    pub fn completed(&self, ego: &EgoState, humans: &[(Lane, HumanState)]) -> bool {
+        self.model.completed(&self.footprint, ego, humans)
     }
 
     /// Whether the maneuver can no longer be completed.

@@ -3,6 +3,7 @@
 
 pub use crate::human::Driver;
 use crate::human::cei::{CeiDecision, EgoView};
+use crate::human::cei_agent::OtherCar;
 use crate::human::idm::Leader;
 use crate::scenario::{InitialCondition, Scenario};
 use crate::vehicle::{EgoState, HumanState, Lane, PathControl, UnicycleCommand};
@@ -74,6 +75,11 @@ impl World {
             d_dot: xi.d_dot,
         };
         let states: Vec<HumanState> = self.humans.iter().map(|h| h.state).collect();
+        // The ego's net acceleration as the humans see it (the command it applied over the last
+        // step less the scenario's resistance at its speed now).
+        let ego_accel = scenario
+            .model
+            .net_acceleration(self.ego_command.accel, self.ego.v);
         let mut accels = Vec::with_capacity(self.humans.len());
         for (i, h) in self.humans.iter_mut().enumerate() {
             // The nearest vehicle ahead in the same lane (all humans of a scenario share theirs;
@@ -107,6 +113,21 @@ impl World {
                         replanned: false,
                     }
                 }
+                Driver::Agent(agent) => {
+                    let seen = OtherCar {
+                        d: xi.s,
+                        v: self.ego.v,
+                        a: ego_accel,
+                    };
+                    let out = agent.decide(h.state.s, h.state.v, &seen);
+                    let a = agent.params.vehicle.max_accel * out.u;
+                    CeiDecision {
+                        accel: a,
+                        plan_accel: a,
+                        perceived_risk: out.risk,
+                        replanned: out.replanned.is_some(),
+                    }
+                }
             };
             h.last = decision;
             accels.push(decision.accel);
@@ -117,7 +138,7 @@ impl World {
         self.ego_command = cmd;
         // 3. Everyone moves.
         for (h, a) in self.humans.iter_mut().zip(accels) {
-            h.state = h.state.step(a, dt);
+            h.state = scenario.model.step_human(&h.state, a, dt);
         }
         self.step += 1;
         self.t = f64::from(self.step) * dt;

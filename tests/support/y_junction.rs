@@ -85,10 +85,12 @@ impl YJunction {
             path: PathFrame {
                 origin: Vec2::new(0.0, 0.0),
                 heading: std::f64::consts::FRAC_PI_2,
+                bend: None,
             },
             human_lane: Lane {
                 origin: Vec2::new(0.0, 0.0),
                 heading: ANGLE,
+                bend: None,
             },
         }
     }
@@ -129,16 +131,13 @@ pub struct EntrySpeed {
 }
 
 impl ScenarioMetric for EntrySpeed {
-    fn name(&self) -> &str {
-        "entry_speed"
-    }
     fn observe(&mut self, _t: f64, ego: &EgoState, _humans: &[(Lane, HumanState)]) {
         if self.value.is_nan() && self.path.path_state(ego).s > self.zone.0 {
             self.value = ego.v;
         }
     }
-    fn value(&self) -> f64 {
-        self.value
+    fn columns(&self) -> Vec<(String, f64)> {
+        vec![("entry_speed".to_string(), self.value)]
     }
 }
 
@@ -212,7 +211,10 @@ impl ScenarioModel for YJunction {
 
     fn driver(&self, common: &Common, start: &HumanStart, human_type: HumanType) -> Driver {
         Driver::Cei(Box::new(CeiDriver::new(CeiParams::from_config(
-            &common.human,
+            common
+                .human
+                .as_ref()
+                .expect("the file has a [human] section (checked when read)"),
             human_type,
             start.state.v,
             common.sim.dt,
@@ -235,7 +237,12 @@ impl ScenarioModel for YJunction {
         Some(e.distance(&footprint.rect(lane.point(s), lane.heading)))
     }
 
-    fn completed(&self, _footprint: &Footprint, ego: &EgoState) -> bool {
+    fn completed(
+        &self,
+        _footprint: &Footprint,
+        ego: &EgoState,
+        _humans: &[(Lane, HumanState)],
+    ) -> bool {
         self.path.path_state(ego).s >= self.zone.1
     }
 

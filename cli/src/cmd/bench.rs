@@ -117,7 +117,7 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
 fn world(args: BenchWorldArgs) -> anyhow::Result<()> {
     let kinds: Vec<ScenarioKind> = match args.scenario {
         Some(k) => vec![k],
-        None => ScenarioKind::ALL.to_vec(),
+        None => ScenarioKind::PAPER.to_vec(),
     };
     if args.episodes == 0 {
         return Err(UsageError("--episodes 0: must be at least 1".into()).into());

@@ -50,7 +50,7 @@ pub fn run(args: ConfusionArgs) -> anyhow::Result<()> {
     };
     let kinds: Vec<ScenarioKind> = match args.scenario {
         Some(k) => vec![k],
-        None => ScenarioKind::ALL.to_vec(),
+        None => ScenarioKind::PAPER.to_vec(),
     };
     for kind in kinds {
         let m = beliefsteer::experiment::confusion::confusion_matrix(

@@ -1,0 +1,614 @@
+//! The CEI driver after the original model's agent (`CEIAgentV2` of tud-hri's
+//! simple-merging-experiment, branch `cei_model`; Siebinga, Zgonnikov and Abbink 2024, "A model
+//! of communication-enabled traffic interactions"), written from a reading of that agent.
+//!
+//! The driver holds one normalised input `u` in [-1, 1] (command acceleration `A u`, A = 2.5
+//! m/s^2) until a trigger makes it replan. At every step of `dt`:
+//!
+//! 1. **Belief about the other car.** It remembers the other car's observed (net) accelerations
+//!    over `memory` seconds (a window of `memory / dt` samples, zeros until filled) and predicts the
+//!    other car's travelled distance at the `N = horizon * belief_frequency` instants
+//!    `t_k = k / belief_frequency` as `N(mu_k, sigma_k^2)`, `mu_k = d_o + v_o t_k + a_mu t_k^2 / 2`,
+//!    `sigma_k = a_sigma t_k^2 / 2`, with `a_mu` the window's mean and `a_sigma` its population
+//!    standard deviation plus `max_comfortable_accel / 3`. On its first step, before it has any
+//!    memory, the belief is the kinematic envelope of the other car under +-A: the mean of the
+//!    fastest and the slowest (never reversing) positions, a third of their half-spread as sigma.
+//! 2. **Its plan.** The constant input integrated over the horizon in steps of `dt` by the
+//!    point-mass dynamics ([`PointMass`]), from its current state.
+//! 3. **Perceived risk** of the plan: the largest, over the belief instants, of the probability
+//!    that the other car is in the interval of travelled distances that collide with the driver
+//!    at its planned position ([`CollisionBounds::piecewise`]), taken under the "double normal"
+//!    `(F(sigma) + F(sigma_factor sigma)) / 2` (`F(s)` the mass of `N(mu, s^2)` in the interval).
+//! 4. **Replanning** (in this order): after a failed solve, at the constraint level `0.8 lower`;
+//!    when risk has stayed below `lower` for more than `saturation_time` ("relax"), at `0.6 upper`;
+//!    when risk exceeds `upper`, at `0.8 lower`; when its own speed crossed its preferred speed
+//!    since the last step, at `0.6 upper`. A risk above `lower` resets the low-risk clock. The first
+//!    step plans at `0.8 upper`.
+//! 5. **The plan optimisation** at level `r`: minimise `sum_{i=0..N} (v_i - v_pref)^2 + a_i^2`
+//!    over `u` in [-1, 1], `a_i = A u - resistance(v_i)`, the states integrated in steps of the
+//!    belief interval without the stop at zero speed, subject to the risk at every belief instant
+//!    (with the smooth bounds, [`CollisionBounds::smooth`]) being at most `r`. When no input meets
+//!    it the driver falls back to full throttle if it is ahead of the other car, else to full
+//!    braking, and replans at the next step.
+//!
+//! **Departures from the original** (each for a reason):
+//! * The optimisation is solved on its one decision variable, by a rule that reproduces what the
+//!   original's local solver (Ipopt, started from the current input; casadi drops the
+//!   iteration limit the agent sets, so it runs with Ipopt's defaults) does, measured solve by
+//!   solve on the original (474 solves of 26 reference runs; the rule predicts 96% of them):
+//!   the input is scanned in `SCAN` = 1000 steps over [-1, 1] with the total violation `S(u)` (the sum over
+//!   the belief instants of the positive parts of `risk - r`). From an infeasible current input
+//!   the solve walks down `S` on its steeper side and fails at a local minimum above zero (the
+//!   original's restoration phase ends there, typically at the bound after a full-throttle
+//!   fallback); from the fallback's full braking it succeeds only when the cost's unconstrained
+//!   minimum is feasible; from any other feasible input it succeeds, unless that minimum lies in
+//!   a narrow infeasible gap (violation below `NARROW_GAP` = 0.01), where the original's solver
+//!   steps and stalls (its first solves in 4 reference runs). It returns the cost
+//!   minimum (golden-section search) on the connected feasible interval it reached, whose ends
+//!   are refined by bisection. The original's remaining misses (a few solves that climb the cost
+//!   before the violation, a few that jump into another feasible interval) are not reproduced.
+//! * The error function is the engine's (relative error below 1.2e-7), not the C library's.
+//! * The time of low risk is counted in steps, so the saturation test is exact in integers as
+//!   the original's is in milliseconds.
+//! * What the driver observes of the other car's acceleration: the original's simulation does
+//!   not supply it (the agent asks for it, the simulation master returns position and speed
+//!   only); the driver is given the other car's net acceleration at the start of the step (the
+//!   command it applied over the last step less the resistance at its current speed).
+//! * Perception and action noise, and the risk-bound incentives (whose fitted coefficients are
+//!   not published), are left out: the risk bounds are parameters.
+
+use crate::math::erfc;
+use std::collections::VecDeque;
+
+/// The point-mass vehicle: command acceleration `max_accel u` less a resistance
+/// `quadratic v^2 + constant`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PointMass {
+    /// A (m/s^2): the command acceleration at u = 1. The original: 2.5.
+    pub max_accel: f64,
+    /// alpha (1/m): the quadratic resistance coefficient. The original: 0.005.
+    pub quadratic: f64,
+    /// beta (m/s^2): the constant resistance. The original: 0.5.
+    pub constant: f64,
+}
+
+impl Default for PointMass {
+    fn default() -> Self {
+        Self {
+            max_accel: 2.5,
+            quadratic: 0.005,
+            constant: 0.5,
+        }
+    }
+}
+
+impl PointMass {
+    /// The net acceleration under command acceleration `a` at speed `v`.
+    #[inline]
+    pub fn net(&self, a: f64, v: f64) -> f64 {
+        a - self.quadratic * v * v - self.constant
+    }
+
+    /// One step of `dt` from `(d, v)` under command acceleration `a`: the speed stops at zero, the
+    /// distance is integrated with the unclamped net acceleration (as the original does: a
+    /// stopped car braking creeps back by `a_net dt^2 / 2` a step).
+    #[inline]
+    pub fn step(&self, d: f64, v: f64, a: f64, dt: f64) -> (f64, f64) {
+        let a_net = self.net(a, v);
+        let v1 = (v + a_net * dt).max(0.0);
+        (d + v * dt + 0.5 * a_net * dt * dt, v1)
+    }
+}
+
+/// The interval of the other car's travelled distance that collides with a car at travelled
+/// distance `d`, approximated by straight lines (fitted by the scenario to its exact bounds).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CollisionBounds {
+    /// Below this distance no collision is possible.
+    pub upper_threshold: f64,
+    /// Below this distance the lower bound is the constant `lower_constant`.
+    pub lower_threshold: f64,
+    pub lower_constant: f64,
+    /// `ub(d) = upper_slope d + upper_intercept`.
+    pub upper_slope: f64,
+    pub upper_intercept: f64,
+    /// `lb(d) = lower_slope d + lower_intercept` (beyond `lower_threshold`).
+    pub lower_slope: f64,
+    pub lower_intercept: f64,
+}
+
+impl CollisionBounds {
+    /// The bounds at `d` as the risk evaluation uses them (`None`: no collision possible).
+    pub fn piecewise(&self, d: f64) -> Option<(f64, f64)> {
+        if d < self.upper_threshold {
+            return None;
+        }
+        let ub = self.upper_slope * d + self.upper_intercept;
+        let lb = if d > self.lower_threshold {
+            self.lower_slope * d + self.lower_intercept
+        } else {
+            self.lower_constant
+        };
+        Some((lb, ub))
+    }
+
+    /// The smooth bounds the plan optimisation uses (tanh steps of slope 30 at the thresholds;
+    /// both near 0 far before the conflict).
+    pub fn smooth(&self, d: f64) -> (f64, f64) {
+        let s1 = 0.5 * (30.0 * (d - self.upper_threshold)).tanh() + 0.5;
+        let s2 = 0.5 * (30.0 * (d - self.lower_threshold)).tanh() + 0.5;
+        let ub = s1 * (self.upper_slope * d + self.upper_intercept);
+        let lb = s1 * self.lower_constant
+            + s2 * (self.lower_slope * d + self.lower_intercept - self.lower_constant);
+        (lb, ub)
+    }
+}
+
+/// What a CEI agent needs to know of its world: the conflict's collision bounds and the cars'
+/// dynamics (a scenario whose conflict is one of travelled distances supplies them).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CeiConflict {
+    pub bounds: CollisionBounds,
+    pub vehicle: PointMass,
+    /// The simulation step (s).
+    pub dt: f64,
+}
+
+/// A driver's parameters (defaults: the original's, with the risk bounds to be set).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CeiAgentParams {
+    /// Risk bounds (lower, upper).
+    pub risk_lower: f64,
+    pub risk_upper: f64,
+    /// v_pref (m/s): the original takes the car's initial speed.
+    pub preferred_speed: f64,
+    /// The plan's and the belief's horizon (s). The original: 6.
+    pub horizon: f64,
+    /// Belief instants per second. The original: 4.
+    pub belief_frequency: f64,
+    /// The acceleration memory (s). The original: 2.
+    pub memory: f64,
+    /// Low risk for longer than this triggers a "relax" replan (s). The original: 1.6.
+    pub saturation_time: f64,
+    /// Adds a third of it to the acceleration spread (m/s^2). The original: 1.
+    pub max_comfortable_accel: f64,
+    /// The width of the risk's second normal, in sigmas. The original: 3.
+    pub sigma_factor: f64,
+    /// The simulation step (s). The original: 0.05.
+    pub dt: f64,
+    pub vehicle: PointMass,
+    pub bounds: CollisionBounds,
+}
+
+impl CeiAgentParams {
+    /// The original's parameters with these risk bounds, preferred speed and collision bounds.
+    pub fn original(lower: f64, upper: f64, preferred_speed: f64, bounds: CollisionBounds) -> Self {
+        Self {
+            risk_lower: lower,
+            risk_upper: upper,
+            preferred_speed,
+            horizon: 6.0,
+            belief_frequency: 4.0,
+            memory: 2.0,
+            saturation_time: 1.6,
+            max_comfortable_accel: 1.0,
+            sigma_factor: 3.0,
+            dt: 0.05,
+            vehicle: PointMass::default(),
+            bounds,
+        }
+    }
+
+    fn plan_steps(&self) -> usize {
+        (self.horizon / self.dt + 1e-9) as usize
+    }
+    fn belief_points(&self) -> usize {
+        (self.horizon * self.belief_frequency + 1e-9) as usize
+    }
+    fn memory_steps(&self) -> usize {
+        (self.memory / self.dt + 1e-9) as usize
+    }
+    fn saturation_steps(&self) -> u64 {
+        (self.saturation_time / self.dt).round() as u64
+    }
+}
+
+/// Why the driver replanned at a step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Trigger {
+    /// The first step.
+    Start,
+    /// Low risk for longer than the saturation time.
+    Relax,
+    /// Risk above the upper bound.
+    TooRisky,
+    /// Its speed crossed its preferred speed.
+    PreferredSpeed,
+    /// The previous solve failed.
+    AfterFailure,
+}
+
+/// What the driver did at a step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AgentDecision {
+    /// The input it applies over the step.
+    pub u: f64,
+    /// The perceived risk of its plan (after a replan, of the new plan).
+    pub risk: f64,
+    pub replanned: Option<Trigger>,
+    /// Whether a solve failed at this step (the input is then the fallback).
+    pub failed: bool,
+}
+
+/// What the driver sees of the other car: travelled distance, speed and net acceleration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OtherCar {
+    pub d: f64,
+    pub v: f64,
+    pub a: f64,
+}
+
+/// The driver's state.
+#[derive(Debug, Clone)]
+pub struct CeiAgent {
+    pub params: CeiAgentParams,
+    u: f64,
+    position_plan: Vec<f64>,
+    belief: Vec<(f64, f64)>,
+    memory: VecDeque<f64>,
+    low_risk_since: Option<u64>,
+    failed: bool,
+    last_speed: f64,
+    step: u64,
+    replans: u32,
+    failures: u32,
+}
+
+/// The largest violation at the cost's unconstrained minimum for which a solve from a feasible
+/// input steps into the infeasible gap and fails there (module docs). The original's failures of
+/// this kind (4 first solves of the reference grid) had 0.0066.
+const NARROW_GAP: f64 = 0.01;
+
+/// Scan resolution of the input in the plan optimisation (`SCAN` steps over [-1, 1]).
+const SCAN: usize = 1000;
+
+impl CeiAgent {
+    pub fn new(params: CeiAgentParams) -> Self {
+        Self {
+            u: 0.0,
+            position_plan: vec![0.0; params.plan_steps()],
+            belief: vec![(0.0, 0.0); params.belief_points()],
+            memory: std::iter::repeat_n(0.0, params.memory_steps()).collect(),
+            low_risk_since: None,
+            failed: false,
+            last_speed: params.preferred_speed,
+            step: 0,
+            replans: 0,
+            failures: 0,
+            params,
+        }
+    }
+
+    /// Replans so far (the first plan included).
+    pub fn replans(&self) -> u32 {
+        self.replans
+    }
+
+    /// Solves that failed so far.
+    pub fn failures(&self) -> u32 {
+        self.failures
+    }
+
+    /// The input held now.
+    pub fn input(&self) -> f64 {
+        self.u
+    }
+
+    /// Decides the input for the next step from its own `(d, v)` and what it sees of the other
+    /// car (at the start of the step).
+    pub fn decide(&mut self, d: f64, v: f64, other: &OtherCar) -> AgentDecision {
+        let p = self.params;
+        let first = self.step == 0;
+        let mut trigger = None;
+        if first {
+            self.initial_belief(other);
+            self.update_plan(d, v);
+            self.replan(d, v, other, 0.8 * p.risk_upper);
+            trigger = Some(Trigger::Start);
+        } else {
+            self.memory.pop_back();
+            self.memory.push_front(other.a);
+            self.update_belief(other);
+            self.update_plan(d, v);
+            let risk = self.risk();
+            let now = self.step;
+            if risk < p.risk_lower && self.low_risk_since.is_none() {
+                self.low_risk_since = Some(now);
+            }
+            let crossed = (self.last_speed < p.preferred_speed && p.preferred_speed <= v)
+                || (v <= p.preferred_speed && p.preferred_speed < self.last_speed);
+            if self.failed {
+                self.low_risk_since = None;
+                self.failed = false;
+                trigger = Some(Trigger::AfterFailure);
+                self.replan(d, v, other, 0.8 * p.risk_lower);
+            } else if risk < p.risk_lower
+                && self
+                    .low_risk_since
+                    .is_some_and(|t0| now - t0 > p.saturation_steps())
+            {
+                self.low_risk_since = Some(now);
+                trigger = Some(Trigger::Relax);
+                self.replan(d, v, other, 0.6 * p.risk_upper);
+            } else if risk > p.risk_upper {
+                self.low_risk_since = None;
+                trigger = Some(Trigger::TooRisky);
+                self.replan(d, v, other, 0.8 * p.risk_lower);
+            } else if crossed {
+                self.low_risk_since = None;
+                trigger = Some(Trigger::PreferredSpeed);
+                self.replan(d, v, other, 0.6 * p.risk_upper);
+            } else if risk > p.risk_lower {
+                self.low_risk_since = None;
+            }
+        }
+        let failed = trigger.is_some() && self.failed;
+        let risk = self.risk();
+        self.last_speed = v;
+        self.step += 1;
+        AgentDecision {
+            u: self.u,
+            risk,
+            replanned: trigger,
+            failed,
+        }
+    }
+
+    fn belief_time(&self, k: usize) -> f64 {
+        (k + 1) as f64 / self.params.belief_frequency
+    }
+
+    fn initial_belief(&mut self, o: &OtherCar) {
+        let a = self.params.vehicle.max_accel;
+        let tau = 1.0 / self.params.belief_frequency;
+        let (mut du, mut dl, mut vu, mut vl) = (o.d, o.d, o.v, o.v);
+        for b in self.belief.iter_mut() {
+            du += vu * tau + 0.5 * a * tau * tau;
+            vu += a * tau;
+            let cand = dl + vl * tau - 0.5 * a * tau * tau;
+            if cand >= dl {
+                dl = cand;
+            }
+            vl = (vl - a * tau).max(0.0);
+            let mu = 0.5 * (du + dl);
+            *b = (mu, (du - mu) / 3.0);
+        }
+    }
+
+    fn update_belief(&mut self, o: &OtherCar) {
+        let n = self.memory.len() as f64;
+        let mean = self.memory.iter().sum::<f64>() / n;
+        let var = self.memory.iter().map(|a| (a - mean).powi(2)).sum::<f64>() / n;
+        let sd = var.sqrt() + self.params.max_comfortable_accel / 3.0;
+        for k in 0..self.belief.len() {
+            let t = self.belief_time(k);
+            self.belief[k] = (o.d + o.v * t + 0.5 * mean * t * t, 0.5 * sd * t * t);
+        }
+    }
+
+    /// The plan of the current input from `(d, v)`.
+    fn update_plan(&mut self, d: f64, v: f64) {
+        let p = &self.params;
+        let a = p.vehicle.max_accel * self.u;
+        let (mut d, mut v) = (d, v);
+        for x in self.position_plan.iter_mut() {
+            (d, v) = p.vehicle.step(d, v, a, p.dt);
+            *x = d;
+        }
+    }
+
+    /// The plan index of belief instant k (the state exactly `t_k` ahead).
+    fn plan_index(&self, k: usize) -> usize {
+        let per = (1.0 / (self.params.belief_frequency * self.params.dt)).round() as usize;
+        (k + 1) * per - 1
+    }
+
+    /// The perceived risk of the current plan.
+    fn risk(&self) -> f64 {
+        let mut worst: f64 = 0.0;
+        for (k, &(mu, sd)) in self.belief.iter().enumerate() {
+            let d = self.position_plan[self.plan_index(k)];
+            if let Some((lb, ub)) = self.params.bounds.piecewise(d) {
+                worst = worst.max(self.double_normal(mu, sd, lb, ub));
+            }
+        }
+        worst
+    }
+
+    /// `(F(sd) + F(sigma_factor sd)) / 2`, `F(s)` the mass of `N(mu, s^2)` in `[lb, ub]`.
+    fn double_normal(&self, mu: f64, sd: f64, lb: f64, ub: f64) -> f64 {
+        let mass = |s: f64| {
+            let z = |x: f64| (x - mu) / (s * std::f64::consts::SQRT_2);
+            // 0.5 (erf(z(ub)) - erf(z(lb))) = 0.5 (erfc(z(lb)) - erfc(z(ub)))
+            0.5 * (erfc(z(lb)) - erfc(z(ub)))
+        };
+        0.5 * (mass(sd) + mass(self.params.sigma_factor * sd))
+    }
+
+    /// The optimisation's cost, its largest constraint value (risk - r) and the sum of the
+    /// constraint violations at input `u`.
+    fn evaluate(&self, d0: f64, v0: f64, u: f64, r: f64) -> (f64, f64, f64) {
+        let p = &self.params;
+        let tau = 1.0 / p.belief_frequency;
+        let a_cmd = p.vehicle.max_accel * u;
+        let (mut d, mut v) = (d0, v0);
+        let mut cost = 0.0;
+        let mut worst = f64::NEG_INFINITY;
+        let mut total = 0.0;
+        for k in 0..=self.belief.len() {
+            let a = p.vehicle.net(a_cmd, v);
+            cost += (v - p.preferred_speed).powi(2) + a * a;
+            if k == self.belief.len() {
+                break;
+            }
+            d += v * tau + 0.5 * a * tau * tau;
+            v += a * tau;
+            let (mu, sd) = self.belief[k];
+            let (lb, ub) = p.bounds.smooth(d);
+            let c = self.double_normal(mu, sd, lb, ub) - r;
+            worst = worst.max(c);
+            total += c.max(0.0);
+        }
+        (cost, worst, total)
+    }
+
+    /// Replans at constraint level `r` (module docs, 5); on failure, the fallback input.
+    fn replan(&mut self, d: f64, v: f64, other: &OtherCar, r: f64) {
+        self.replans += 1;
+        match self.solve(d, v, r) {
+            Some(u) => self.u = u,
+            None => {
+                self.failed = true;
+                self.failures += 1;
+                self.u = if d > other.d { 1.0 } else { -1.0 };
+            }
+        }
+        self.update_plan(d, v);
+    }
+
+    /// The input that minimises the cost subject to the risk constraints, searched locally from
+    /// the current input (module docs).
+    fn solve(&self, d: f64, v: f64, r: f64) -> Option<f64> {
+        let g = |u: f64| self.evaluate(d, v, u, r).1;
+        let j = |u: f64| self.evaluate(d, v, u, r).0;
+        let grid: Vec<f64> = (0..=SCAN)
+            .map(|i| -1.0 + 2.0 * i as f64 / SCAN as f64)
+            .collect();
+        let evals: Vec<(f64, f64, f64)> = grid.iter().map(|&u| self.evaluate(d, v, u, r)).collect();
+        let viol: Vec<f64> = evals.iter().map(|e| e.1).collect();
+        // The total violation, which the walk toward feasibility follows (as a restoration
+        // phase minimises the l1 norm of the violations).
+        let total: Vec<f64> = evals.iter().map(|e| e.2).collect();
+        if viol.iter().all(|&x| x > 0.0) {
+            return None;
+        }
+        let u0 = self.u.clamp(-1.0, 1.0);
+        let i0 = ((u0 + 1.0) / 2.0 * SCAN as f64).round() as usize;
+        // The grid point to start from: the current input's when feasible, else the first
+        // feasible point reached by walking down the violation from it.
+        let start = if viol[i0] <= 0.0 && i0 == 0 && u0 == -1.0 {
+            // From the fallback's full braking, feasible: the solver heads for the cost's
+            // unconstrained minimum and succeeds only when that is feasible.
+            let (k, _) = evals
+                .iter()
+                .enumerate()
+                .min_by(|a, b| a.1.0.total_cmp(&b.1.0))
+                .expect("a grid");
+            if viol[k] > 0.0 {
+                return None;
+            }
+            k
+        } else if viol[i0] <= 0.0 {
+            // From any other feasible input the solver heads for the cost's unconstrained
+            // minimum; when that lies beyond the feasible interval but only just violates the
+            // constraints (a narrow infeasible gap), it is taken, and the solve fails there.
+            let (k, _) = evals
+                .iter()
+                .enumerate()
+                .min_by(|a, b| a.1.0.total_cmp(&b.1.0))
+                .expect("a grid");
+            if viol[k] > 0.0 && viol[k] < NARROW_GAP {
+                return None;
+            }
+            i0
+        } else {
+            let walk = |step: isize| -> Option<usize> {
+                let mut i = i0 as isize;
+                loop {
+                    let n = i + step;
+                    if n < 0 || n > SCAN as isize {
+                        return None;
+                    }
+                    if total[n as usize] > total[i as usize] {
+                        return None;
+                    }
+                    i = n;
+                    if viol[i as usize] <= 0.0 {
+                        return Some(i as usize);
+                    }
+                }
+            };
+            let left_down = i0 > 0 && total[i0 - 1] <= total[i0];
+            let right_down = i0 < SCAN && total[i0 + 1] <= total[i0];
+            // Down the steeper side of the total violation (a restoration phase follows its
+            // gradient): a local minimum above zero on the way is a failure.
+            let down = match (left_down, right_down) {
+                (true, true) => {
+                    if total[i0 - 1] <= total[i0 + 1] {
+                        -1
+                    } else {
+                        1
+                    }
+                }
+                (true, false) => -1,
+                (false, true) => 1,
+                (false, false) => return None,
+            };
+            walk(down)?
+        };
+        // The feasible interval around `start`, its ends refined by bisection.
+        let (mut lo, mut hi) = (start, start);
+        while lo > 0 && viol[lo - 1] <= 0.0 {
+            lo -= 1;
+        }
+        while hi < SCAN && viol[hi + 1] <= 0.0 {
+            hi += 1;
+        }
+        let edge = |feasible: f64, infeasible: f64| {
+            let (mut a, mut b) = (feasible, infeasible);
+            for _ in 0..40 {
+                let m = 0.5 * (a + b);
+                if g(m) <= 0.0 {
+                    a = m;
+                } else {
+                    b = m;
+                }
+            }
+            a
+        };
+        let a = if lo > 0 {
+            edge(grid[lo], grid[lo - 1])
+        } else {
+            -1.0
+        };
+        let b = if hi < SCAN {
+            edge(grid[hi], grid[hi + 1])
+        } else {
+            1.0
+        };
+        // The cost on [a, b]: the best grid point, then golden-section search around it.
+        let mut best = a;
+        let mut best_j = j(a);
+        for &u in grid[lo..=hi].iter().chain([b].iter()) {
+            let ju = j(u);
+            if ju < best_j {
+                best = u;
+                best_j = ju;
+            }
+        }
+        let h = 2.0 / SCAN as f64;
+        let (mut x0, mut x1) = ((best - h).max(a), (best + h).min(b));
+        let phi = 0.5 * (5f64.sqrt() - 1.0);
+        for _ in 0..60 {
+            let c = x1 - phi * (x1 - x0);
+            let e = x0 + phi * (x1 - x0);
+            if j(c) <= j(e) {
+                x1 = e;
+            } else {
+                x0 = c;
+            }
+        }
+        let u = 0.5 * (x0 + x1);
+        Some(if j(u) <= best_j { u } else { best })
+    }
+}
