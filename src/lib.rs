@@ -40,16 +40,19 @@
 //!   atomic file writes, the one configuration loader ([`config`]).
 //! * [`vehicle`]: the ego's unicycle and path frame, the humans' lane-bound point masses,
 //!   footprints.
-//! * [`human`]: the simulated human drivers (ground truth): the CEI driver and IDM traffic.
-//! * [`scenario`]: the scenario trait and its two modules (merge, intersection): roads, the
-//!   ego's dynamics, starts, rules, the humans they hold, the conflict kinds.
+//! * [`human`]: the simulated human drivers (ground truth): the CEI-style driver, the CEI agent
+//!   after the original model, and IDM traffic.
+//! * [`scenario`]: the scenario trait and its modules (merge, intersection, the symmetric merge
+//!   `cei-merge`): roads, the ego's dynamics, starts, rules, the humans they hold, the conflict
+//!   kinds.
 //! * [`sim`]: the world step, collisions, the paper's metrics.
 //! * [`belief`]: the ego's side of the human: the mode library, the filters, Algorithm 1.
 //! * [`risk`]: rollouts, costs, CVaR, `E[H]` and their gradients: the CPU evaluator.
 //! * [`gpu`]: the same evaluator in WGSL compute shaders (wgpu).
 //! * [`backend`]: evaluator selection and the lockstep batcher.
 //! * [`steering`]: the per-mode steering QP and the feedback covariance-steering SDP.
-//! * [`planner`]: the `Planner` trait, `ours` (Algorithm 2), its ablations and the baselines.
+//! * [`planner`]: the `Planner` trait, `ours` (Algorithm 2), its ablations, the baselines, and
+//!   `cei` (the ego driven by the CEI agent).
 //! * [`episode`]: the executor that runs a planner in the world: the loop, recorders, traces.
 //! * [`experiment`]: the batched runner, sweeps, belief confusion.
 

@@ -31,6 +31,9 @@ mod tests {
             assert_eq!(ScenarioKind::from_name(k.name()), Some(k));
         }
         assert_eq!(PlannerKind::from_name("ourz"), None);
-        assert_eq!(ScenarioKind::names(), "\"merge\", \"intersection\"");
+        assert_eq!(
+            ScenarioKind::names(),
+            "\"merge\", \"intersection\", \"cei-merge\""
+        );
     }
 }

@@ -488,6 +488,27 @@ mod tests {
         Sweep::from_toml_str(text, "s.toml", Path::new("."), "s")
     }
 
+    /// The shipped CEI-against-CEI sweep: scenario keys of `cei-merge` and the `cei` planner's.
+    #[test]
+    fn the_shipped_cei_sweep_reads() {
+        let path = Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/experiments/sweeps/cei_vs_cei.toml"
+        ));
+        let s = Sweep::from_path(path).unwrap();
+        assert_eq!(s.points.len(), 27);
+        assert_eq!(s.scenarios, [ScenarioKind::CEI_MERGE]);
+        assert_eq!(s.planners, [PlannerKind::Cei]);
+        let p = &s.points[26];
+        assert_eq!(p.config.cei.risk_lower, 0.3);
+        let shown = format!("{:?}", p.scenario(ScenarioKind::CEI_MERGE).model);
+        assert!(
+            shown.contains("human_speed: Interval { lo: 11.0, hi: 11.0 }")
+                && shown.contains("risk_lower: 0.3"),
+            "{shown}"
+        );
+    }
+
     #[test]
     fn a_grid_is_the_cartesian_product_in_file_order() {
         let s = parse(

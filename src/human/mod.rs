@@ -1,6 +1,8 @@
 //! The simulated human drivers (the ground truth of every episode).
 //!
-//! The interacting human is a CEI-style driver ([`cei`]); further traffic follows the vehicle
+//! The interacting human of the merge and the intersection is a CEI-style driver ([`cei`]); that
+//! of the symmetric merge (`cei-merge`) is the CEI agent after the original model's
+//! ([`cei_agent`]), checked against the original's own runs; further traffic follows the vehicle
 //! ahead with the IDM ([`idm`]); [`config`] holds their parameters as scenario files give them. The
 //! ego's own models of the human (its mode library) are part of its belief
 //! ([`crate::belief::modes`]); they never read these drivers' internals.

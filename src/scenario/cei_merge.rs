@@ -493,10 +493,10 @@ impl ScenarioMetric for MergeOrder {
         };
         let now = [de, h.s];
         let v = [ego.v, h.v];
-        for i in 0..2 {
-            self.v_min[i] = self.v_min[i].min(v[i]);
-            self.v_max[i] = self.v_max[i].max(v[i]);
-            self.v_final[i] = v[i];
+        for (i, &vi) in v.iter().enumerate() {
+            self.v_min[i] = self.v_min[i].min(vi);
+            self.v_max[i] = self.v_max[i].max(vi);
+            self.v_final[i] = vi;
         }
         let centre =
             (self.track.position(Side::Left, de) - self.track.position(Side::Right, h.s)).norm();

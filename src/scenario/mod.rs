@@ -19,8 +19,10 @@
 //!
 //! Nothing outside a scenario's module names its geometry. The scenarios the engine ships are
 //! listed once, in [`ScenarioKind::ALL`]: the lane merge ([`merge`]) and the unsignalled
-//! intersection ([`intersection`]). A scenario that is not listed (one a test or another crate
-//! writes) runs all the same through [`Scenario::from_model`].
+//! intersection ([`intersection`]) of the paper ([`ScenarioKind::PAPER`], what `reproduce` and
+//! sweeps run by default), and the CEI model's symmetric merge ([`cei_merge`]: point-mass cars
+//! at 0.05 s on bent lanes, the human the CEI agent). A scenario that is not listed (one a test
+//! or another crate writes) runs all the same through [`Scenario::from_model`].
 
 pub mod cei_merge;
 pub mod config;
