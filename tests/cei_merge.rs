@@ -223,7 +223,7 @@ fn other_planners_run_with_a_one_dimensional_ego() {
         let mut rec = TraceRecorder::default();
         let s = run_episode(&sc, planner.as_mut(), 3, 1, &mut [&mut rec]);
         assert_ne!(s.metrics.outcome, Outcome::RampEnd);
-        assert_eq!(s.metrics.scenario.len(), 12, "{:?}", s.metrics.scenario);
+        assert_eq!(s.metrics.scenario.len(), 13, "{:?}", s.metrics.scenario);
         let path = sc.ego_path();
         for r in &rec.trace.rows {
             let xi = path.path_state(&r.ego);

@@ -22,7 +22,7 @@ pub use trace::{Trace, TraceColumns, TraceRecorder};
 use crate::human::cei::{CeiDecision, HumanType};
 use crate::planner::{Observation, ObservedVehicle, PlanStatus, Planner, PlannerContext};
 use crate::rng::{CounterRng, Stream};
-use crate::scenario::Scenario;
+use crate::scenario::{Scenario, ScenarioMetric};
 use crate::sim::metrics::{EpisodeMetrics, MetricsAccumulator, Outcome};
 use crate::sim::world::World;
 use crate::vehicle::{EgoState, HumanState, Lane, PathControl, PathState, UnicycleCommand};
@@ -110,7 +110,11 @@ pub fn run_episode(
     // The scenario's own metric columns see every recorded state.
     let mut own = scenario.model.metrics();
     let mut lanes: Vec<(Lane, HumanState)> = Vec::with_capacity(world.humans.len());
-    let mut observe_own = |w: &World, lanes: &mut Vec<(Lane, HumanState)>| {
+    fn observe_own(
+        own: &mut [Box<dyn ScenarioMetric>],
+        w: &World,
+        lanes: &mut Vec<(Lane, HumanState)>,
+    ) {
         if own.is_empty() {
             return;
         }
@@ -119,8 +123,8 @@ pub fn run_episode(
         for m in own.iter_mut() {
             m.observe(w.t, &w.ego, lanes);
         }
-    };
-    observe_own(&world, &mut lanes);
+    }
+    observe_own(&mut own, &world, &mut lanes);
     let mut observed: Vec<ObservedVehicle> = Vec::with_capacity(world.humans.len());
     let mut humans_before: Vec<HumanState> = Vec::with_capacity(world.humans.len());
     let mut decisions: Vec<CeiDecision> = Vec::with_capacity(world.humans.len());
@@ -172,8 +176,11 @@ pub fn run_episode(
         let command = world.step(scenario, &control);
         decisions.clear();
         decisions.extend(world.humans.iter().map(|h| h.last));
+        for m in own.iter_mut() {
+            m.decided(&decisions);
+        }
         // Check.
-        observe_own(&world, &mut lanes);
+        observe_own(&mut own, &world, &mut lanes);
         let gap_after = gap_of(&world);
         let fallback = !matches!(plan.status, PlanStatus::Nominal);
         metrics.add_step(

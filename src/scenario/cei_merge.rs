@@ -14,7 +14,9 @@
 //! reached the merge point first (`ego_first`, `human_first`: 1 or 0, both 0 for neither), when
 //! each did (`ego_merge_time`, `human_merge_time`, interpolated between steps; NaN if never),
 //! the headway `d_first - d_second` at the first arrival (`merge_headway`), each car's minimum,
-//! maximum and final speed, and the minimum distance between the cars' centres. To the ego's
+//! maximum and final speed, the minimum distance between the cars' centres, and the human's
+//! replans (`human_replans`; the `cei` planner reports the ego's as its `replans` trace column).
+//! To the ego's
 //! planners the conflict is a shared lane (both travelled distances on one axis) with the lane
 //! line at the ego's own lateral position, so that the lane-sharing cost and pressure apply all
 //! the way (a one-dimensional ego cannot move laterally; planners' lateral controls are ignored).
@@ -55,7 +57,7 @@ use super::{
 use crate::config::FieldError;
 use crate::geometry::{Vec2, clip_convex};
 use crate::human::Driver;
-use crate::human::cei::{ConflictModel, HumanType};
+use crate::human::cei::{CeiDecision, ConflictModel, HumanType};
 use crate::human::cei_agent::{
     CeiAgent, CeiAgentParams, CeiConflict, CollisionBounds, OtherCar, PointMass,
 };
@@ -465,6 +467,7 @@ struct MergeOrder {
     v_max: [f64; 2],
     v_final: [f64; 2],
     min_centre: f64,
+    human_replans: u32,
 }
 
 impl MergeOrder {
@@ -481,6 +484,7 @@ impl MergeOrder {
             v_max: [f64::NEG_INFINITY; 2],
             v_final: [f64::NAN; 2],
             min_centre: f64::INFINITY,
+            human_replans: 0,
         }
     }
 }
@@ -535,6 +539,12 @@ impl ScenarioMetric for MergeOrder {
         self.last = Some((t, de, h.s));
     }
 
+    fn decided(&mut self, decisions: &[CeiDecision]) {
+        if decisions.first().is_some_and(|d| d.replanned) {
+            self.human_replans += 1;
+        }
+    }
+
     fn columns(&self) -> Vec<(String, f64)> {
         let flag = |i: usize| f64::from(u8::from(self.first == Some(i)));
         let time = |i: usize| self.merge_time[i].unwrap_or(f64::NAN);
@@ -551,6 +561,7 @@ impl ScenarioMetric for MergeOrder {
             ("human_v_max", self.v_max[1]),
             ("human_v_final", self.v_final[1]),
             ("min_centre_distance", self.min_centre),
+            ("human_replans", f64::from(self.human_replans)),
         ]
         .into_iter()
         .map(|(n, v)| (n.to_string(), v))

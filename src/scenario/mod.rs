@@ -38,7 +38,7 @@ pub use road::Road;
 use crate::config::{Choice, ConfigFile, FieldError, Source};
 use crate::geometry::{OrientedRect, Vec2};
 use crate::human::Driver;
-use crate::human::cei::{ConflictModel, HumanType};
+use crate::human::cei::{CeiDecision, ConflictModel, HumanType};
 use crate::human::cei_agent::CeiConflict;
 use crate::rng::{CounterRng, Stream};
 use crate::vehicle::{
@@ -106,6 +106,9 @@ pub trait ScenarioMetric: Send {
     /// Sees every recorded state: the initial one and each after a step, with the time `t`, the
     /// ego, and every human's lane and state (the interacting one first).
     fn observe(&mut self, t: f64, ego: &EgoState, humans: &[(Lane, HumanState)]);
+    /// Sees what every human decided at each step (in the order of `humans`). Ignored by
+    /// default.
+    fn decided(&mut self, _decisions: &[CeiDecision]) {}
     /// The columns at the end: (name, value), names snake_case words (Parquet carries them as
     /// `metric_<name>`), NaN where a value was never defined.
     fn columns(&self) -> Vec<(String, f64)>;
