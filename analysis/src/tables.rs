@@ -259,11 +259,13 @@ impl ScenarioTable {
     }
 
     fn label(&self, k: usize) -> String {
-        let (_, merge, cross, unit) = METRICS[k];
-        let name = if self.scenario == "intersection" {
-            cross
-        } else {
-            merge
+        let (column, merge, cross, unit) = METRICS[k];
+        let name = match self.scenario.as_str() {
+            "intersection" => cross,
+            "merge" => merge,
+            // Other scenarios name their completion generically.
+            _ if column == "time_to_complete" => "Time to complete",
+            _ => merge,
         };
         format!("{name} ({unit})")
     }
