@@ -5,7 +5,9 @@
 //! Required: who reaches the merge point first agrees in at least 90% of the runs whose start is
 //! not exactly symmetric; mirrored pairs give mirrored results exactly; in the runs where both
 //! cars merge and the order agrees (where it does not, the times cannot agree), both merge times
-//! agree within 0.5 s and both minimum speeds within 1 m/s in at least 90% of them. Exactly
+//! agree within 0.5 s and both minimum speeds within 1 m/s in at least 90% of them (on the
+//! reference grid; on the held-out grid, `heldout.csv`, only the order and the mirroring are
+//! required). Exactly
 //! symmetric starts with equal settings (no tie-breaker) are reported separately. The test prints
 //! the figures and every disagreement (`cargo test --test cei_reference -- --nocapture`).
 
@@ -13,6 +15,9 @@ use beliefsteer::scenario::cei_merge::{First, PairCar, Track, run_pair};
 use std::collections::HashMap;
 
 const GRID: &str = include_str!("data/cei_reference/grid.csv");
+/// A second grid of the original, held out from every choice the agent's solver rule made
+/// (other speeds, offsets and a fourth setting; README of the data).
+const HELD_OUT: &str = include_str!("data/cei_reference/heldout.csv");
 
 struct Row(HashMap<String, String>);
 
@@ -25,8 +30,8 @@ impl Row {
     }
 }
 
-fn grid() -> Vec<Row> {
-    let mut lines = GRID.lines();
+fn grid(text: &str) -> Vec<Row> {
+    let mut lines = text.lines();
     let head: Vec<String> = lines
         .next()
         .unwrap()
@@ -55,8 +60,22 @@ fn first_name(f: First) -> &'static str {
 
 #[test]
 fn our_driver_matches_the_original_on_the_reference_grid() {
-    let rows = grid();
-    assert!(rows.len() >= 150, "{}", rows.len());
+    compare(GRID, 150, "the reference grid", true);
+}
+
+/// On the held-out grid the order at the merge point and the mirroring are required; the times
+/// and minimum speeds are printed, not required: there they agree less well (83% and 85% within
+/// the tolerances when this grid was added, medians 0), which the CEI issue's notes report.
+#[test]
+fn our_driver_matches_the_original_on_the_held_out_grid() {
+    compare(HELD_OUT, 96, "the held-out grid", false);
+}
+
+/// Re-runs `text`'s runs (at least `min_runs`) and checks the agreement (module docs); the merge
+/// times and minimum speeds only when `trajectories`.
+fn compare(text: &str, min_runs: usize, name: &str, trajectories: bool) {
+    let rows = grid(text);
+    assert!(rows.len() >= min_runs, "{}", rows.len());
     let track = Track::default();
     let (mut n, mut agree, mut sym, mut sym_agree) = (0, 0, 0, 0);
     let (mut both, mut t_ok, mut v_ok) = (0, 0, 0);
@@ -136,6 +155,7 @@ fn our_driver_matches_the_original_on_the_reference_grid() {
         mirrored += 1;
     }
     let rate = agree as f64 / n as f64;
+    println!("{name}:");
     println!(
         "first at the merge point agrees in {agree}/{n} runs ({:.1}%); exactly symmetric starts: \
          {sym_agree}/{sym}; both merge in {both}: times within 0.5 s in {t_ok}, minimum speeds \
@@ -157,8 +177,10 @@ fn our_driver_matches_the_original_on_the_reference_grid() {
     for d in &disagreements {
         println!("  {d}");
     }
-    assert!(mirrored >= 100, "{mirrored}");
+    assert!(mirrored * 10 >= rows.len() * 9, "{mirrored}");
     assert!(rate >= 0.9, "{rate}");
-    assert!(t_ok as f64 >= 0.9 * both as f64, "{t_ok}/{both}");
-    assert!(v_ok as f64 >= 0.9 * both as f64, "{v_ok}/{both}");
+    if trajectories {
+        assert!(t_ok as f64 >= 0.9 * both as f64, "{t_ok}/{both}");
+        assert!(v_ok as f64 >= 0.9 * both as f64, "{v_ok}/{both}");
+    }
 }
