@@ -458,7 +458,6 @@ impl ScenarioModel for CeiMerge {
 struct MergeOrder {
     path: PathFrame,
     track: Track,
-    section: f64,
     last: Option<(f64, f64, f64)>,
     merge_time: [Option<f64>; 2],
     first: Option<usize>,
@@ -475,7 +474,6 @@ impl MergeOrder {
         Self {
             path: m.ego_path,
             track: m.track,
-            section: m.track.section,
             last: None,
             merge_time: [None, None],
             first: None,
@@ -505,15 +503,13 @@ impl ScenarioMetric for MergeOrder {
         let centre =
             (self.track.position(Side::Left, de) - self.track.position(Side::Right, h.s)).norm();
         self.min_centre = self.min_centre.min(centre);
+        let section = self.track.section;
         if let Some((t0, e0, h0)) = self.last {
             let before = [e0, h0];
             let mut crossed = [None, None];
             for i in 0..2 {
-                if self.merge_time[i].is_none()
-                    && before[i] < self.section
-                    && now[i] >= self.section
-                {
-                    let f = (self.section - before[i]) / (now[i] - before[i]);
+                if self.merge_time[i].is_none() && before[i] < section && now[i] >= section {
+                    let f = (section - before[i]) / (now[i] - before[i]);
                     let at = t0 + f * (t - t0);
                     self.merge_time[i] = Some(at);
                     crossed[i] = Some(at);
@@ -532,7 +528,7 @@ impl ScenarioMetric for MergeOrder {
                     let f = (at - t0) / (t - t0);
                     let j = 1 - i;
                     let second = before[j] + f * (now[j] - before[j]);
-                    self.headway = self.section - second;
+                    self.headway = section - second;
                 }
             }
         }

@@ -93,7 +93,36 @@ pub struct InitialConfig {
     pub arrival_offset: Interval,
 }
 
+/// A start drawn from an [`InitialConfig`]: both speeds, both arrival times at the reference
+/// point and the interacting human's type.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArrivalDraw {
+    pub ego_speed: f64,
+    pub ego_arrival: f64,
+    pub human_speed: f64,
+    /// The ego's arrival time plus the offset, never negative.
+    pub human_arrival: f64,
+    pub human_type: HumanType,
+}
+
 impl InitialConfig {
+    /// Draws a start from `rng`: the ego's speed, its arrival time, the human's speed, the
+    /// offset, then the human's type (this order is what every pinned start depends on).
+    pub fn draw(&self, common: &Common, rng: &mut CounterRng) -> ArrivalDraw {
+        let ego_speed = rng.uniform_in(self.ego_speed.lo, self.ego_speed.hi);
+        let ego_arrival = rng.uniform_in(self.ego_arrival_time.lo, self.ego_arrival_time.hi);
+        let human_speed = rng.uniform_in(self.human_speed.lo, self.human_speed.hi);
+        let offset = rng.uniform_in(self.arrival_offset.lo, self.arrival_offset.hi);
+        let human_type = common.draw_type(rng);
+        ArrivalDraw {
+            ego_speed,
+            ego_arrival,
+            human_speed,
+            human_arrival: (ego_arrival + offset).max(0.0),
+            human_type,
+        }
+    }
+
     /// Checks the ranges (speeds at most `speed_max` for the ego).
     pub fn check(&self, speed_max: f64) -> Result<(), FieldError> {
         let c = Checker;

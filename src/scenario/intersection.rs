@@ -14,7 +14,7 @@
 //!
 //! The conflict is of the crossing kind ([`Interaction::Crossing`]).
 
-use super::config::{Checker, Common, InitialConfig};
+use super::config::{ArrivalDraw, Checker, Common, InitialConfig};
 use super::road::{LineStyle, Road, RoadArea};
 use super::{
     HumanRole, HumanStart, HumanView, InitialCondition, Interaction, Maneuver, ScenarioModel,
@@ -22,8 +22,8 @@ use super::{
 };
 use crate::config::FieldError;
 use crate::geometry::Vec2;
-use crate::human::cei::{CeiParams, ConflictModel, HumanType};
-use crate::human::{CeiDriver, Driver};
+use crate::human::Driver;
+use crate::human::cei::{ConflictModel, HumanType};
 use crate::rng::CounterRng;
 use crate::vehicle::{EgoState, Footprint, HumanState, Lane, PathFrame, PathState};
 use serde::Deserialize;
@@ -120,13 +120,13 @@ impl ScenarioModel for Intersection {
     }
 
     fn initial_condition(&self, common: &Common, rng: &mut CounterRng) -> InitialCondition {
-        let init = &self.config.initial;
-        let v_e = rng.uniform_in(init.ego_speed.lo, init.ego_speed.hi);
-        let t_a = rng.uniform_in(init.ego_arrival_time.lo, init.ego_arrival_time.hi);
-        let v_h = rng.uniform_in(init.human_speed.lo, init.human_speed.hi);
-        let offset = rng.uniform_in(init.arrival_offset.lo, init.arrival_offset.hi);
-        let human_type = common.draw_type(rng);
-        let t_h = (t_a + offset).max(0.0);
+        let ArrivalDraw {
+            ego_speed: v_e,
+            ego_arrival: t_a,
+            human_speed: v_h,
+            human_arrival: t_h,
+            human_type,
+        } = self.config.initial.draw(common, rng);
         let w = self.config.road.lane_width;
         let start = self.ego_path.to_world(-0.5 * w - v_e * t_a, 0.0);
         InitialCondition {
@@ -149,16 +149,7 @@ impl ScenarioModel for Intersection {
     }
 
     fn driver(&self, common: &Common, start: &HumanStart, human_type: HumanType) -> Driver {
-        Driver::Cei(Box::new(CeiDriver::new(CeiParams::from_config(
-            common
-                .human
-                .as_ref()
-                .expect("the file has a [human] section (checked when read)"),
-            human_type,
-            start.state.v,
-            common.sim.dt,
-            common.vehicle.length,
-        ))))
+        super::cei_driver(common, start, human_type)
     }
 
     fn human_view(&self, _ego: &PathState) -> HumanView {

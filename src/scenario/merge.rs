@@ -19,7 +19,7 @@
 //!
 //! The conflict is of the shared-lane kind ([`Interaction::Merge`]).
 
-use super::config::{Checker, Common, InitialConfig, Interval};
+use super::config::{ArrivalDraw, Checker, Common, InitialConfig, Interval};
 use super::road::{Anchor, LineStyle, Road, RoadLabel};
 use super::{
     HumanRole, HumanStart, HumanView, InitialCondition, Interaction, Maneuver, ScenarioModel,
@@ -27,8 +27,8 @@ use super::{
 };
 use crate::config::FieldError;
 use crate::geometry::{Vec2, wrap_angle};
-use crate::human::cei::{CeiParams, ConflictModel, HumanType};
-use crate::human::{CeiDriver, Driver, IdmParams};
+use crate::human::cei::{ConflictModel, HumanType};
+use crate::human::{Driver, IdmParams};
 use crate::rng::CounterRng;
 use crate::vehicle::{EgoState, Footprint, HumanState, Lane, PathFrame, PathState};
 use serde::Deserialize;
@@ -227,13 +227,13 @@ impl ScenarioModel for Merge {
     }
 
     fn initial_condition(&self, common: &Common, rng: &mut CounterRng) -> InitialCondition {
-        let init = &self.config.initial;
-        let v_e = rng.uniform_in(init.ego_speed.lo, init.ego_speed.hi);
-        let t_a = rng.uniform_in(init.ego_arrival_time.lo, init.ego_arrival_time.hi);
-        let v_h = rng.uniform_in(init.human_speed.lo, init.human_speed.hi);
-        let offset = rng.uniform_in(init.arrival_offset.lo, init.arrival_offset.hi);
-        let human_type = common.draw_type(rng);
-        let t_h = (t_a + offset).max(0.0);
+        let ArrivalDraw {
+            ego_speed: v_e,
+            ego_arrival: t_a,
+            human_speed: v_h,
+            human_arrival: t_h,
+            human_type,
+        } = self.config.initial.draw(common, rng);
         let merge_point = self.config.road.merge_point;
         let start = self.ego_path.to_world(merge_point - v_e * t_a, 0.0);
         let ego = EgoState {
@@ -280,18 +280,7 @@ impl ScenarioModel for Merge {
 
     fn driver(&self, common: &Common, start: &HumanStart, human_type: HumanType) -> Driver {
         match start.role {
-            HumanRole::Interacting => {
-                Driver::Cei(Box::new(CeiDriver::new(CeiParams::from_config(
-                    common
-                        .human
-                        .as_ref()
-                        .expect("the file has a [human] section (checked when read)"),
-                    human_type,
-                    start.state.v,
-                    common.sim.dt,
-                    common.vehicle.length,
-                ))))
-            }
+            HumanRole::Interacting => super::cei_driver(common, start, human_type),
             HumanRole::Traffic { desired_speed } => {
                 let t = &self.config.traffic;
                 Driver::Idm(IdmParams {

@@ -38,7 +38,7 @@ pub use road::Road;
 use crate::config::{Choice, ConfigFile, FieldError, Source};
 use crate::geometry::{OrientedRect, Vec2};
 use crate::human::Driver;
-use crate::human::cei::{CeiDecision, ConflictModel, HumanType};
+use crate::human::cei::{CeiDecision, CeiDriver, CeiParams, ConflictModel, HumanType};
 use crate::human::cei_agent::CeiConflict;
 use crate::rng::{CounterRng, Stream};
 use crate::vehicle::{
@@ -204,6 +204,23 @@ pub trait ScenarioModel: fmt::Debug + Send + Sync {
     }
 }
 
+/// The CEI-style driver (`crate::human::cei`) of an interacting human at `start`, from the
+/// file's `[human]` section, which every scenario with such drivers requires when it is read
+/// ([`Common::require_human`]).
+pub fn cei_driver(common: &Common, start: &HumanStart, human_type: HumanType) -> Driver {
+    let human = common
+        .human
+        .as_ref()
+        .expect("the file has a [human] section (checked when read)");
+    Driver::Cei(Box::new(CeiDriver::new(CeiParams::from_config(
+        human,
+        human_type,
+        start.state.v,
+        common.sim.dt,
+        common.vehicle.length,
+    ))))
+}
+
 /// The ego's footprint.
 pub fn ego_rect(footprint: &Footprint, ego: &EgoState) -> OrientedRect {
     footprint.rect(Vec2::new(ego.x, ego.y), ego.heading)
@@ -338,16 +355,16 @@ impl ConfigFile for Scenario {
                     format!("missing (allowed: {})", ScenarioKind::names()),
                 ));
             }
-            Some(toml::Value::String(s)) if ScenarioKind::from_name(s).is_some() => {
-                ScenarioKind::from_name(s).expect("checked")
-            }
-            Some(v) => {
-                return Err(FieldError::new(
-                    "scenario",
-                    v,
-                    format!("one of {}", ScenarioKind::names()),
-                ));
-            }
+            Some(v) => match v.as_str().and_then(ScenarioKind::from_name) {
+                Some(kind) => kind,
+                None => {
+                    return Err(FieldError::new(
+                        "scenario",
+                        v,
+                        format!("one of {}", ScenarioKind::names()),
+                    ));
+                }
+            },
         };
         let mut common = toml::Table::new();
         for key in config::COMMON_KEYS {

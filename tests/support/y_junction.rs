@@ -15,8 +15,8 @@
 
 use beliefsteer::config::FieldError;
 use beliefsteer::geometry::Vec2;
-use beliefsteer::human::cei::{CeiParams, ConflictModel, HumanType};
-use beliefsteer::human::{CeiDriver, Driver};
+use beliefsteer::human::Driver;
+use beliefsteer::human::cei::{ConflictModel, HumanType};
 use beliefsteer::rng::CounterRng;
 use beliefsteer::scenario::road::{LineStyle, Road, RoadArea};
 use beliefsteer::scenario::{
@@ -210,16 +210,7 @@ impl ScenarioModel for YJunction {
     }
 
     fn driver(&self, common: &Common, start: &HumanStart, human_type: HumanType) -> Driver {
-        Driver::Cei(Box::new(CeiDriver::new(CeiParams::from_config(
-            common
-                .human
-                .as_ref()
-                .expect("the file has a [human] section (checked when read)"),
-            human_type,
-            start.state.v,
-            common.sim.dt,
-            common.vehicle.length,
-        ))))
+        beliefsteer::scenario::cei_driver(common, start, human_type)
     }
 
     fn human_view(&self, _ego: &PathState) -> HumanView {
