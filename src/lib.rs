@@ -40,8 +40,8 @@
 //!   atomic file writes, the one configuration loader ([`config`]).
 //! * [`vehicle`]: the ego's unicycle and path frame, the humans' lane-bound point masses,
 //!   footprints.
-//! * [`human`]: the simulated human drivers (ground truth): the CEI-style driver, the CEI agent
-//!   after the original model, and IDM traffic.
+//! * [`human`]: the simulated human drivers (ground truth): the CEI driver after the original
+//!   model (every interacting human, its types as settings), and IDM traffic.
 //! * [`scenario`]: the scenario trait and its modules (merge, intersection, the symmetric merge
 //!   `cei-merge`): roads, the ego's dynamics, starts, rules, the humans they hold, the conflict
 //!   kinds.

@@ -1,16 +1,31 @@
-//! The CEI human reacts to the ego, and its type shows in how (the simulated human of the README).
+//! The CEI human reacts to the ego, and its setting (type) shows in how (the simulated human of
+//! the README: the one CEI driver, `src/human/cei.rs`, with the types' risk bounds of the
+//! scenario files).
 //!
 //! Merge: every trial of seed 0 (traffic off) in which the ego starts with a real gap ahead of
 //! the human (its rear bumper at least 1 m ahead of the human's front) and the two reach the merge
 //! point within [-0.2, 1.0] s of each other is run with a scripted ego that commits early: it
 //! accelerates at 1.5 m/s^2 for 2 s and steers into the main lane from the start. The same
-//! initial conditions (positions and speeds do not depend on the type) are run with a
-//! cooperative and with an aggressive human, and with an ego that hangs back instead.
+//! initial conditions (positions and speeds do not depend on the type) are run with each type,
+//! and with an ego that hangs back instead.
 //!
-//! What the numbers say (printed by the tests): cooperative humans brake and open the gap in
-//! nearly every such trial; aggressive ones keep their speed or accelerate in most, and in the
-//! rest (the human closing fast on an ego barely ahead) brake later and less than the
-//! cooperative one did from the same start.
+//! What the numbers say (printed by the tests; 66 such trials): the cautious (cooperative)
+//! setting slows down before the committing ego's centre crosses the lane line in all 66 of them
+//! (mean speed change -1.11 m/s; its preferred speed is 0.5 m/s below its initial one), the
+//! medium one in 14 (-0.45 m/s), the bold (aggressive) one in 11 (+0.32 m/s: it prefers 2 m/s
+//! more), and the bold one never loses more speed than the cautious one from the same start.
+//! The scripted ego merges ahead of all 66 cautious humans, 65 medium and 56 bold ones. The
+//! cautious human is 1.88 m/s slower 1.5 s in behind a committing ego than beside one that hangs
+//! back: it yields to the ego, not only to its own preference. At the intersection, against an
+//! ego that holds its speed, the human enters the conflict zone before the ego has left it in
+//! 43, 32 and 20 of 100 starts (bold, medium, cautious), and collides with it in 3 of 100 for
+//! each setting.
+//!
+//! These thresholds were set from the numbers above when the humans moved onto the CEI driver;
+//! the CEI-style driver they replaced yielded in nearly every such merge (mean speed change
+//! below -1.5 m/s) and was 2 m/s slower behind a committing ego, and let a steady ego cross first
+//! in at least 95 of 100 starts unless aggressive. What they check now is the ordering by
+//! setting, with margins.
 
 mod common;
 
@@ -86,62 +101,70 @@ fn commit_early_makes_a_cooperative_human_yield_and_an_aggressive_one_press_on()
         "only {} trials with a gap ahead",
         trials.len()
     );
-    let coop = scenario_with(ScenarioKind::MERGE, HumanType::Cooperative, Some(0));
-    let aggr = scenario_with(ScenarioKind::MERGE, HumanType::Aggressive, Some(0));
-    let (mut coop_yield, mut coop_merged, mut aggr_kept, mut aggr_softer) = (0, 0, 0, 0);
-    let (mut coop_dv, mut aggr_dv) = (0.0, 0.0);
+    // Per type (aggressive, neutral, cooperative): trials in which it slowed down before the ego
+    // crossed the lane line, trials in which it never braked, the mean speed change, and the ego's
+    // merges.
+    let mut yielded = [0u32; 3];
+    let mut kept = [0u32; 3];
+    let mut dv = [0.0f64; 3];
+    let mut merged = [0u32; 3];
+    let mut aggr_softer = 0;
     for &t in &trials {
-        let (trace, outcome) = run(&coop, commit_early(), t);
-        let (coop_accels, dv) = before_cut_in(&trace);
-        coop_dv += dv;
-        // Yielding: it has slowed down by the time the ego's centre crosses the lane line.
-        if dv < 0.0 && min_accel(&coop_accels) < 0.0 {
-            coop_yield += 1;
-        }
-        if outcome == Outcome::Success {
-            coop_merged += 1;
-        }
-        let (trace, _) = run(&aggr, commit_early(), t);
-        let (aggr_accels, dv) = before_cut_in(&trace);
-        aggr_dv += dv;
-        // Pressing on: it never brakes before the ego is in the lane.
-        if aggr_accels.iter().all(|&a| a >= 0.0) {
-            aggr_kept += 1;
+        let mut accels: Vec<Vec<f64>> = Vec::new();
+        for ty in HumanType::ALL {
+            let sc = scenario_with(ScenarioKind::MERGE, ty, Some(0));
+            let (trace, outcome) = run(&sc, commit_early(), t);
+            let (a, d) = before_cut_in(&trace);
+            let i = ty.index();
+            dv[i] += d;
+            if d < 0.0 && min_accel(&a) < 0.0 {
+                yielded[i] += 1;
+            }
+            if a.iter().all(|&x| x >= 0.0) {
+                kept[i] += 1;
+            }
+            if outcome == Outcome::Success {
+                merged[i] += 1;
+            }
+            accels.push(a);
         }
         // Over the same window, the aggressive human lost no more speed than the cooperative.
-        let window = coop_accels.len().min(aggr_accels.len());
+        let (aggr, coop) = (&accels[0], &accels[2]);
+        let window = aggr.len().min(coop.len());
         let lost = |a: &[f64]| a[..window].iter().sum::<f64>();
-        if lost(&aggr_accels) >= lost(&coop_accels) {
+        if lost(aggr) >= lost(coop) {
             aggr_softer += 1;
         }
     }
     let n = trials.len() as f64;
-    let (coop_dv, aggr_dv) = (coop_dv / n, aggr_dv / n);
+    let dv = dv.map(|x| x / n);
     println!(
-        "{n} trials: cooperative yields in {coop_yield}, ego merges in {coop_merged}, mean dv {coop_dv:.2} m/s; \
-         aggressive keeps its speed or accelerates in {aggr_kept}, loses no more speed than the cooperative in {aggr_softer}, mean dv {aggr_dv:.2} m/s"
+        "{n} trials (aggressive, neutral, cooperative): slowed down {yielded:?}, never braked {kept:?}, \
+         mean dv [{:.2}, {:.2}, {:.2}] m/s, ego merged {merged:?}; the aggressive lost no more speed \
+         than the cooperative in {aggr_softer}",
+        dv[0], dv[1], dv[2]
     );
+    // The cooperative setting yields to an ego that commits in half of these starts, the
+    // aggressive one in few; the scripted ego merges ahead of nearly every cooperative human,
+    // and of fewer aggressive ones (the rest collide with it).
+    assert!(f64::from(yielded[2]) >= 0.4 * n, "{yielded:?}");
     assert!(
-        f64::from(coop_yield) >= 0.9 * n,
-        "cooperative yielded in {coop_yield} of {n}"
+        yielded[0] < yielded[1] && yielded[1] <= yielded[2],
+        "{yielded:?}"
     );
+    assert!(f64::from(kept[0]) >= 0.75 * n, "{kept:?}");
+    assert!(f64::from(merged[2]) >= 0.9 * n, "{merged:?}");
     assert!(
-        f64::from(coop_merged) >= 0.9 * n,
-        "ego merged ahead of a cooperative human in {coop_merged} of {n}"
-    );
-    assert!(
-        f64::from(aggr_kept) >= 0.6 * n,
-        "aggressive pressed on in {aggr_kept} of {n}"
+        merged[0] <= merged[1] && merged[1] <= merged[2],
+        "{merged:?}"
     );
     assert!(
         f64::from(aggr_softer) >= 0.95 * n,
         "aggressive braked less in {aggr_softer} of {n}"
     );
-    assert!(coop_dv < -1.5, "cooperative mean speed change {coop_dv}");
-    assert!(
-        aggr_dv > coop_dv + 2.0,
-        "aggressive mean speed change {aggr_dv} vs cooperative {coop_dv}"
-    );
+    assert!(dv[2] < -1.0, "cooperative mean speed change {}", dv[2]);
+    assert!(dv[0] > dv[1] && dv[1] > dv[2], "mean speed changes {dv:?}");
+    assert!(dv[0] > dv[2] + 0.8, "mean speed changes {dv:?}");
 }
 
 #[test]
@@ -177,14 +200,16 @@ fn the_same_human_reacts_differently_to_different_egos() {
     println!(
         "{differ} trials: the cooperative human is {mean_diff:.2} m/s slower behind a committing ego than beside one that hangs back"
     );
-    assert!(mean_diff > 2.0, "{mean_diff}");
+    assert!(mean_diff > 1.5, "{mean_diff}");
 }
 
-/// An ego that holds its speed through the intersection: neutral and cooperative humans let it
-/// cross first; aggressive ones mostly take the conflict zone first.
+/// An ego that holds its speed through the intersection: the more risk a human's setting
+/// tolerates, the more often it takes the conflict zone first; whatever its setting, it avoids
+/// a collision with that predictable ego in at least 95 of 100 starts.
 #[test]
-fn at_the_intersection_only_aggressive_humans_take_the_right_of_way() {
+fn at_the_intersection_bolder_humans_take_the_right_of_way_more_often() {
     let mut first = [0usize; 3];
+    let mut collided = [0usize; 3];
     let trials = 0..100u32;
     for ty in HumanType::ALL {
         let sc = scenario_with(ScenarioKind::INTERSECTION, ty, None);
@@ -202,7 +227,7 @@ fn at_the_intersection_only_aggressive_humans_take_the_right_of_way() {
                 d_target: 0.0,
                 lateral_from: 0.0,
             };
-            let (trace, _) = run(&sc, steady, t);
+            let (trace, outcome) = run(&sc, steady, t);
             let h_in = trace.rows.iter().position(|r| r.humans[0].s > zone_in);
             let e_out = trace.rows.iter().position(|r| r.ego_path.s >= ego_out);
             if let (Some(h), Some(e)) = (h_in, e_out)
@@ -210,14 +235,18 @@ fn at_the_intersection_only_aggressive_humans_take_the_right_of_way() {
             {
                 first[ty.index()] += 1;
             }
+            if outcome == Outcome::Collision {
+                collided[ty.index()] += 1;
+            }
         }
     }
     println!(
-        "human entered the conflict zone before the ego left it (of 100): aggressive {}, neutral {}, cooperative {}",
-        first[0], first[1], first[2]
+        "of 100 (aggressive, neutral, cooperative): the human entered the conflict zone before the \
+         ego left it in {first:?}; collisions {collided:?}"
     );
-    assert!(first[0] >= 50, "{first:?}");
-    assert!(first[1] <= 5 && first[2] <= 5, "{first:?}");
+    assert!(first[0] > first[1] && first[1] > first[2], "{first:?}");
+    assert!(first[0] >= first[2] + 15, "{first:?}");
+    assert!(collided.iter().all(|&c| c <= 5), "{collided:?}");
 }
 
 #[test]

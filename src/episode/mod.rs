@@ -19,7 +19,7 @@ pub mod trace;
 
 pub use trace::{Trace, TraceColumns, TraceRecorder};
 
-use crate::human::cei::{CeiDecision, HumanType};
+use crate::human::{CeiDecision, HumanType};
 use crate::planner::{Observation, ObservedVehicle, PlanStatus, Planner, PlannerContext};
 use crate::rng::{CounterRng, Stream};
 use crate::scenario::{Scenario, ScenarioMetric};

@@ -1,7 +1,7 @@
 //! The per-step trace recorder and its CSV form.
 
 use crate::episode::{EpisodeSummary, FinalRecord, Recorder, StepRecord};
-use crate::human::cei::CeiDecision;
+use crate::human::CeiDecision;
 use crate::planner::PlanStatus;
 use crate::vehicle::{EgoState, HumanState, Lane, PathControl, PathState, UnicycleCommand};
 use std::fmt::Write as _;

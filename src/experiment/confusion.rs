@@ -12,7 +12,7 @@
 use crate::belief::BeliefTracker;
 use crate::belief::modes::{Interaction, ModeLibrary};
 use crate::episode::{Recorder, StepRecord, run_episode};
-use crate::human::cei::HumanType;
+use crate::human::HumanType;
 use crate::planner::PlannerKind;
 use crate::scenario::{Scenario, ScenarioKind};
 

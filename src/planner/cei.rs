@@ -1,5 +1,5 @@
 //! `cei`: the ego driven by the same CEI agent as the simulated human
-//! ([`crate::human::cei_agent`]), with its risk bounds and preferred speed from the planner
+//! ([`crate::human::cei`]), with its risk bounds and preferred speed from the planner
 //! file's `[cei]` table, so that a run of `cei` in the symmetric merge (`cei-merge`) is a
 //! CEI-against-CEI episode.
 //!
@@ -11,7 +11,7 @@
 
 use super::{Observation, Plan, PlanStatus, Planner, PlannerContext};
 use crate::config::FieldError;
-use crate::human::cei_agent::{CeiAgent, CeiAgentParams, CeiConflict, OtherCar};
+use crate::human::cei::{CeiAgent, CeiAgentParams, CeiConflict, OtherCar};
 use crate::vehicle::PathControl;
 use serde::Deserialize;
 
@@ -39,7 +39,7 @@ impl Default for CeiPlannerParams {
 impl CeiPlannerParams {
     /// Checks the ranges; the message names `cei.FIELD`.
     pub fn validate(&self) -> Result<(), FieldError> {
-        crate::scenario::cei_merge::check_risk_bounds("cei", self.risk_lower, self.risk_upper)?;
+        crate::scenario::config::check_risk_bounds("cei", self.risk_lower, self.risk_upper)?;
         if let Some(v) = self.preferred_speed
             && !(v.is_finite() && (0.0..=70.0).contains(&v))
         {
@@ -88,7 +88,7 @@ impl Planner for CeiPlanner {
     }
 
     fn reset(&mut self, ctx: &PlannerContext<'_>) {
-        self.conflict = ctx.scenario.model.cei_conflict();
+        self.conflict = ctx.scenario.model.ego_cei_conflict();
         self.agent = None;
     }
 
@@ -100,23 +100,20 @@ impl Planner for CeiPlanner {
                     a_d: 0.0,
                 },
                 status: PlanStatus::Fallback(
-                    "the cei planner needs a scenario whose conflict is one of travelled \
-                     distances (cei-merge)"
+                    "the cei planner needs a scenario in which a one-dimensional driver can do \
+                     the ego's maneuver (cei-merge, intersection)"
                         .into(),
                 ),
             };
         };
         let p = self.params;
         let agent = self.agent.get_or_insert_with(|| {
-            let mut a = CeiAgentParams::original(
+            CeiAgent::new(CeiAgentParams::in_conflict(
                 p.risk_lower,
                 p.risk_upper,
                 p.preferred_speed.unwrap_or(obs.ego.v),
-                conflict.bounds,
-            );
-            a.dt = conflict.dt;
-            a.vehicle = conflict.vehicle;
-            CeiAgent::new(a)
+                &conflict,
+            ))
         });
         let Some(h) = obs.others.first() else {
             return Plan::nominal(0.0, 0.0);
@@ -128,6 +125,7 @@ impl Planner for CeiPlanner {
                 d: h.s,
                 v: h.v,
                 a: h.a,
+                lateral: None,
             },
         );
         diag[0] = out.u;

@@ -56,11 +56,10 @@ use super::{
 };
 use crate::config::FieldError;
 use crate::geometry::{Vec2, clip_convex};
-use crate::human::Driver;
-use crate::human::cei::{CeiDecision, ConflictModel, HumanType};
-use crate::human::cei_agent::{
-    CeiAgent, CeiAgentParams, CeiConflict, CollisionBounds, OtherCar, PointMass,
+use crate::human::cei::{
+    CeiAgent, CeiAgentParams, CeiConflict, CollisionBounds, ConflictBounds, OtherCar, PointMass,
 };
+use crate::human::{CeiDecision, Driver, HumanType};
 use crate::rng::CounterRng;
 use crate::vehicle::{
     Bend, EgoLimits, EgoState, Footprint, HumanState, Lane, PathControl, PathFrame, PathState,
@@ -129,24 +128,6 @@ pub struct CeiMergeConfig {
     pub driver: DriverConfig,
 }
 
-/// Checks a CEI agent's risk bounds (`table.risk_lower`, `table.risk_upper`): each in
-/// [0.05, 1], the lower at most the upper.
-pub fn check_risk_bounds(table: &str, lower: f64, upper: f64) -> Result<(), FieldError> {
-    let c = Checker;
-    c.check(
-        &format!("{table}.risk_lower"),
-        lower,
-        (0.05..=1.0).contains(&lower),
-        "must be in [0.05, 1]",
-    )?;
-    c.check(
-        &format!("{table}.risk_upper"),
-        upper,
-        (0.05..=1.0).contains(&upper) && upper >= lower,
-        &format!("must be in [0.05, 1] and at least {table}.risk_lower ({lower})"),
-    )
-}
-
 fn load(table: toml::Table, common: &Common) -> Result<Arc<dyn ScenarioModel>, FieldError> {
     let config: CeiMergeConfig = crate::config::deserialize(toml::Value::Table(table))?;
     let c = Checker;
@@ -201,7 +182,7 @@ fn load(table: toml::Table, common: &Common) -> Result<Arc<dyn ScenarioModel>, F
     )?;
     c.range("initial.human_speed", i.human_speed, 0.0, 70.0, "m/s")?;
     let d = &config.driver;
-    check_risk_bounds("driver", d.risk_lower, d.risk_upper)?;
+    super::config::check_risk_bounds("driver", d.risk_lower, d.risk_upper)?;
     if let Some(v) = d.preferred_speed {
         c.check(
             "driver.preferred_speed",
@@ -339,10 +320,16 @@ impl ScenarioModel for CeiMerge {
 
     fn cei_conflict(&self) -> Option<CeiConflict> {
         Some(CeiConflict {
-            bounds: self.bounds,
+            bounds: ConflictBounds::Joined(self.bounds),
             vehicle: self.vehicle,
             dt: self.dt,
+            entry: None,
         })
+    }
+
+    /// The track is symmetric: the ego sees the conflict as the human does.
+    fn ego_cei_conflict(&self) -> Option<CeiConflict> {
+        self.cei_conflict()
     }
 
     fn initial_condition(&self, _common: &Common, rng: &mut CounterRng) -> InitialCondition {
@@ -370,24 +357,25 @@ impl ScenarioModel for CeiMerge {
 
     fn driver(&self, _common: &Common, start: &HumanStart, _human_type: HumanType) -> Driver {
         let d = &self.config.driver;
-        let mut p = CeiAgentParams::original(
+        let conflict = self.cei_conflict().expect("cei-merge has a conflict");
+        let p = CeiAgentParams::in_conflict(
             d.risk_lower,
             d.risk_upper,
             d.preferred_speed.unwrap_or(start.state.v),
-            self.bounds,
+            &conflict,
         );
-        p.dt = self.dt;
-        p.vehicle = self.vehicle;
-        Driver::Agent(Box::new(CeiAgent::new(p)))
+        Driver::Cei {
+            agent: Box::new(CeiAgent::new(p)),
+            follow: None,
+        }
     }
 
-    /// The CEI agent sees travelled distances only; the conflict model is not read.
-    fn human_view(&self, _ego: &PathState) -> HumanView {
+    /// The CEI agent sees the ego's travelled distance and speed.
+    fn human_view(&self, ego: &EgoState, xi: &PathState) -> HumanView {
         HumanView {
-            conflict: ConflictModel::Merge {
-                lane_boundary: f64::NEG_INFINITY,
-                lane_center: 0.0,
-            },
+            d: xi.s,
+            v: ego.v,
+            lateral: None,
             ego_in_lane: false,
         }
     }
@@ -791,7 +779,7 @@ pub fn run_pair(track: &Track, left: &PairCar, right: &PairCar) -> PairRun {
             c.risk_lower,
             c.risk_upper,
             c.v0,
-            bounds,
+            ConflictBounds::Joined(bounds),
         ))
     };
     let mut agents = [agent(left), agent(right)];
@@ -819,6 +807,7 @@ pub fn run_pair(track: &Track, left: &PairCar, right: &PairCar) -> PairRun {
             d: d[i],
             v: v[i],
             a: vehicle.net(cmd[i], v[i]),
+            lateral: None,
         };
         let (o0, o1) = (seen(1), seen(0));
         let u0 = agents[0].decide(d[0], v[0], &o0).u;

@@ -9,7 +9,7 @@
 
 pub use crate::config::ConfigError;
 use crate::config::FieldError;
-use crate::human::cei::HumanType;
+use crate::human::HumanType;
 pub use crate::human::config::{HumanConfig, HumanTypeConfig};
 use crate::rng::CounterRng;
 use crate::vehicle::{EgoLimits, Footprint};
@@ -157,7 +157,7 @@ pub struct Common {
     pub sensor: SensorConfig,
     pub vehicle: VehicleConfig,
     pub ego: EgoConfig,
-    /// The CEI-style drivers' parameters (`[human]`): required by the scenarios whose humans are
+    /// The CEI drivers' parameters (`[human]`): required by the scenarios whose humans are
     /// those drivers (the merge, the intersection); a scenario with drivers of its own (the
     /// symmetric merge's CEI agents) has none.
     #[serde(default)]
@@ -282,7 +282,7 @@ impl Common {
         }
     }
 
-    /// The `[human]` section, which a scenario whose humans are CEI-style drivers requires.
+    /// The `[human]` section, which a scenario whose humans are CEI drivers requires.
     pub fn require_human(&self, scenario: &str) -> Result<&HumanConfig, FieldError> {
         self.human.as_ref().ok_or_else(|| {
             FieldError::message(
@@ -294,46 +294,76 @@ impl Common {
 
     fn validate_human(h: &HumanConfig, c: &Checker) -> Result<(), FieldError> {
         c.check(
-            "human.plan_horizon",
-            h.plan_horizon,
-            h.plan_horizon > 0.0 && h.plan_horizon <= 20.0,
+            "human.horizon",
+            h.horizon,
+            h.horizon > 0.0 && h.horizon <= 20.0,
             "must be in (0, 20] s",
         )?;
         c.check(
-            "human.risk_samples",
-            f64::from(h.risk_samples),
-            (1..=1000).contains(&h.risk_samples),
-            "must be an integer in [1, 1000]",
+            "human.belief_frequency",
+            h.belief_frequency,
+            h.belief_frequency > 0.0
+                && h.belief_frequency <= 100.0
+                && is_whole(h.horizon * h.belief_frequency),
+            "must be in (0, 100] Hz with a whole number of belief instants over human.horizon",
         )?;
         c.check(
-            "human.accel_grid_step",
-            h.accel_grid_step,
-            h.accel_grid_step >= 0.01 && h.accel_grid_step <= 5.0,
-            "must be in [0.01, 5] m/s^2",
+            "human.plan_step",
+            h.plan_step,
+            h.plan_step > 0.0
+                && h.plan_step <= 1.0
+                && is_whole(1.0 / (h.belief_frequency * h.plan_step)),
+            "must be in (0, 1] s and divide the belief interval 1 / human.belief_frequency",
         )?;
         c.check(
             "human.memory",
             h.memory,
-            (0.0..=10.0).contains(&h.memory),
-            "must be in [0, 10] s",
+            h.memory > 0.0 && h.memory <= 10.0,
+            "must be in (0, 10] s",
         )?;
-        for (name, [sd0, rate]) in [
-            ("human.position_spread", h.position_spread),
-            ("human.lateral_spread", h.lateral_spread),
-        ] {
-            c.check(
-                &format!("{name}[0]"),
-                sd0,
-                sd0 > 0.0 && sd0 <= 100.0,
-                "must be in (0, 100] m",
-            )?;
-            c.check(
-                &format!("{name}[1]"),
-                rate,
-                (0.0..=100.0).contains(&rate),
-                "must be in [0, 100] m/s",
-            )?;
-        }
+        c.check(
+            "human.saturation_time",
+            h.saturation_time,
+            (0.0..=30.0).contains(&h.saturation_time),
+            "must be in [0, 30] s",
+        )?;
+        c.check(
+            "human.max_comfortable_accel",
+            h.max_comfortable_accel,
+            h.max_comfortable_accel > 0.0 && h.max_comfortable_accel <= 20.0,
+            "must be in (0, 20] m/s^2",
+        )?;
+        c.check(
+            "human.sigma_factor",
+            h.sigma_factor,
+            (1.0..=10.0).contains(&h.sigma_factor),
+            "must be in [1, 10]",
+        )?;
+        c.check(
+            "human.max_accel",
+            h.max_accel,
+            h.max_accel > 0.0 && h.max_accel <= 20.0,
+            "must be in (0, 20] m/s^2",
+        )?;
+        let [sd0, rate] = h.lateral_spread;
+        c.check(
+            "human.lateral_spread[0]",
+            sd0,
+            sd0 > 0.0 && sd0 <= 100.0,
+            "must be in (0, 100] m",
+        )?;
+        c.check(
+            "human.lateral_spread[1]",
+            rate,
+            (0.0..=100.0).contains(&rate),
+            "must be in [0, 100] m/s",
+        )?;
+        c.check(
+            "human.time_headway",
+            h.time_headway,
+            h.time_headway > 0.0 && h.time_headway <= 10.0,
+            "must be in (0, 10] s",
+        )?;
         c.check(
             "human.decel_comfort",
             h.decel_comfort,
@@ -361,59 +391,15 @@ impl Common {
             total > 0.0,
             "must not all be zero",
         )?;
-        for (name, t) in [
-            ("aggressive", &h.aggressive),
-            ("neutral", &h.neutral),
-            ("cooperative", &h.cooperative),
-        ] {
-            let f = |k: &str| format!("human.{name}.{k}");
+        for ty in HumanType::ALL {
+            let t = h.setting(ty);
+            let table = format!("human.{}", ty.name());
+            check_risk_bounds(&table, t.risk_lower, t.risk_upper)?;
             c.check(
-                &f("risk_lower"),
-                t.risk_lower,
-                (0.0..=1.0).contains(&t.risk_lower),
-                "must be a probability in [0, 1]",
-            )?;
-            c.check(
-                &f("risk_upper"),
-                t.risk_upper,
-                t.risk_upper >= t.risk_lower && t.risk_upper <= 1.0,
-                "must be in [risk_lower, 1]",
-            )?;
-            c.check(
-                &f("risk_target"),
-                t.risk_target,
-                t.risk_target >= t.risk_lower && t.risk_target <= t.risk_upper,
-                "must be in [risk_lower, risk_upper]",
-            )?;
-            c.check(
-                &f("speed_offset"),
+                &format!("{table}.speed_offset"),
                 t.speed_offset,
                 t.speed_offset.is_finite() && t.speed_offset.abs() <= 30.0,
                 "must be in [-30, 30] m/s",
-            )?;
-            c.check(
-                &f("accel_min"),
-                t.accel_min,
-                t.accel_min < 0.0 && t.accel_min >= -20.0,
-                "must be in [-20, 0) m/s^2",
-            )?;
-            c.check(
-                &f("accel_max"),
-                t.accel_max,
-                t.accel_max > 0.0 && t.accel_max <= 20.0,
-                "must be in (0, 20] m/s^2",
-            )?;
-            c.check(
-                &f("time_headway"),
-                t.time_headway,
-                t.time_headway > 0.0 && t.time_headway <= 10.0,
-                "must be in (0, 10] s",
-            )?;
-            c.check(
-                &f("conflict_margin"),
-                t.conflict_margin,
-                (0.0..=50.0).contains(&t.conflict_margin),
-                "must be in [0, 50] m",
             )?;
         }
         Ok(())
@@ -463,4 +449,27 @@ impl Checker {
         };
         Err(FieldError::new(field, r, allowed))
     }
+}
+
+/// Checks a CEI agent's risk bounds (`table.risk_lower`, `table.risk_upper`): each in
+/// [0.05, 1], the lower at most the upper.
+pub fn check_risk_bounds(table: &str, lower: f64, upper: f64) -> Result<(), FieldError> {
+    let c = Checker;
+    c.check(
+        &format!("{table}.risk_lower"),
+        lower,
+        (0.05..=1.0).contains(&lower),
+        "must be in [0.05, 1]",
+    )?;
+    c.check(
+        &format!("{table}.risk_upper"),
+        upper,
+        (0.05..=1.0).contains(&upper) && upper >= lower,
+        &format!("must be in [0.05, 1] and at least {table}.risk_lower ({lower})"),
+    )
+}
+
+/// Whether `x` is a whole number (to 1e-9).
+fn is_whole(x: f64) -> bool {
+    x.is_finite() && (x - x.round()).abs() < 1e-9 && x.round() >= 1.0
 }

@@ -22,8 +22,8 @@ use super::{
 };
 use crate::config::FieldError;
 use crate::geometry::Vec2;
-use crate::human::Driver;
-use crate::human::cei::{ConflictModel, HumanType};
+use crate::human::cei::{CeiConflict, ConflictBounds};
+use crate::human::{Driver, HumanType};
 use crate::rng::CounterRng;
 use crate::vehicle::{EgoState, Footprint, HumanState, Lane, PathFrame, PathState};
 use serde::Deserialize;
@@ -65,6 +65,9 @@ pub struct Intersection {
     pub ego_zone: (f64, f64),
     /// Human lane coordinates in which its footprint overlaps the conflict square.
     pub human_zone: (f64, f64),
+    /// The conflict as the human's CEI driver sees it: crossing paths, the ego colliding in its
+    /// zone while the human is in its own.
+    pub cei: CeiConflict,
 }
 
 fn load(table: toml::Table, common: &Common) -> Result<Arc<dyn ScenarioModel>, FieldError> {
@@ -78,14 +81,24 @@ fn load(table: toml::Table, common: &Common) -> Result<Arc<dyn ScenarioModel>, F
         r.lane_width >= common.vehicle.width && r.lane_width <= 10.0,
         "must be at least vehicle.width and at most 10 m",
     )?;
-    Ok(Arc::new(Intersection::new(config, &common.footprint())))
+    Ok(Arc::new(Intersection::new(config, common)))
 }
 
 impl Intersection {
-    pub fn new(config: IntersectionConfig, footprint: &Footprint) -> Self {
+    pub fn new(config: IntersectionConfig, common: &Common) -> Self {
         let w = config.road.lane_width;
-        let half = 0.5 * footprint.length;
+        let half = 0.5 * common.vehicle.length;
+        let (ego_zone, human_zone) = ((-w - half, half), (-half, w + half));
         Self {
+            cei: CeiConflict {
+                bounds: ConflictBounds::Crossing {
+                    own: human_zone,
+                    other: ego_zone,
+                },
+                vehicle: super::cei_vehicle(common),
+                dt: common.sim.dt,
+                entry: None,
+            },
             config,
             ego_path: PathFrame {
                 origin: Vec2::new(0.5 * w, 0.0),
@@ -97,8 +110,8 @@ impl Intersection {
                 heading: 0.0,
                 bend: None,
             },
-            ego_zone: (-w - half, half),
-            human_zone: (-half, w + half),
+            ego_zone,
+            human_zone,
         }
     }
 }
@@ -149,17 +162,31 @@ impl ScenarioModel for Intersection {
     }
 
     fn driver(&self, common: &Common, start: &HumanStart, human_type: HumanType) -> Driver {
-        super::cei_driver(common, start, human_type)
+        super::cei_driver(common, start, human_type, &self.cei, false)
     }
 
-    fn human_view(&self, _ego: &PathState) -> HumanView {
+    fn human_view(&self, _ego: &EgoState, xi: &PathState) -> HumanView {
         HumanView {
-            conflict: ConflictModel::Crossing {
-                human_zone: self.human_zone,
-                ego_zone: self.ego_zone,
-            },
+            d: xi.s,
+            v: xi.s_dot,
+            lateral: None,
             ego_in_lane: false,
         }
+    }
+
+    fn cei_conflict(&self) -> Option<CeiConflict> {
+        Some(self.cei)
+    }
+
+    /// The ego on its straight path sees the crossing with the zones swapped.
+    fn ego_cei_conflict(&self) -> Option<CeiConflict> {
+        Some(CeiConflict {
+            bounds: ConflictBounds::Crossing {
+                own: self.ego_zone,
+                other: self.human_zone,
+            },
+            ..self.cei
+        })
     }
 
     fn gap(&self, footprint: &Footprint, ego: &EgoState, lane: &Lane, s: f64) -> Option<f64> {

@@ -27,8 +27,8 @@ use super::{
 };
 use crate::config::FieldError;
 use crate::geometry::{Vec2, wrap_angle};
-use crate::human::cei::{ConflictModel, HumanType};
-use crate::human::{Driver, IdmParams};
+use crate::human::cei::{CeiConflict, ConflictBounds, LaneEntry};
+use crate::human::{Driver, HumanType, IdmParams};
 use crate::rng::CounterRng;
 use crate::vehicle::{EgoState, Footprint, HumanState, Lane, PathFrame, PathState};
 use serde::Deserialize;
@@ -91,13 +91,15 @@ pub struct Merge {
     pub ego_path: PathFrame,
     /// The main lane (all humans drive it).
     pub main_lane: Lane,
+    /// The conflict as the interacting human's CEI driver sees it ([`Self::conflict`]).
+    pub cei: CeiConflict,
 }
 
 fn load(table: toml::Table, common: &Common) -> Result<Arc<dyn ScenarioModel>, FieldError> {
     common.require_human("merge")?;
     let config: MergeConfig = crate::config::deserialize(toml::Value::Table(table))?;
     config.check(common)?;
-    Ok(Arc::new(Merge::new(config)))
+    Ok(Arc::new(Merge::new(config, common)))
 }
 
 impl MergeConfig {
@@ -175,9 +177,11 @@ impl MergeConfig {
 }
 
 impl Merge {
-    pub fn new(config: MergeConfig) -> Self {
+    pub fn new(config: MergeConfig, common: &Common) -> Self {
         let w = config.road.lane_width;
+        let cei = Self::conflict(w, common);
         Self {
+            cei,
             config,
             ego_path: PathFrame {
                 origin: Vec2::new(0.0, -w),
@@ -200,6 +204,23 @@ impl Merge {
     /// The lane line between ramp and main lane in the ego's lateral coordinate.
     pub fn boundary_d(&self) -> f64 {
         0.5 * self.config.road.lane_width
+    }
+
+    /// The conflict as the interacting human's CEI driver sees it: one shared axis, the ego
+    /// colliding within a car length of the human along it once its footprint overlaps the main
+    /// lane laterally (its lateral coordinate past `w - W`), predicted up to the lane's centre.
+    fn conflict(lane_width: f64, common: &Common) -> CeiConflict {
+        CeiConflict {
+            bounds: ConflictBounds::Shared {
+                reach: common.vehicle.length,
+            },
+            vehicle: super::cei_vehicle(common),
+            dt: common.sim.dt,
+            entry: Some(LaneEntry {
+                from: lane_width - common.vehicle.width,
+                centre: lane_width,
+            }),
+        }
     }
 
     fn merged(&self, ego: &EgoState) -> bool {
@@ -280,7 +301,7 @@ impl ScenarioModel for Merge {
 
     fn driver(&self, common: &Common, start: &HumanStart, human_type: HumanType) -> Driver {
         match start.role {
-            HumanRole::Interacting => super::cei_driver(common, start, human_type),
+            HumanRole::Interacting => super::cei_driver(common, start, human_type, &self.cei, true),
             HumanRole::Traffic { desired_speed } => {
                 let t = &self.config.traffic;
                 Driver::Idm(IdmParams {
@@ -294,14 +315,18 @@ impl ScenarioModel for Merge {
         }
     }
 
-    fn human_view(&self, ego: &PathState) -> HumanView {
+    /// The ego's longitudinal coordinate is the main lane's (the ramp runs beside it).
+    fn human_view(&self, _ego: &EgoState, xi: &PathState) -> HumanView {
         HumanView {
-            conflict: ConflictModel::Merge {
-                lane_boundary: self.boundary_d(),
-                lane_center: self.target_d(),
-            },
-            ego_in_lane: ego.d > self.boundary_d(),
+            d: xi.s,
+            v: xi.s_dot,
+            lateral: Some((xi.d, xi.d_dot)),
+            ego_in_lane: xi.d > self.boundary_d(),
         }
+    }
+
+    fn cei_conflict(&self) -> Option<CeiConflict> {
+        Some(self.cei)
     }
 
     fn gap(&self, footprint: &Footprint, ego: &EgoState, lane: &Lane, s: f64) -> Option<f64> {
@@ -395,7 +420,11 @@ mod tests {
         for k in super::super::config::COMMON_KEYS {
             t.remove(k);
         }
-        Merge::new(crate::config::deserialize(toml::Value::Table(t)).unwrap())
+        let sc = Scenario::builtin(ScenarioKind::MERGE);
+        Merge::new(
+            crate::config::deserialize(toml::Value::Table(t)).unwrap(),
+            &sc.common,
+        )
     }
 
     #[test]

@@ -37,9 +37,8 @@ pub use road::Road;
 
 use crate::config::{Choice, ConfigFile, FieldError, Source};
 use crate::geometry::{OrientedRect, Vec2};
-use crate::human::Driver;
-use crate::human::cei::{CeiDecision, CeiDriver, CeiParams, ConflictModel, HumanType};
-use crate::human::cei_agent::CeiConflict;
+use crate::human::cei::{CeiAgent, CeiAgentParams, CeiConflict};
+use crate::human::{CeiDecision, Driver, HumanType, IdmParams};
 use crate::rng::{CounterRng, Stream};
 use crate::vehicle::{
     EgoLimits, EgoState, Footprint, HumanState, Lane, PathControl, PathFrame, PathState,
@@ -79,8 +78,14 @@ pub struct InitialCondition {
 /// What the humans see of the ego at a step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HumanView {
-    /// The conflict as the CEI driver models it.
-    pub conflict: ConflictModel,
+    /// The ego's travelled distance along the conflict's axis, as the CEI driver measures it
+    /// against its collision bounds ([`ScenarioModel::cei_conflict`]).
+    pub d: f64,
+    /// Its speed along that axis.
+    pub v: f64,
+    /// Its lateral position and rate, where it enters the human's lane from the side
+    /// (`crate::human::cei::LaneEntry`).
+    pub lateral: Option<(f64, f64)>,
     /// Whether the ego counts as a vehicle in the humans' lane (a leader for car following).
     pub ego_in_lane: bool,
 }
@@ -147,8 +152,8 @@ pub trait ScenarioModel: fmt::Debug + Send + Sync {
     /// The driver of a human vehicle at its start (`human_type` is the interacting human's).
     fn driver(&self, common: &Common, start: &HumanStart, human_type: HumanType) -> Driver;
 
-    /// What the humans see of the ego, at its path state `ego`.
-    fn human_view(&self, ego: &PathState) -> HumanView;
+    /// What the humans see of the ego, at its state `ego` (path state `xi`).
+    fn human_view(&self, ego: &EgoState, xi: &PathState) -> HumanView;
 
     /// Whether the ego's footprint overlaps a human's. The default: the two rectangles' interiors
     /// intersect.
@@ -186,9 +191,18 @@ pub trait ScenarioModel: fmt::Debug + Send + Sync {
         command
     }
 
-    /// What a CEI agent needs of the world, where the conflict is one of travelled distances
-    /// (its collision bounds and the cars' dynamics, [`CeiConflict`]); `None` by default.
+    /// The conflict as the interacting human's CEI driver sees it: its collision bounds (the
+    /// ego's travelled distances that collide with the human at each of its own), the human
+    /// car's dynamics, the step and any lateral entry ([`CeiConflict`]). `None` (the default)
+    /// for a scenario without CEI drivers.
     fn cei_conflict(&self) -> Option<CeiConflict> {
+        None
+    }
+
+    /// The same conflict seen from the ego's side, for the `cei` planner (the ego driven by the
+    /// CEI driver): `None` (the default) where a one-dimensional driver cannot do the ego's
+    /// maneuver.
+    fn ego_cei_conflict(&self) -> Option<CeiConflict> {
         None
     }
 
@@ -204,21 +218,52 @@ pub trait ScenarioModel: fmt::Debug + Send + Sync {
     }
 }
 
-/// The CEI-style driver (`crate::human::cei`) of an interacting human at `start`, from the
-/// file's `[human]` section, which every scenario with such drivers requires when it is read
-/// ([`Common::require_human`]).
-pub fn cei_driver(common: &Common, start: &HumanStart, human_type: HumanType) -> Driver {
-    let human = common
+/// The CEI driver (`crate::human::cei`) of an interacting human at `start`: the file's
+/// `[human]` section (which every scenario with such drivers requires when it is read,
+/// [`Common::require_human`]) with the setting of `human_type`, in the world of `conflict`, and
+/// following a vehicle directly ahead in its lane with the IDM where `follow` is set.
+pub fn cei_driver(
+    common: &Common,
+    start: &HumanStart,
+    human_type: HumanType,
+    conflict: &CeiConflict,
+    follow: bool,
+) -> Driver {
+    let h = common
         .human
         .as_ref()
         .expect("the file has a [human] section (checked when read)");
-    Driver::Cei(Box::new(CeiDriver::new(CeiParams::from_config(
-        human,
-        human_type,
-        start.state.v,
-        common.sim.dt,
-        common.vehicle.length,
-    ))))
+    let t = h.setting(human_type);
+    let preferred_speed = (start.state.v + t.speed_offset).max(0.0);
+    let mut p = CeiAgentParams::in_conflict(t.risk_lower, t.risk_upper, preferred_speed, conflict);
+    p.horizon = h.horizon;
+    p.belief_frequency = h.belief_frequency;
+    p.plan_dt = h.plan_step;
+    p.memory = h.memory;
+    p.saturation_time = h.saturation_time;
+    p.max_comfortable_accel = h.max_comfortable_accel;
+    p.sigma_factor = h.sigma_factor;
+    p.lateral_spread = h.lateral_spread;
+    Driver::Cei {
+        agent: Box::new(CeiAgent::new(p)),
+        follow: follow.then_some(IdmParams {
+            desired_speed: preferred_speed.max(0.5),
+            time_headway: h.time_headway,
+            accel_max: p.vehicle.max_accel,
+            decel_comfort: h.decel_comfort,
+            min_gap: h.min_gap,
+        }),
+    }
+}
+
+/// The point-mass vehicle of a scenario's CEI humans whose world has no resistance (the merge,
+/// the intersection): command acceleration `human.max_accel u`, nothing subtracted.
+pub fn cei_vehicle(common: &Common) -> crate::human::cei::PointMass {
+    crate::human::cei::PointMass {
+        max_accel: common.human.as_ref().map_or(2.5, |h| h.max_accel),
+        quadratic: 0.0,
+        constant: 0.0,
+    }
 }
 
 /// The ego's footprint.

@@ -1,9 +1,9 @@
 //! The world state and its step: every human decides from the state at `t` (simultaneously with
 //! the ego's planner), then everyone moves by `dt`.
 
+use crate::human::CeiDecision;
 pub use crate::human::Driver;
-use crate::human::cei::{CeiDecision, EgoView};
-use crate::human::cei_agent::OtherCar;
+use crate::human::cei::OtherCar;
 use crate::human::idm::Leader;
 use crate::scenario::{InitialCondition, Scenario};
 use crate::vehicle::{EgoState, HumanState, Lane, PathControl, UnicycleCommand};
@@ -64,22 +64,19 @@ impl World {
         let xi = scenario.ego_path().path_state(&self.ego);
         let len = scenario.footprint.length;
         // 1. Humans decide from the state at t.
-        let crate::scenario::HumanView {
-            conflict,
-            ego_in_lane,
-        } = scenario.model.human_view(&xi);
-        let view = EgoView {
-            s: xi.s,
-            v: xi.s_dot,
-            d: xi.d,
-            d_dot: xi.d_dot,
-        };
+        let view = scenario.model.human_view(&self.ego, &xi);
         let states: Vec<HumanState> = self.humans.iter().map(|h| h.state).collect();
         // The ego's net acceleration as the humans see it (the command it applied over the last
         // step less the scenario's resistance at its speed now).
         let ego_accel = scenario
             .model
             .net_acceleration(self.ego_command.accel, self.ego.v);
+        let seen = OtherCar {
+            d: view.d,
+            v: view.v,
+            a: ego_accel,
+            lateral: view.lateral,
+        };
         let mut accels = Vec::with_capacity(self.humans.len());
         for (i, h) in self.humans.iter_mut().enumerate() {
             // The nearest vehicle ahead in the same lane (all humans of a scenario share theirs;
@@ -99,11 +96,24 @@ impl World {
                     consider(o.s, o.v);
                 }
             }
-            if ego_in_lane {
+            if view.ego_in_lane {
                 consider(xi.s, xi.s_dot);
             }
             let decision = match &mut h.driver {
-                Driver::Cei(d) => d.decide(h.state.s, h.state.v, &view, &conflict, leader, dt),
+                Driver::Cei { agent, follow } => {
+                    let out = agent.decide(h.state.s, h.state.v, &seen);
+                    let plan = agent.params.vehicle.max_accel * out.u;
+                    let accel = match (follow, leader) {
+                        (Some(idm), Some(l)) => plan.min(idm.accel(h.state.v, Some(l)).max(-9.0)),
+                        _ => plan,
+                    };
+                    CeiDecision {
+                        accel,
+                        plan_accel: plan,
+                        perceived_risk: out.risk,
+                        replanned: out.replanned.is_some(),
+                    }
+                }
                 Driver::Idm(p) => {
                     let a = p.accel(h.state.v, leader).clamp(-9.0, p.accel_max);
                     CeiDecision {
@@ -111,21 +121,6 @@ impl World {
                         plan_accel: a,
                         perceived_risk: f64::NAN,
                         replanned: false,
-                    }
-                }
-                Driver::Agent(agent) => {
-                    let seen = OtherCar {
-                        d: xi.s,
-                        v: self.ego.v,
-                        a: ego_accel,
-                    };
-                    let out = agent.decide(h.state.s, h.state.v, &seen);
-                    let a = agent.params.vehicle.max_accel * out.u;
-                    CeiDecision {
-                        accel: a,
-                        plan_accel: a,
-                        perceived_risk: out.risk,
-                        replanned: out.replanned.is_some(),
                     }
                 }
             };

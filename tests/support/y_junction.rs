@@ -15,8 +15,8 @@
 
 use beliefsteer::config::FieldError;
 use beliefsteer::geometry::Vec2;
-use beliefsteer::human::Driver;
-use beliefsteer::human::cei::{ConflictModel, HumanType};
+use beliefsteer::human::cei::{CeiConflict, ConflictBounds};
+use beliefsteer::human::{Driver, HumanType};
 use beliefsteer::rng::CounterRng;
 use beliefsteer::scenario::road::{LineStyle, Road, RoadArea};
 use beliefsteer::scenario::{
@@ -70,17 +70,29 @@ pub struct YJunction {
     pub zone: (f64, f64),
     pub path: PathFrame,
     pub human_lane: Lane,
+    /// The conflict as the human's CEI driver sees it (crossing paths, both zones `(-a, a)`).
+    pub cei: CeiConflict,
 }
 
 const ANGLE: f64 = std::f64::consts::FRAC_PI_6;
 
 impl YJunction {
-    pub fn new(config: YConfig, footprint: &Footprint) -> Self {
+    pub fn new(config: YConfig, common: &Common) -> Self {
+        let footprint = common.footprint();
         let w = config.road.lane_width;
         let (s, c) = ANGLE.sin_cos();
         let a = (0.5 * w + 0.5 * footprint.length * c + 0.5 * footprint.width * s) / c;
         Self {
             config,
+            cei: CeiConflict {
+                bounds: ConflictBounds::Crossing {
+                    own: (-a, a),
+                    other: (-a, a),
+                },
+                vehicle: beliefsteer::scenario::cei_vehicle(common),
+                dt: common.sim.dt,
+                entry: None,
+            },
             zone: (-a, a),
             path: PathFrame {
                 origin: Vec2::new(0.0, 0.0),
@@ -114,7 +126,7 @@ pub fn scenario_from(own: &str) -> Result<Scenario, FieldError> {
     let common = common();
     let config: YConfig =
         toml::from_str(own).map_err(|e| FieldError::message("y-junction", e.to_string()))?;
-    let model = YJunction::new(config, &common.footprint());
+    let model = YJunction::new(config, &common);
     Ok(Scenario::from_model(common, Arc::new(model)))
 }
 
@@ -210,17 +222,20 @@ impl ScenarioModel for YJunction {
     }
 
     fn driver(&self, common: &Common, start: &HumanStart, human_type: HumanType) -> Driver {
-        beliefsteer::scenario::cei_driver(common, start, human_type)
+        beliefsteer::scenario::cei_driver(common, start, human_type, &self.cei, false)
     }
 
-    fn human_view(&self, _ego: &PathState) -> HumanView {
+    fn human_view(&self, ego: &EgoState, xi: &PathState) -> HumanView {
         HumanView {
-            conflict: ConflictModel::Crossing {
-                human_zone: self.zone,
-                ego_zone: self.zone,
-            },
+            d: xi.s,
+            v: ego.v,
+            lateral: None,
             ego_in_lane: false,
         }
+    }
+
+    fn cei_conflict(&self) -> Option<CeiConflict> {
+        Some(self.cei)
     }
 
     fn gap(&self, footprint: &Footprint, ego: &EgoState, lane: &Lane, s: f64) -> Option<f64> {
