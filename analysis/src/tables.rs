@@ -437,6 +437,202 @@ impl ScenarioTable {
     }
 }
 
+/// One planner's outcomes against one human type.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TypeRow {
+    pub planner: String,
+    pub human_type: String,
+    pub episodes: u64,
+    pub successes: u64,
+    /// Episodes that ran into the time limit without completing: stand-offs (neither car goes,
+    /// or the ego never finds its gap).
+    pub stand_offs: u64,
+    pub collisions: u64,
+    /// Episodes that failed by the scenario's own rule (the merge's ramp end).
+    pub ramp_ends: u64,
+    /// Time to complete over the successful episodes.
+    pub time: Summary,
+}
+
+/// The outcomes by the interacting human's true type, per planner: where a planner's
+/// failures come from. Rows: planners in [`PLANNER_ORDER`], types in the order aggressive,
+/// neutral, cooperative (others after, by name).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TypeTable {
+    pub scenario: String,
+    pub rows: Vec<TypeRow>,
+}
+
+impl TypeTable {
+    pub fn new(scenario: &str, df: &DataFrame) -> PolarsResult<Self> {
+        let count = |o: &str| {
+            col("outcome")
+                .eq(lit(o))
+                .cast(DataType::UInt64)
+                .sum()
+                .alias(o)
+        };
+        let t = col("time_to_complete").fill_nan(lit(NULL));
+        let out = df
+            .clone()
+            .lazy()
+            .group_by([col("planner"), col("human_type")])
+            .agg([
+                len().alias("episodes"),
+                count("success"),
+                count("time_limit"),
+                count("collision"),
+                count("ramp_end"),
+                t.clone().count().alias("t_n"),
+                t.clone().mean().alias("t_mean"),
+                t.std(1).alias("t_std"),
+            ])
+            .collect()?;
+        let strs = |name: &str| -> PolarsResult<Vec<String>> {
+            Ok(out
+                .column(name)?
+                .str()?
+                .iter()
+                .map(|x| x.unwrap_or("").to_string())
+                .collect())
+        };
+        let u = |name: &str| -> PolarsResult<Vec<u64>> {
+            Ok(out
+                .column(name)?
+                .cast(&DataType::UInt64)?
+                .u64()?
+                .iter()
+                .map(|x| x.unwrap_or(0))
+                .collect())
+        };
+        let f = |name: &str| -> PolarsResult<Vec<f64>> {
+            Ok(out
+                .column(name)?
+                .cast(&DataType::Float64)?
+                .f64()?
+                .iter()
+                .map(|x| x.unwrap_or(f64::NAN))
+                .collect())
+        };
+        let (planners, types) = (strs("planner")?, strs("human_type")?);
+        let (episodes, success, limit, collision, ramp, t_n) = (
+            u("episodes")?,
+            u("success")?,
+            u("time_limit")?,
+            u("collision")?,
+            u("ramp_end")?,
+            u("t_n")?,
+        );
+        let (t_mean, t_std) = (f("t_mean")?, f("t_std")?);
+        let mut rows: Vec<TypeRow> = (0..out.height())
+            .map(|i| TypeRow {
+                planner: planners[i].clone(),
+                human_type: types[i].clone(),
+                episodes: episodes[i],
+                successes: success[i],
+                stand_offs: limit[i],
+                collisions: collision[i],
+                ramp_ends: ramp[i],
+                time: Summary {
+                    n: t_n[i] as usize,
+                    mean: t_mean[i],
+                    std: t_std[i],
+                },
+            })
+            .collect();
+        let rank = |p: &str| {
+            PLANNER_ORDER
+                .iter()
+                .position(|q| *q == p)
+                .unwrap_or(PLANNER_ORDER.len())
+        };
+        let type_rank = |t: &str| {
+            ["aggressive", "neutral", "cooperative"]
+                .iter()
+                .position(|q| *q == t)
+                .unwrap_or(3)
+        };
+        rows.sort_by(|a, b| {
+            (
+                rank(&a.planner),
+                &a.planner,
+                type_rank(&a.human_type),
+                &a.human_type,
+            )
+                .cmp(&(
+                    rank(&b.planner),
+                    &b.planner,
+                    type_rank(&b.human_type),
+                    &b.human_type,
+                ))
+        });
+        Ok(Self {
+            scenario: scenario.to_string(),
+            rows,
+        })
+    }
+
+    fn cells(&self) -> Vec<Vec<String>> {
+        let pct = |k: u64, n: u64| format!("{:.1}%", 100.0 * k as f64 / n.max(1) as f64);
+        let mut rows = vec![
+            [
+                "Planner",
+                "Human type",
+                "Episodes",
+                "Success",
+                "Stand-off (time limit)",
+                "Collision",
+                "Ramp end",
+                "Time (s)",
+            ]
+            .map(String::from)
+            .to_vec(),
+        ];
+        for r in &self.rows {
+            rows.push(vec![
+                r.planner.clone(),
+                r.human_type.clone(),
+                r.episodes.to_string(),
+                pct(r.successes, r.episodes),
+                pct(r.stand_offs, r.episodes),
+                pct(r.collisions, r.episodes),
+                pct(r.ramp_ends, r.episodes),
+                mean_std(r.time.mean, r.time.std),
+            ]);
+        }
+        rows
+    }
+
+    /// The table as Markdown.
+    pub fn markdown(&self) -> String {
+        markdown(&self.cells())
+    }
+
+    /// CSV: scenario, planner, human_type, episodes, successes, stand_offs, collisions,
+    /// ramp_ends, time_mean, time_std.
+    pub fn csv(&self) -> String {
+        let mut s = String::from(
+            "scenario,planner,human_type,episodes,successes,stand_offs,collisions,ramp_ends,time_mean,time_std\n",
+        );
+        for r in &self.rows {
+            s.push_str(&format!(
+                "{},{},{},{},{},{},{},{},{},{}\n",
+                self.scenario,
+                r.planner,
+                r.human_type,
+                r.episodes,
+                r.successes,
+                r.stand_offs,
+                r.collisions,
+                r.ramp_ends,
+                r.time.mean,
+                r.time.std
+            ));
+        }
+        s
+    }
+}
+
 fn markdown(rows: &[Vec<String>]) -> String {
     let Some(header) = rows.first() else {
         return String::new();
@@ -469,5 +665,55 @@ mod tests {
         assert_eq!(num(0.0, 0.0), "0");
         assert_eq!(num(f64::NAN, 1.0), "-");
         assert_eq!(mean_std(2.5e-5, 1.25e-5), "2.50e-5 ± 1.25e-5");
+    }
+
+    #[test]
+    fn outcomes_by_type_count_each_outcome() {
+        let df = df!(
+            "planner" => ["ours", "ours", "ours", "idm", "ours"],
+            "human_type" => ["cooperative", "cooperative", "aggressive", "cooperative", "cooperative"],
+            "outcome" => ["success", "time_limit", "collision", "success", "success"],
+            "time_to_complete" => [Some(4.0), None, None, Some(7.0), Some(6.0)],
+        )
+        .unwrap();
+        let t = TypeTable::new("intersection", &df).unwrap();
+        let keys: Vec<(&str, &str)> = t
+            .rows
+            .iter()
+            .map(|r| (r.planner.as_str(), r.human_type.as_str()))
+            .collect();
+        assert_eq!(
+            keys,
+            [
+                ("ours", "aggressive"),
+                ("ours", "cooperative"),
+                ("idm", "cooperative")
+            ]
+        );
+        let coop = &t.rows[1];
+        assert_eq!(
+            (
+                coop.episodes,
+                coop.successes,
+                coop.stand_offs,
+                coop.collisions
+            ),
+            (3, 2, 1, 0)
+        );
+        assert_eq!(coop.time.n, 2);
+        assert!((coop.time.mean - 5.0).abs() < 1e-12);
+        assert_eq!(t.rows[0].collisions, 1);
+        let md = t.markdown();
+        assert!(
+            md.contains("| ours | cooperative | 3 | 66.7% | 33.3% | 0.0% | 0.0% |"),
+            "{md}"
+        );
+        assert!(
+            t.csv()
+                .lines()
+                .nth(2)
+                .unwrap()
+                .starts_with("intersection,ours,cooperative,3,2,1,0,0,5,")
+        );
     }
 }

@@ -280,6 +280,9 @@ pub fn reproduce(plan: &Plan, backend: &Backend) -> anyhow::Result<Vec<ScenarioT
         w(format!("{stem}_pvalues.md"), table.p_values_markdown())?;
         w(format!("{stem}.csv"), table.csv())?;
         w(format!("{stem}.tex"), table.latex())?;
+        let by_type = beliefsteer_analysis::tables::TypeTable::new(scenario.name(), &df)?;
+        w(format!("{stem}_by_type.md"), by_type.markdown())?;
+        w(format!("{stem}_by_type.csv"), by_type.csv())?;
         tables.push(table);
     }
     if plan.figures {

@@ -3,11 +3,14 @@
 //! file's `[cei]` table, so that a run of `cei` in the symmetric merge (`cei-merge`) is a
 //! CEI-against-CEI episode.
 //!
-//! It needs a scenario whose conflict is one of travelled distances (one that supplies
-//! [`crate::scenario::ScenarioModel::cei_conflict`]: `cei-merge`); elsewhere it brakes and
-//! reports why. It sees the human as the human sees it: the other car's travelled distance,
-//! speed and net acceleration (with the scenario's sensor noise on the first two; `cei-merge`
-//! turns it off). Its command is `max_accel u` along its lane.
+//! It needs a scenario in which a one-dimensional driver can do the ego's maneuver, one that
+//! supplies [`crate::scenario::ScenarioModel::ego_cei_conflict`]: `cei-merge` (the symmetric
+//! track, seen alike from either car) and the intersection (the crossing with the zones
+//! swapped; the ego keeps its lane). In the merge the ego must also change lanes, which the
+//! driver cannot, so there it brakes and reports why. It sees the human as the human sees it:
+//! the other car's travelled distance, speed and net acceleration (with the scenario's sensor
+//! noise on the first two; `cei-merge` turns it off). Its command is `max_accel u` along its
+//! lane.
 
 use super::{Observation, Plan, PlanStatus, Planner, PlannerContext};
 use crate::config::FieldError;
