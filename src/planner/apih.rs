@@ -59,9 +59,9 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ApIhParams {
-    /// Probing stops once `max_i pi_i` reaches this. Default 0.8.
+    /// Probing stops once `max_i pi_i` reaches this (tuned). Default 0.7.
     pub confidence: f64,
-    /// W, steps a probe maneuver is held (and its response predicted). Default 15.
+    /// W, steps a probe maneuver is held (and its response predicted). Default 10.
     pub probe_window: usize,
     /// a_p, the probes' longitudinal acceleration (m/s^2). Default 1.5.
     pub probe_accel: f64,
@@ -100,8 +100,8 @@ mpc_block!(ApIhParams);
 impl Default for ApIhParams {
     fn default() -> Self {
         Self {
-            confidence: 0.8,
-            probe_window: 15,
+            confidence: 0.7,
+            probe_window: 10,
             probe_accel: 1.5,
             probe_nudge: 1.2,
             probe_time_max: 4.0,

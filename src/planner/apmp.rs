@@ -58,7 +58,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ApMpParams {
-    /// lambda_H, the probing weight (`ours`: 0.5; tuned: 2). Default 2.
+    /// lambda_H, the probing weight (`ours`: 0.5; tuned: 1). Default 1.
     pub lambda_h: f64,
     /// L, expected-entropy lookahead (steps). Default 5.
     pub lookahead: usize,
@@ -96,7 +96,7 @@ impl Default for ApMpParams {
     fn default() -> Self {
         let r = RiskParams::default();
         Self {
-            lambda_h: 2.0,
+            lambda_h: 1.0,
             lookahead: r.entropy_lookahead,
             entropy_samples: r.entropy_samples,
             risk_limit: 0.3,
