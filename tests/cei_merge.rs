@@ -126,6 +126,12 @@ fn cei_against_cei_in_the_world_is_the_pair_run() {
                     (col(&m, "human_v_min") - pair.v_min[1]).abs() < 1e-6,
                     "{case}"
                 );
+                // Each car's replans, the first plan included.
+                assert_eq!(
+                    (col(&m, "ego_replans"), col(&m, "human_replans")),
+                    (f64::from(pair.replans[0]), f64::from(pair.replans[1])),
+                    "{case}"
+                );
                 n += 1;
             }
         }
@@ -223,7 +229,9 @@ fn other_planners_run_with_a_one_dimensional_ego() {
         let mut rec = TraceRecorder::default();
         let s = run_episode(&sc, planner.as_mut(), 3, 1, &mut [&mut rec]);
         assert_ne!(s.metrics.outcome, Outcome::RampEnd);
-        assert_eq!(s.metrics.scenario.len(), 13, "{:?}", s.metrics.scenario);
+        assert_eq!(s.metrics.scenario.len(), 14, "{:?}", s.metrics.scenario);
+        // They replan at every step and report no replans of their own.
+        assert!(col(&s.metrics, "ego_replans").is_nan());
         let path = sc.ego_path();
         for r in &rec.trace.rows {
             let xi = path.path_state(&r.ego);

@@ -159,6 +159,9 @@ pub fn run_episode(
         let started = Instant::now();
         let plan = planner.plan(&obs, &mut diagnostics);
         let planner_seconds = started.elapsed().as_secs_f64();
+        for m in own.iter_mut() {
+            m.planned(&names, &diagnostics);
+        }
         let control = if plan.control.a_s.is_finite() && plan.control.a_d.is_finite() {
             plan.control
         } else {

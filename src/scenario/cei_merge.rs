@@ -14,10 +14,10 @@
 //! reached the merge point first (`ego_first`, `human_first`: 1 or 0, both 0 for neither), when
 //! each did (`ego_merge_time`, `human_merge_time`, interpolated between steps; NaN if never),
 //! the headway `d_first - d_second` at the first arrival (`merge_headway`), each car's minimum,
-//! maximum and final speed, the minimum distance between the cars' centres, and the human's
-//! replans (`human_replans`; the `cei` planner reports the ego's as its `replans` trace column).
-//! To the ego's
-//! planners the conflict is a shared lane (both travelled distances on one axis) with the lane
+//! maximum and final speed, the minimum distance between the cars' centres, and each car's
+//! replans (`human_replans`; `ego_replans`, the steps on which the ego's planner reported a
+//! replan through its `replanned` diagnostic, as `cei` does; NaN for planners that replan at
+//! every step). To the ego's planners the conflict is a shared lane (both travelled distances on one axis) with the lane
 //! line at the ego's own lateral position, so that the lane-sharing cost and pressure apply all
 //! the way (a one-dimensional ego cannot move laterally; planners' lateral controls are ignored).
 //!
@@ -455,6 +455,9 @@ struct MergeOrder {
     v_final: [f64; 2],
     min_centre: f64,
     human_replans: u32,
+    /// Steps on which the ego's planner reported a replan (its `replanned` diagnostic); `None`
+    /// for planners without one (they replan at every step).
+    ego_replans: Option<u32>,
 }
 
 impl MergeOrder {
@@ -471,6 +474,7 @@ impl MergeOrder {
             v_final: [f64::NAN; 2],
             min_centre: f64::INFINITY,
             human_replans: 0,
+            ego_replans: None,
         }
     }
 }
@@ -529,6 +533,15 @@ impl ScenarioMetric for MergeOrder {
         }
     }
 
+    fn planned(&mut self, names: &[String], diagnostics: &[f64]) {
+        if let Some(k) = names.iter().position(|n| n == "replanned") {
+            let count = self.ego_replans.get_or_insert(0);
+            if diagnostics[k] == 1.0 {
+                *count += 1;
+            }
+        }
+    }
+
     fn columns(&self) -> Vec<(String, f64)> {
         let flag = |i: usize| f64::from(u8::from(self.first == Some(i)));
         let time = |i: usize| self.merge_time[i].unwrap_or(f64::NAN);
@@ -546,6 +559,7 @@ impl ScenarioMetric for MergeOrder {
             ("human_v_final", self.v_final[1]),
             ("min_centre_distance", self.min_centre),
             ("human_replans", f64::from(self.human_replans)),
+            ("ego_replans", self.ego_replans.map_or(f64::NAN, f64::from)),
         ]
         .into_iter()
         .map(|(n, v)| (n.to_string(), v))

@@ -114,6 +114,9 @@ pub trait ScenarioMetric: Send {
     /// Sees what every human decided at each step (in the order of `humans`). Ignored by
     /// default.
     fn decided(&mut self, _decisions: &[CeiDecision]) {}
+    /// Sees the ego's planner diagnostics at each step (by name, NaN where a value was not
+    /// set). Ignored by default.
+    fn planned(&mut self, _names: &[String], _diagnostics: &[f64]) {}
     /// The columns at the end: (name, value), names snake_case words (Parquet carries them as
     /// `metric_<name>`), NaN where a value was never defined.
     fn columns(&self) -> Vec<(String, f64)>;
