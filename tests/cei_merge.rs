@@ -2,7 +2,7 @@
 //! episode loop (the `cei` planner as the ego) reproduces the original's loop
 //! (`scenario::cei_merge::run_pair`) run for run; swapping the cars swaps the result; the
 //! driver's behaviour in numbers; other planners run there with a one-dimensional ego; bad input
-//! is refused with the field named.
+//! is refused with the field named; and the `cei` planner at the intersection.
 
 use beliefsteer::episode::{TraceRecorder, run_episode};
 use beliefsteer::planner::{PlannerConfig, PlannerKind};
@@ -274,4 +274,85 @@ fn bad_input_names_the_field() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("cei.risk_lower"), "{e}");
+}
+
+/// The `cei` planner at the intersection is the CEI driver with the crossing's zones swapped:
+/// its first command is what a driver built by hand from that conflict decides, it never falls
+/// back, and CEI-against-CEI crossings complete (measured: 9 of the 10 starts of seed 0, no
+/// collision; trial 4 is a stand-off); in the merge, which needs a lane change, it brakes and
+/// says why.
+#[test]
+fn the_cei_planner_crosses_the_intersection_and_refuses_the_merge() {
+    use beliefsteer::human::cei::{CeiAgent, CeiAgentParams, ConflictBounds, OtherCar};
+    let sc = Scenario::builtin(ScenarioKind::INTERSECTION);
+    let human = sc.model.cei_conflict().unwrap();
+    let ego = sc.model.ego_cei_conflict().unwrap();
+    let (ConflictBounds::Crossing { own: ho, other: hx }, ConflictBounds::Crossing { own, other }) =
+        (human.bounds, ego.bounds)
+    else {
+        panic!("a crossing")
+    };
+    assert_eq!((own, other), (hx, ho));
+    let (mut done, mut collided) = (0, 0);
+    for trial in 0..10 {
+        let mut planner = PlannerKind::Cei.build();
+        let mut rec = TraceRecorder::default();
+        let s = run_episode(&sc, planner.as_mut(), 0, trial, &mut [&mut rec]);
+        let rows = &rec.trace.rows;
+        assert!(
+            rows.iter()
+                .all(|r| r.action.as_ref().is_none_or(|a| a.fallback.is_none()))
+        );
+        // The first step by hand: the planner sees the human with the sensor noise, so build the
+        // driver from what it saw (the trace's observed human) and compare the commands.
+        let init = sc.initial_condition(0, trial);
+        let p = PlannerConfig::default().cei;
+        let mut agent = CeiAgent::new(CeiAgentParams::in_conflict(
+            p.risk_lower,
+            p.risk_upper,
+            init.ego.v,
+            &ego,
+        ));
+        let a = rows[0].action.as_ref().unwrap();
+        // (The human's acceleration before its first step is 0.)
+        let (s_h, v_h) = a.observed[0];
+        let path = sc.ego_path().path_state(&init.ego);
+        let out = agent.decide(
+            path.s,
+            init.ego.v,
+            &OtherCar {
+                d: s_h,
+                v: v_h,
+                a: 0.0,
+                lateral: None,
+            },
+        );
+        assert_eq!(
+            a.control.a_s,
+            ego.vehicle.max_accel * out.u,
+            "trial {trial}"
+        );
+        done += usize::from(s.metrics.outcome == Outcome::Success);
+        collided += usize::from(s.metrics.outcome == Outcome::Collision);
+    }
+    println!(
+        "cei against the CEI human at the intersection: {done} of 10 crossed, {collided} collisions"
+    );
+    assert!(
+        done >= 7 && collided == 0,
+        "{done} crossed, {collided} collided"
+    );
+    let merge = Scenario::builtin(ScenarioKind::MERGE);
+    let mut planner = PlannerKind::Cei.build();
+    let mut rec = TraceRecorder::default();
+    run_episode(&merge, planner.as_mut(), 0, 0, &mut [&mut rec]);
+    let first = rec.trace.rows[0].action.as_ref().unwrap();
+    assert!(
+        first
+            .fallback
+            .as_deref()
+            .is_some_and(|f| f.contains("one-dimensional driver")),
+        "{:?}",
+        first.fallback
+    );
 }
