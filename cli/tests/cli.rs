@@ -231,16 +231,25 @@ fn a_non_positive_dt() {
 #[test]
 fn inconsistent_risk_thresholds() {
     let dir = tempfile::tempdir().unwrap();
-    let f = edited(dir.path(), "risk_target = 0.6", "risk_target = 0.9");
+    let f = edited(dir.path(), "risk_upper = 0.85", "risk_upper = 0.2");
     let out = beliefsteer(&["run", "--config", &f], dir.path());
     assert_usage_error(
         &out,
         &[
-            "human.aggressive.risk_target",
-            "0.9",
-            "[risk_lower, risk_upper]",
+            "human.aggressive.risk_upper",
+            "0.2",
+            "at least human.aggressive.risk_lower (0.3)",
         ],
     );
+    assert_one_line(&out);
+    // A plan step that does not divide the belief interval (0.25 s).
+    let f = edited(dir.path(), "plan_step = 0.05", "plan_step = 0.1");
+    let out = beliefsteer(&["run", "--config", &f], dir.path());
+    assert_usage_error(
+        &out,
+        &["human.plan_step", "0.1", "divide the belief interval"],
+    );
+    assert_one_line(&out);
 }
 
 #[test]

@@ -193,9 +193,20 @@ fn an_interrupted_reproduction_resumes_to_the_same_tables() {
             "table1_merge.csv",
             "table1_merge.md",
             "table1_merge.tex",
+            "table1_merge_by_type.csv",
+            "table1_merge_by_type.md",
             "table1_merge_pvalues.md"
         ]
     );
+    // The outcomes by the human's type: one row per planner and type met, 6 episodes each.
+    let by_type = &want[4].1;
+    let rows: Vec<&str> = by_type.lines().skip(2).collect();
+    let episodes: u32 = rows
+        .iter()
+        .filter(|l| l.starts_with("| ours |"))
+        .map(|l| l.split('|').nth(3).unwrap().trim().parse::<u32>().unwrap())
+        .sum();
+    assert_eq!(episodes, 6, "{by_type}");
     // The table holds both planners and the paper's block.
     let md = &want[1].1;
     assert!(
