@@ -4,7 +4,10 @@
 //! * [`wilson_interval`]: the Wilson score interval of a success rate;
 //! * [`two_proportion_z_test`]: two-sided pooled z-test of two success rates;
 //! * [`welch_t_test`]: two-sided Welch t-test of two means with the Welch-Satterthwaite degrees
-//!   of freedom, the Student t tail from the regularised incomplete beta function.
+//!   of freedom, the Student t tail from the regularised incomplete beta function;
+//! * paired tests, for planners (or sweep points) run on the same trials: [`mcnemar_exact`] on
+//!   success, [`paired_t_test`] and [`wilcoxon_signed_rank`] on the per-trial differences of a
+//!   metric.
 //!
 //! * [`records`]: per-episode records as polars frames and Parquet files;
 //! * [`tables`]: Tables I and II (Markdown, CSV, LaTeX) with the paper's numbers beside ours.
@@ -112,6 +115,135 @@ pub fn welch_t_test(a: &Summary, b: &Summary) -> TestResult {
     TestResult {
         statistic: t,
         p_value: student_t_two_sided(t, df),
+    }
+}
+
+/// Two-sided exact McNemar test of paired binary outcomes: `b` pairs in which only the first
+/// succeeded, `c` in which only the second did (the concordant pairs carry no information).
+/// Under the null the discordant pairs split as `Binomial(b + c, 1/2)`; the p-value is
+/// `min(1, 2 P(X <= min(b, c)))` and the statistic `b - c`.
+pub fn mcnemar_exact(b: u64, c: u64) -> TestResult {
+    let n = b + c;
+    let statistic = b as f64 - c as f64;
+    if n == 0 {
+        return TestResult {
+            statistic,
+            p_value: 1.0,
+        };
+    }
+    let k_max = b.min(c);
+    let nf = n as f64;
+    let ln_half_n = -nf * std::f64::consts::LN_2;
+    let tail: f64 = (0..=k_max)
+        .map(|k| {
+            let kf = k as f64;
+            (ln_gamma(nf + 1.0) - ln_gamma(kf + 1.0) - ln_gamma(nf - kf + 1.0) + ln_half_n).exp()
+        })
+        .sum();
+    TestResult {
+        statistic,
+        p_value: (2.0 * tail).min(1.0),
+    }
+}
+
+/// Two-sided paired t-test of the mean of the paired differences `diffs` against zero (`n - 1`
+/// degrees of freedom). Differences that are all exactly zero (identical episodes) give
+/// statistic 0 and p = 1; fewer than two give NaN.
+pub fn paired_t_test(diffs: &[f64]) -> TestResult {
+    let s = Summary::of(diffs.iter().copied());
+    if s.n < 2 {
+        return TestResult {
+            statistic: f64::NAN,
+            p_value: f64::NAN,
+        };
+    }
+    if s.std == 0.0 {
+        return if s.mean == 0.0 {
+            TestResult {
+                statistic: 0.0,
+                p_value: 1.0,
+            }
+        } else {
+            TestResult {
+                statistic: s.mean.signum() * f64::INFINITY,
+                p_value: 0.0,
+            }
+        };
+    }
+    let t = s.mean / (s.std / (s.n as f64).sqrt());
+    TestResult {
+        statistic: t,
+        p_value: student_t_two_sided(t, (s.n - 1) as f64),
+    }
+}
+
+/// Two-sided Wilcoxon signed-rank test of the paired differences `diffs` against a symmetric
+/// distribution about zero. Zero differences are dropped (Wilcoxon's convention) and tied
+/// absolute differences share their average rank. With at most 50 non-zero differences and no
+/// ties the p-value is exact (the null distribution of the rank sum by counting); otherwise it
+/// is the normal approximation with the tie correction of the variance and a continuity
+/// correction of 1/2. The statistic is `min(W+, W-)`, as scipy reports it. No non-zero
+/// difference gives statistic 0 and p = 1.
+pub fn wilcoxon_signed_rank(diffs: &[f64]) -> TestResult {
+    let mut d: Vec<f64> = diffs
+        .iter()
+        .copied()
+        .filter(|x| x.is_finite() && *x != 0.0)
+        .collect();
+    let n = d.len();
+    if n == 0 {
+        return TestResult {
+            statistic: 0.0,
+            p_value: 1.0,
+        };
+    }
+    d.sort_by(|a, b| a.abs().total_cmp(&b.abs()));
+    // Average ranks over runs of equal |d|, and the tie correction sum(t^3 - t).
+    let mut ranks = vec![0.0; n];
+    let mut ties = 0.0;
+    let mut i = 0;
+    while i < n {
+        let mut j = i;
+        while j + 1 < n && d[j + 1].abs() == d[i].abs() {
+            j += 1;
+        }
+        let r = 0.5 * ((i + 1) + (j + 1)) as f64;
+        ranks[i..=j].fill(r);
+        let t = (j - i + 1) as f64;
+        ties += t * t * t - t;
+        i = j + 1;
+    }
+    let w_plus: f64 = d
+        .iter()
+        .zip(&ranks)
+        .filter(|(x, _)| **x > 0.0)
+        .map(|(_, r)| r)
+        .sum();
+    let total = (n * (n + 1)) as f64 / 2.0;
+    let w = w_plus.min(total - w_plus);
+    let p_value = if n <= 50 && ties == 0.0 {
+        // counts[s]: subsets of the ranks 1..n with sum s.
+        let max = n * (n + 1) / 2;
+        let mut counts = vec![0.0f64; max + 1];
+        counts[0] = 1.0;
+        for r in 1..=n {
+            for s in (r..=max).rev() {
+                counts[s] += counts[s - r];
+            }
+        }
+        let lower: f64 = counts[..=(w as usize)].iter().sum();
+        (2.0 * lower / 2f64.powi(n as i32)).min(1.0)
+    } else {
+        let nf = n as f64;
+        let mean = nf * (nf + 1.0) / 4.0;
+        let var = (nf * (nf + 1.0) * (2.0 * nf + 1.0) - 0.5 * ties) / 24.0;
+        let diff = w - mean;
+        let z = (diff - 0.5 * diff.signum()) / var.sqrt();
+        erfc(z.abs() / SQRT_2)
+    };
+    TestResult {
+        statistic: w,
+        p_value,
     }
 }
 
@@ -255,6 +387,57 @@ mod tests {
 
     fn close(a: f64, b: f64, tol: f64) -> bool {
         (a - b).abs() <= tol
+    }
+
+    /// Reference values from scipy 1.11.4: `binomtest(b, b + c, 0.5)`, `ttest_1samp(d, 0)`,
+    /// `wilcoxon(d, zero_method="wilcox", method="exact")` and, with ties or n > 50,
+    /// `wilcoxon(d, zero_method="wilcox", correction=True, method="approx")`.
+    #[test]
+    fn paired_tests_match_scipy() {
+        for (b, c, p) in [
+            (3, 11, 0.057_373_046_875),
+            (0, 5, 0.0625),
+            (7, 0, 0.015_625),
+            (40, 60, 0.056_887_933_640_980_784),
+        ] {
+            let r = mcnemar_exact(b, c);
+            assert!(close(r.p_value, p, 1e-12), "{b} {c}: {}", r.p_value);
+            assert_eq!(r.statistic, b as f64 - c as f64);
+        }
+        assert_eq!(mcnemar_exact(0, 0).p_value, 1.0);
+
+        let d = [1.2, -0.4, 0.8, 2.1, 0.3, -0.1, 1.5, 0.9, 0.0, 0.7];
+        let t = paired_t_test(&d);
+        assert!(close(t.statistic, 2.857_738_033_247_041, 1e-12), "{t:?}");
+        assert!(close(t.p_value, 0.018_849_791_698_035_075, 1e-10), "{t:?}");
+        let same = paired_t_test(&[0.0; 5]);
+        assert_eq!((same.statistic, same.p_value), (0.0, 1.0));
+
+        let d2 = [
+            1.2, -0.4, 0.8, 2.1, 0.3, -0.1, 1.5, 0.9, 0.6, 0.7, -0.25, 1.1,
+        ];
+        let w = wilcoxon_signed_rank(&d2);
+        assert_eq!(w.statistic, 7.0);
+        assert!(close(w.p_value, 0.009_277_343_75, 1e-12), "{w:?}");
+        let d3 = [
+            1.0, -1.0, 2.0, 2.0, 0.0, 3.0, -0.5, 1.0, 1.0, 4.0, -2.0, 2.0,
+        ];
+        let w = wilcoxon_signed_rank(&d3);
+        assert_eq!(w.statistic, 12.0);
+        assert!(close(w.p_value, 0.065_628_249_321_949_37, 1e-10), "{w:?}");
+        let d4 = [
+            0.646, 1.122, 0.63, -1.003, 1.205, 0.746, -0.237, 0.881, 0.665, 0.594, 0.328, 0.847,
+            -0.436, 0.137, -0.182, 0.899, 0.34, 0.008, -0.482, 0.043, 0.308, 0.024, 1.594, 1.307,
+            -2.411, -1.589, 0.125, -0.122, 0.514, 0.517, 2.418, -0.812, -0.078, 2.343, 0.947,
+            0.963, -0.214, -1.348, 0.467, 0.409, -0.927, -0.383, 0.228, -0.645, 0.202, 0.395,
+            0.336, -0.206, 0.894, 1.191, 0.621, -0.518, 1.032, -0.201, 1.179, -0.772, 1.214, 0.28,
+            -0.949, -0.014, 0.354, 0.573, -0.682, -0.807, 0.5, -0.167, 0.536, 1.06, -1.349, 0.554,
+            1.525, 0.002, -0.511, 1.052, 0.553, 1.196, -0.045, -1.182, 0.19, -0.146,
+        ];
+        let w = wilcoxon_signed_rank(&d4);
+        assert_eq!(w.statistic, 1082.0);
+        assert!(close(w.p_value, 0.009_937_274_243_628_055, 1e-10), "{w:?}");
+        assert_eq!(wilcoxon_signed_rank(&[0.0, 0.0]).p_value, 1.0);
     }
 
     #[test]

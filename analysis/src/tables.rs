@@ -5,15 +5,22 @@
 //! episodes where the metric is defined, the success row with its 95% Wilson interval; then the
 //! paper's own numbers in a labelled block. A companion table gives, for every planner against
 //! ours, the two-proportion z-test's p-value on success and Welch t-tests' p-values on the
-//! continuous metrics. Nothing is typed in except the paper's numbers ([`PAPER_MERGE`],
+//! continuous metrics (unpaired), and, since every planner runs the same trials, the paired
+//! tests beside them: McNemar's exact test on success, and the paired t-test and the Wilcoxon
+//! signed-rank test on the per-trial differences of each metric (over the trials where both
+//! planners' values are defined). Nothing is typed in except the paper's numbers ([`PAPER_MERGE`],
 //! [`PAPER_INTERSECTION`]), which are labelled as the paper's.
 //!
 //! Metric definitions: time to merge/cross over the episodes that completed the maneuver; gap
 //! over the episodes where it was defined (the minimum bumper-to-bumper gap during the
 //! interaction); velocity and jerks over all episodes.
 
-use crate::{Summary, TestResult, Z_95, two_proportion_z_test, welch_t_test, wilson_interval};
+use crate::{
+    Summary, TestResult, Z_95, mcnemar_exact, paired_t_test, two_proportion_z_test, welch_t_test,
+    wilcoxon_signed_rank, wilson_interval,
+};
 use polars::prelude::*;
+use std::collections::BTreeMap;
 
 /// The continuous metrics: column, label (merge, intersection), unit.
 pub const METRICS: [(&str, &str, &str, &str); 5] = [
@@ -186,12 +193,94 @@ pub fn planner_stats(df: &DataFrame) -> PolarsResult<Vec<PlannerStats>> {
     Ok(stats)
 }
 
+/// One planner paired with `ours` on the trials both ran (same seed and trial: the same start).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PairedWithOurs {
+    pub planner: String,
+    /// Trials both ran.
+    pub pairs: usize,
+    /// Pairs in which only this planner succeeded, and in which only `ours` did.
+    pub only_this: u64,
+    pub only_ours: u64,
+    /// Per metric (in the order of [`METRICS`]): this planner's value less `ours`' on each pair
+    /// where both are defined (the time to complete: where both completed).
+    pub diffs: Vec<Vec<f64>>,
+}
+
+/// Per trial `(seed, trial)`: success and the metrics (NaN where undefined) of one planner.
+type PerTrial = BTreeMap<(u64, u32), (bool, Vec<f64>)>;
+
+fn per_trial(df: &DataFrame) -> PolarsResult<BTreeMap<String, PerTrial>> {
+    let planner = df.column("planner")?.str()?.clone();
+    let seed = df.column("seed")?.cast(&DataType::UInt64)?;
+    let seed = seed.u64()?;
+    let trial = df.column("trial")?.cast(&DataType::UInt32)?;
+    let trial = trial.u32()?;
+    let success = df.column("success")?.bool()?.clone();
+    let mut metrics = Vec::new();
+    for (m, ..) in METRICS {
+        metrics.push(df.column(m)?.cast(&DataType::Float64)?.f64()?.clone());
+    }
+    let mut out: BTreeMap<String, PerTrial> = BTreeMap::new();
+    for i in 0..df.height() {
+        let (Some(p), Some(s), Some(t)) = (planner.get(i), seed.get(i), trial.get(i)) else {
+            continue;
+        };
+        let values = metrics
+            .iter()
+            .map(|c| c.get(i).unwrap_or(f64::NAN))
+            .collect();
+        out.entry(p.to_string())
+            .or_default()
+            .insert((s, t), (success.get(i).unwrap_or(false), values));
+    }
+    Ok(out)
+}
+
+fn paired_with_ours(df: &DataFrame, stats: &[PlannerStats]) -> PolarsResult<Vec<PairedWithOurs>> {
+    let all = per_trial(df)?;
+    let Some(ours) = all.get("ours") else {
+        return Ok(Vec::new());
+    };
+    let mut out = Vec::new();
+    for st in stats.iter().filter(|s| s.planner != "ours") {
+        let Some(this) = all.get(&st.planner) else {
+            continue;
+        };
+        let mut paired = PairedWithOurs {
+            planner: st.planner.clone(),
+            pairs: 0,
+            only_this: 0,
+            only_ours: 0,
+            diffs: vec![Vec::new(); METRICS.len()],
+        };
+        for (key, (s_this, m_this)) in this {
+            let Some((s_ours, m_ours)) = ours.get(key) else {
+                continue;
+            };
+            paired.pairs += 1;
+            paired.only_this += u64::from(*s_this && !*s_ours);
+            paired.only_ours += u64::from(!*s_this && *s_ours);
+            for (k, d) in paired.diffs.iter_mut().enumerate() {
+                let x = m_this[k] - m_ours[k];
+                if x.is_finite() {
+                    d.push(x);
+                }
+            }
+        }
+        out.push(paired);
+    }
+    Ok(out)
+}
+
 /// One scenario's table.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ScenarioTable {
     /// `merge` or `intersection`.
     pub scenario: String,
     pub stats: Vec<PlannerStats>,
+    /// Every other planner paired with `ours` (empty without `ours`).
+    pub paired: Vec<PairedWithOurs>,
 }
 
 /// `x` with as many decimals as its size needs (2 at 1 and above, 3 above 0.1, 4 above 0.01),
@@ -243,9 +332,12 @@ fn p_value(t: &TestResult) -> String {
 
 impl ScenarioTable {
     pub fn new(scenario: &str, df: &DataFrame) -> PolarsResult<Self> {
+        let stats = planner_stats(df)?;
+        let paired = paired_with_ours(df, &stats)?;
         Ok(Self {
             scenario: scenario.to_string(),
-            stats: planner_stats(df)?,
+            stats,
+            paired,
         })
     }
 
@@ -338,6 +430,33 @@ impl ScenarioTable {
             }
             rows.push(row);
         }
+        // The paired tests: every planner ran the same trials as ours.
+        let paired = |s: &PlannerStats| self.paired.iter().find(|p| p.planner == s.planner);
+        let cell = |s: &PlannerStats, f: &dyn Fn(&PairedWithOurs) -> TestResult| {
+            paired(s).map_or("-".to_string(), |p| p_value(&f(p)))
+        };
+        let mut row = vec!["Success (McNemar exact, paired)".to_string()];
+        for s in &others {
+            row.push(cell(s, &|p| mcnemar_exact(p.only_this, p.only_ours)));
+        }
+        rows.push(row);
+        for k in 0..METRICS.len() {
+            for (test, f) in [
+                ("paired t", paired_t_test as fn(&[f64]) -> TestResult),
+                ("Wilcoxon signed-rank", wilcoxon_signed_rank),
+            ] {
+                let mut row = vec![format!("{} ({test})", self.label(k))];
+                for s in &others {
+                    row.push(cell(s, &|p| f(&p.diffs[k])));
+                }
+                rows.push(row);
+            }
+        }
+        let mut row = vec!["Pairs (same trials)".to_string()];
+        for s in &others {
+            row.push(paired(s).map_or("-".to_string(), |p| p.pairs.to_string()));
+        }
+        rows.push(row);
         rows
     }
 
@@ -384,23 +503,30 @@ impl ScenarioTable {
     }
 
     /// Long-format CSV: scenario, source (`this run` or `paper`), planner, metric, n, mean,
-    /// std, ci_low, ci_high, p_vs_ours.
+    /// std, ci_low, ci_high, p_vs_ours (unpaired: two-proportion z on success, Welch t on the
+    /// metrics), p_paired_vs_ours (McNemar exact on success, paired t on the metrics),
+    /// p_wilcoxon_vs_ours (the metrics' Wilcoxon signed-rank test).
     pub fn csv(&self) -> String {
-        let mut s =
-            String::from("scenario,source,planner,metric,n,mean,std,ci_low,ci_high,p_vs_ours\n");
+        let mut s = String::from(
+            "scenario,source,planner,metric,n,mean,std,ci_low,ci_high,p_vs_ours,p_paired_vs_ours,p_wilcoxon_vs_ours\n",
+        );
         let ours = self.ours();
         for st in &self.stats {
             let (lo, hi) = wilson_interval(st.successes, st.episodes, Z_95);
-            let p = ours
-                .filter(|_| st.planner != "ours")
+            let versus = ours.filter(|_| st.planner != "ours");
+            let paired = self.paired.iter().find(|p| p.planner == st.planner);
+            let p = versus
                 .map(|o| {
                     two_proportion_z_test(st.successes, st.episodes, o.successes, o.episodes)
                         .p_value
                         .to_string()
                 })
                 .unwrap_or_default();
+            let mc = paired
+                .map(|q| mcnemar_exact(q.only_this, q.only_ours).p_value.to_string())
+                .unwrap_or_default();
             s.push_str(&format!(
-                "{},this run,{},success_rate,{},{},,{lo},{hi},{p}\n",
+                "{},this run,{},success_rate,{},{},,{lo},{hi},{p},{mc},\n",
                 self.scenario,
                 st.planner,
                 st.episodes,
@@ -408,12 +534,17 @@ impl ScenarioTable {
             ));
             for (k, (m, ..)) in METRICS.iter().enumerate() {
                 let x = &st.metrics[k];
-                let p = ours
-                    .filter(|_| st.planner != "ours")
+                let p = versus
                     .map(|o| welch_t_test(x, &o.metrics[k]).p_value.to_string())
                     .unwrap_or_default();
+                let (pt, pw) = paired.map_or((String::new(), String::new()), |q| {
+                    (
+                        paired_t_test(&q.diffs[k]).p_value.to_string(),
+                        wilcoxon_signed_rank(&q.diffs[k]).p_value.to_string(),
+                    )
+                });
                 s.push_str(&format!(
-                    "{},this run,{},{m},{},{},{},,,{p}\n",
+                    "{},this run,{},{m},{},{},{},,,{p},{pt},{pw}\n",
                     self.scenario, st.planner, x.n, x.mean, x.std
                 ));
             }
@@ -421,13 +552,13 @@ impl ScenarioTable {
         if let Some(paper) = self.paper() {
             for (j, p) in PAPER_PLANNERS.iter().enumerate() {
                 s.push_str(&format!(
-                    "{},paper,{p},success_rate,500,{},,,,\n",
+                    "{},paper,{p},success_rate,500,{},,,,,,\n",
                     self.scenario, paper.success[j]
                 ));
                 for (k, (m, ..)) in METRICS.iter().enumerate() {
                     let (mean, std) = paper.metrics[k][j];
                     s.push_str(&format!(
-                        "{},paper,{p},{m},500,{mean},{std},,,\n",
+                        "{},paper,{p},{m},500,{mean},{std},,,,,\n",
                         self.scenario
                     ));
                 }
@@ -665,6 +796,46 @@ mod tests {
         assert_eq!(num(0.0, 0.0), "0");
         assert_eq!(num(f64::NAN, 1.0), "-");
         assert_eq!(mean_std(2.5e-5, 1.25e-5), "2.50e-5 ± 1.25e-5");
+    }
+
+    /// The paired comparison joins on (seed, trial): discordant successes for McNemar, and the
+    /// per-trial differences where both values are defined.
+    #[test]
+    fn planners_are_paired_with_ours_by_trial() {
+        let nan = f64::NAN;
+        let df = df!(
+            "planner" => ["ours", "ours", "ours", "ours", "idm", "idm", "idm", "idm"],
+            "seed" => [1u64, 1, 1, 2, 1, 1, 1, 3],
+            "trial" => [0u32, 1, 2, 0, 2, 1, 0, 0],
+            "success" => [true, true, false, true, true, false, false, true],
+            "time_to_complete" => [4.0, 5.0, nan, 6.0, 7.5, nan, nan, 1.0],
+            "min_gap" => [1.0, 2.0, 3.0, 4.0, 1.5, 2.5, 2.0, 9.0],
+            "mean_velocity" => [5.0, 5.0, 5.0, 5.0, 6.0, 4.0, 5.5, 9.0],
+            "mean_abs_long_jerk" => [1.0; 8],
+            "mean_abs_angular_jerk" => [0.0; 8],
+        )
+        .unwrap();
+        let t = ScenarioTable::new("merge", &df).unwrap();
+        assert_eq!(t.paired.len(), 1);
+        let p = &t.paired[0];
+        // (1, 0), (1, 1), (1, 2) are pairs; idm (3, 0) and ours (2, 0) have no partner.
+        assert_eq!(p.pairs, 3);
+        // Trial 2: only idm succeeded; trials 0 and 1: only ours.
+        assert_eq!((p.only_this, p.only_ours), (1, 2));
+        // Time: no trial where both completed; gap: idm - ours per trial 0, 1, 2.
+        assert!(p.diffs[0].is_empty());
+        assert_eq!(p.diffs[1], vec![1.0, 0.5, -1.5]);
+        assert_eq!(p.diffs[2], vec![0.5, -1.0, 1.0]);
+        let md = t.p_values_markdown();
+        // McNemar on (1, 2): 2 P(X <= 1), X ~ Bin(3, 1/2) = 2 * 4/8 = 1.
+        assert!(
+            md.contains("| Success (McNemar exact, paired) | 1.000 |"),
+            "{md}"
+        );
+        assert!(md.contains("| Pairs (same trials) | 3 |"), "{md}");
+        assert!(md.contains("| Time to merge (s) (paired t) | - |"), "{md}");
+        let csv = t.csv();
+        assert!(csv.lines().all(|l| l.split(',').count() == 12), "{csv}");
     }
 
     #[test]
