@@ -91,7 +91,8 @@ pub struct Merge {
     pub ego_path: PathFrame,
     /// The main lane (all humans drive it).
     pub main_lane: Lane,
-    /// The conflict as the interacting human's CEI driver sees it ([`Self::conflict`]).
+    /// The conflict as the interacting human's CEI driver sees it: one shared axis, the ego
+    /// colliding within a car length once it overlaps the main lane laterally.
     pub cei: CeiConflict,
 }
 
