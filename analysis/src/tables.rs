@@ -318,6 +318,11 @@ fn mean_std(mean: f64, std: f64) -> String {
     }
 }
 
+/// A p-value as the tables print it (`< 1e-16`, scientific below 0.001, `-` when undefined).
+pub fn format_p_value(t: &TestResult) -> String {
+    p_value(t)
+}
+
 fn p_value(t: &TestResult) -> String {
     if !t.p_value.is_finite() {
         "-".into()

@@ -27,7 +27,7 @@ use anyhow::Context as _;
 use beliefsteer::backend::Backend;
 use beliefsteer::experiment::runner::{EpisodeRecord, Job, RunOptions, run_jobs};
 use beliefsteer::experiment::sweep::Sweep;
-use beliefsteer_analysis::sweeps::{self, PointRow};
+use beliefsteer_analysis::sweeps::{self, PairedPoint, PointRow};
 use beliefsteer_figures::{Heatmap, Line, LinePlot, render_heatmap, render_lines};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::collections::{BTreeMap, BTreeSet};
@@ -394,6 +394,54 @@ pub fn table(rows: &[PointRow], keys: &[String]) -> (String, String) {
     (md, csv)
 }
 
+/// The paired comparison of every point with the sweep's first point (Markdown, CSV): success by
+/// McNemar's exact test, the time to complete and the minimum gap by the paired t-test and the
+/// Wilcoxon signed-rank test on the per-trial differences (this point less the first).
+pub fn paired_table(rows: &[PairedPoint]) -> (String, String) {
+    use beliefsteer_analysis::tables::format_p_value as p;
+    use beliefsteer_analysis::{Summary, mcnemar_exact, paired_t_test, wilcoxon_signed_rank};
+    let mut md = String::from(
+        "| scenario | planner | point | pairs | succeeded only here / only at p000 | McNemar p | time diff (s) | paired t p | Wilcoxon p | gap diff (m) | paired t p | Wilcoxon p |\n|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+    );
+    let mut csv = String::from(
+        "scenario,planner,point,pairs,only_this,only_first,p_mcnemar,time_diff_mean,time_diff_n,p_time_paired_t,p_time_wilcoxon,gap_diff_mean,gap_diff_n,p_gap_paired_t,p_gap_wilcoxon\n",
+    );
+    for r in rows {
+        let mc = mcnemar_exact(r.only_this, r.only_first);
+        let _ = write!(
+            md,
+            "| {} | {} | {} | {} | {} / {} | {} |",
+            r.scenario,
+            r.planner,
+            r.point_name,
+            r.pairs,
+            r.only_this,
+            r.only_first,
+            p(&mc)
+        );
+        let _ = write!(
+            csv,
+            "{},{},{},{},{},{},{}",
+            r.scenario, r.planner, r.point_name, r.pairs, r.only_this, r.only_first, mc.p_value
+        );
+        for k in [0, 1] {
+            let d = &r.diffs[k];
+            let s = Summary::of(d.iter().copied());
+            let (t, w) = (paired_t_test(d), wilcoxon_signed_rank(d));
+            let mean = if s.mean.is_finite() {
+                format!("{:+.3}", s.mean)
+            } else {
+                "-".into()
+            };
+            let _ = write!(md, " {mean} | {} | {} |", p(&t), p(&w));
+            let _ = write!(csv, ",{},{},{},{}", s.mean, s.n, t.p_value, w.p_value);
+        }
+        md.push('\n');
+        csv.push('\n');
+    }
+    (md, csv)
+}
+
 /// The plots of `beliefsteer report`: for each scenario and planner, heatmaps over the first two
 /// keys that vary (one set per combination of the others' values) or, with one varying key,
 /// lines against it. Returns the stems written.
@@ -601,10 +649,16 @@ pub fn report(dir: &Path) -> anyhow::Result<(String, Vec<PathBuf>, usize)> {
     let episodes = df.height();
     let rows = sweeps::point_rows(&df, &keys)?;
     let (md, csv) = table(&rows, &keys);
+    let (paired_md, paired_csv) = paired_table(&sweeps::paired_with_first_point(&df)?);
     let out = dir.join("report");
     std::fs::create_dir_all(&out).with_context(|| out.display().to_string())?;
     beliefsteer::output::write_atomic(&out.join("points.md"), md.as_bytes())?;
     beliefsteer::output::write_atomic(&out.join("points.csv"), csv.as_bytes())?;
+    beliefsteer::output::write_atomic(&out.join("paired.md"), paired_md.as_bytes())?;
+    beliefsteer::output::write_atomic(&out.join("paired.csv"), paired_csv.as_bytes())?;
     let figs = plots(&rows, &keys, &out)?;
+    let md = format!(
+        "{md}\nEvery point against the first (p000), paired on the same trials:\n\n{paired_md}"
+    );
     Ok((md, figs, episodes))
 }

@@ -78,6 +78,28 @@ fn reference() -> &'static (tempfile::TempDir, DataFrame, String) {
         let csv = std::fs::read_to_string(out.join("report/points.csv")).unwrap();
         // Four points, each with its parameters and 3 episodes.
         assert_eq!(csv.lines().count(), 5, "{csv}");
+        // The paired comparison with p000: three points, each on the same 3 trials, and the
+        // discordant pairs account for the difference in successes exactly.
+        let paired = std::fs::read_to_string(out.join("report/paired.csv")).unwrap();
+        assert_eq!(paired.lines().count(), 4, "{paired}");
+        let successes = |point: &str| -> i64 {
+            let row = csv
+                .lines()
+                .find(|l| l.starts_with(&format!("merge,ours,{point},")));
+            row.unwrap().split(',').nth(6).unwrap().parse().unwrap()
+        };
+        for line in paired.lines().skip(1) {
+            let c: Vec<&str> = line.split(',').collect();
+            assert_eq!(c[3], "3", "{line}");
+            let (only_this, only_first): (i64, i64) =
+                (c[4].parse().unwrap(), c[5].parse().unwrap());
+            assert_eq!(
+                successes(c[2]) - successes("p000"),
+                only_this - only_first,
+                "{line}"
+            );
+        }
+        assert!(md.contains("Every point against the first (p000)"), "{md}");
         assert!(
             md.contains("| merge | ours | p001 | 0.05 | 1.0 | 3 |"),
             "{md}"
@@ -399,7 +421,17 @@ fn one_varying_key_gives_line_plots() {
     let r = beliefsteer(&["report", out.to_str().unwrap()]);
     ok(&r);
     let md = String::from_utf8_lossy(&r.stdout);
-    assert_eq!(md.matches("| merge | idm |").count(), 3, "{md}");
+    // Three points, then two of them paired with p000.
+    assert_eq!(md.matches("| merge | idm |").count(), 5, "{md}");
+    // idm ignores `ours.alpha`, so every pair is the same episode: no discordant success, zero
+    // differences, p = 1.
+    let paired = std::fs::read_to_string(out.join("report/paired.csv")).unwrap();
+    assert_eq!(paired.lines().count(), 3, "{paired}");
+    for line in paired.lines().skip(1) {
+        let c: Vec<&str> = line.split(',').collect();
+        assert_eq!(&c[3..7], ["2", "0", "0", "1"], "{line}");
+        assert_eq!(&c[7..11], ["0", "2", "1", "1"], "{line}");
+    }
     for m in ["success", "time", "gap"] {
         for ext in ["png", "svg"] {
             let p = out.join(format!("report/{m}_vs_ours.alpha.{ext}"));

@@ -1,6 +1,7 @@
-//! `beliefsteer report`'s options and output: the per-point table of a sweep directory on
-//! standard output (built by [`crate::sweep::report`], which also writes it and the plots to
-//! `DIR/report/`), and what was written on standard error.
+//! `beliefsteer report`'s options and output: the per-point table of a sweep directory and the
+//! paired comparison of every point with the first on standard output (built by
+//! [`crate::sweep::report`], which also writes them and the plots to `DIR/report/`), and what was
+//! written on standard error.
 
 use crate::common::{err, out};
 use crate::sweep;
@@ -19,7 +20,7 @@ pub fn run(args: ReportArgs) -> anyhow::Result<()> {
     out!("{md}");
     err!(
         "report: {episodes} episodes; {} and {} figures (PNG and SVG) in {}",
-        "points.md, points.csv",
+        "points.md, points.csv, paired.md, paired.csv",
         figs.len(),
         args.dir.join("report").display()
     );
