@@ -234,6 +234,35 @@ pub fn keep_trials(df: DataFrame, seed: u64, trials: u32) -> PolarsResult<DataFr
         .collect()
 }
 
+/// The column [`with_belief_verdict`] adds.
+pub const TRUE_TYPE_MOST_LIKELY: &str = "true_type_most_likely";
+
+/// `df` with the column [`TRUE_TYPE_MOST_LIKELY`]: 1 where the final belief's most likely
+/// intent is the episode's true human type, 0 where another intent is, null where the record has
+/// no belief (a planner without one). A tie goes to the first intent in column order. Add it
+/// before [`without_beliefs`], which drops the belief columns it reads.
+pub fn with_belief_verdict(mut df: DataFrame) -> PolarsResult<DataFrame> {
+    let beliefs = belief_columns(&df)?;
+    let types = df.column("human_type")?.str()?.clone();
+    let verdict: Vec<Option<f64>> = (0..df.height())
+        .map(|i| {
+            let mut best: Option<(&str, f64)> = None;
+            for (name, c) in &beliefs {
+                if let Some(x) = c.get(i)
+                    && x.is_finite()
+                    && best.is_none_or(|b| x > b.1)
+                {
+                    best = Some((name.as_str(), x));
+                }
+            }
+            let (name, _) = best?;
+            Some(f64::from(u8::from(Some(name) == types.get(i))))
+        })
+        .collect();
+    df.with_column(Column::new(TRUE_TYPE_MOST_LIKELY.into(), verdict))?;
+    Ok(df)
+}
+
 /// The final-belief columns of a frame: `(intent, values)` in column order.
 fn belief_columns(df: &DataFrame) -> PolarsResult<Vec<(String, Float64Chunked)>> {
     prefixed_columns(df, BELIEF_PREFIX)

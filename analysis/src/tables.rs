@@ -588,6 +588,10 @@ pub struct TypeRow {
     pub ramp_ends: u64,
     /// Time to complete over the successful episodes.
     pub time: Summary,
+    /// The share of episodes whose final belief names the true type (its most likely intent),
+    /// from the records' [`crate::records::TRUE_TYPE_MOST_LIKELY`] column; NaN for planners
+    /// without a belief or frames without the column.
+    pub belief_names_type: f64,
 }
 
 /// The outcomes by the interacting human's true type, per planner: where a planner's
@@ -609,20 +613,26 @@ impl TypeTable {
                 .alias(o)
         };
         let t = col("time_to_complete").fill_nan(lit(NULL));
+        let verdict = crate::records::TRUE_TYPE_MOST_LIKELY;
+        let has_verdict = df.column(verdict).is_ok();
+        let mut aggs = vec![
+            len().alias("episodes"),
+            count("success"),
+            count("time_limit"),
+            count("collision"),
+            count("ramp_end"),
+            t.clone().count().alias("t_n"),
+            t.clone().mean().alias("t_mean"),
+            t.std(1).alias("t_std"),
+        ];
+        if has_verdict {
+            aggs.push(col(verdict).mean().alias("verdict"));
+        }
         let out = df
             .clone()
             .lazy()
             .group_by([col("planner"), col("human_type")])
-            .agg([
-                len().alias("episodes"),
-                count("success"),
-                count("time_limit"),
-                count("collision"),
-                count("ramp_end"),
-                t.clone().count().alias("t_n"),
-                t.clone().mean().alias("t_mean"),
-                t.std(1).alias("t_std"),
-            ])
+            .agg(aggs)
             .collect()?;
         let strs = |name: &str| -> PolarsResult<Vec<String>> {
             Ok(out
@@ -660,6 +670,11 @@ impl TypeTable {
             u("t_n")?,
         );
         let (t_mean, t_std) = (f("t_mean")?, f("t_std")?);
+        let verdicts = if has_verdict {
+            f("verdict")?
+        } else {
+            vec![f64::NAN; out.height()]
+        };
         let mut rows: Vec<TypeRow> = (0..out.height())
             .map(|i| TypeRow {
                 planner: planners[i].clone(),
@@ -674,6 +689,7 @@ impl TypeTable {
                     mean: t_mean[i],
                     std: t_std[i],
                 },
+                belief_names_type: verdicts[i],
             })
             .collect();
         let rank = |p: &str| {
@@ -720,6 +736,7 @@ impl TypeTable {
                 "Collision",
                 "Ramp end",
                 "Time (s)",
+                "Final belief names the type",
             ]
             .map(String::from)
             .to_vec(),
@@ -734,6 +751,11 @@ impl TypeTable {
                 pct(r.collisions, r.episodes),
                 pct(r.ramp_ends, r.episodes),
                 mean_std(r.time.mean, r.time.std),
+                if r.belief_names_type.is_finite() {
+                    format!("{:.1}%", 100.0 * r.belief_names_type)
+                } else {
+                    "-".to_string()
+                },
             ]);
         }
         rows
@@ -745,14 +767,14 @@ impl TypeTable {
     }
 
     /// CSV: scenario, planner, human_type, episodes, successes, stand_offs, collisions,
-    /// ramp_ends, time_mean, time_std.
+    /// ramp_ends, time_mean, time_std, belief_names_type.
     pub fn csv(&self) -> String {
         let mut s = String::from(
-            "scenario,planner,human_type,episodes,successes,stand_offs,collisions,ramp_ends,time_mean,time_std\n",
+            "scenario,planner,human_type,episodes,successes,stand_offs,collisions,ramp_ends,time_mean,time_std,belief_names_type\n",
         );
         for r in &self.rows {
             s.push_str(&format!(
-                "{},{},{},{},{},{},{},{},{},{}\n",
+                "{},{},{},{},{},{},{},{},{},{},{}\n",
                 self.scenario,
                 r.planner,
                 r.human_type,
@@ -762,7 +784,8 @@ impl TypeTable {
                 r.collisions,
                 r.ramp_ends,
                 r.time.mean,
-                r.time.std
+                r.time.std,
+                r.belief_names_type
             ));
         }
         s
@@ -880,10 +903,38 @@ mod tests {
         assert!((coop.time.mean - 5.0).abs() < 1e-12);
         assert_eq!(t.rows[0].collisions, 1);
         let md = t.markdown();
+        // Without the verdict column the belief's share is "-".
         assert!(
-            md.contains("| ours | cooperative | 3 | 66.7% | 33.3% | 0.0% | 0.0% |"),
+            md.contains(
+                "| ours | cooperative | 3 | 66.7% | 33.3% | 0.0% | 0.0% | 5.00 ± 1.41 | - |"
+            ),
             "{md}"
         );
+        // With it (from the belief columns): ours' three cooperative episodes name the type in
+        // two (the second's belief prefers neutral), idm has no belief.
+        let with = df!(
+            "planner" => ["ours", "ours", "ours", "idm", "ours"],
+            "human_type" => ["cooperative", "cooperative", "aggressive", "cooperative", "cooperative"],
+            "outcome" => ["success", "time_limit", "collision", "success", "success"],
+            "time_to_complete" => [Some(4.0), None, None, Some(7.0), Some(6.0)],
+            "belief_aggressive" => [Some(0.1), Some(0.2), Some(0.5), None, Some(0.3)],
+            "belief_neutral" => [Some(0.2), Some(0.5), Some(0.3), None, Some(0.3)],
+            "belief_cooperative" => [Some(0.7), Some(0.3), Some(0.2), None, Some(0.4)],
+        )
+        .unwrap();
+        let with = crate::records::with_belief_verdict(with).unwrap();
+        let v: Vec<Option<f64>> = with
+            .column(crate::records::TRUE_TYPE_MOST_LIKELY)
+            .unwrap()
+            .f64()
+            .unwrap()
+            .iter()
+            .collect();
+        assert_eq!(v, [Some(1.0), Some(0.0), Some(1.0), None, Some(1.0)]);
+        let t = TypeTable::new("intersection", &crate::records::without_beliefs(with)).unwrap();
+        assert!((t.rows[1].belief_names_type - 2.0 / 3.0).abs() < 1e-12);
+        assert_eq!(t.rows[0].belief_names_type, 1.0);
+        assert!(t.rows[2].belief_names_type.is_nan());
         assert!(
             t.csv()
                 .lines()

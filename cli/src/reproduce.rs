@@ -254,7 +254,9 @@ pub fn reproduce(plan: &Plan, backend: &Backend) -> anyhow::Result<Vec<ScenarioT
     for (scenario, files) in frames {
         let mut df: Option<beliefsteer_analysis::polars::prelude::DataFrame> = None;
         for f in files {
-            let part = records::without_beliefs(records::read_parquet(&f)?);
+            // Whether the final belief names the true type, before the belief columns go.
+            let part =
+                records::without_beliefs(records::with_belief_verdict(records::read_parquet(&f)?)?);
             df = Some(match df {
                 None => part,
                 Some(mut a) => {
