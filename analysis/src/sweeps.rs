@@ -261,88 +261,41 @@ pub struct PairedPoint {
     pub planner: String,
     pub point: u32,
     pub point_name: String,
-    pub pairs: usize,
-    /// Pairs in which only this point succeeded, and in which only the first point did.
-    pub only_this: u64,
-    pub only_first: u64,
-    /// Per metric of [`crate::tables::METRICS`]: this point's value less the first point's on
-    /// each pair where both are defined.
-    pub diffs: Vec<Vec<f64>>,
+    /// This point against the first.
+    pub pairing: crate::tables::Pairing,
 }
 
 /// Every point but the first of each (scenario, planner), paired with the first (the lowest
 /// point index present): the paired tests of `beliefsteer report`.
 pub fn paired_with_first_point(df: &DataFrame) -> PolarsResult<Vec<PairedPoint>> {
-    use std::collections::BTreeMap;
+    use crate::tables::{Pairing, per_trial_by};
     let scenario = df.column("scenario")?.str()?.clone();
     let planner = df.column("planner")?.str()?.clone();
     let point = df.column("point")?.u32()?.clone();
     let name = df.column("point_name")?.str()?.clone();
-    let seed = df.column("seed")?.cast(&DataType::UInt64)?;
-    let seed = seed.u64()?;
-    let trial = df.column("trial")?.cast(&DataType::UInt32)?;
-    let trial = trial.u32()?;
-    let success = df.column("success")?.bool()?.clone();
-    let metric_cols: Vec<Float64Chunked> = crate::tables::METRICS
-        .iter()
-        .map(|(c, ..)| df.column(c).and_then(|c| c.f64().cloned()))
-        .collect::<PolarsResult<_>>()?;
-    type Trials = BTreeMap<(u64, u32), (bool, Vec<f64>)>;
-    // (scenario, planner) -> point -> (name, trials)
-    let mut by: BTreeMap<(String, String), BTreeMap<u32, (String, Trials)>> = BTreeMap::new();
-    for i in 0..df.height() {
-        let (Some(sc), Some(pl), Some(pt), Some(sd), Some(tr)) = (
-            scenario.get(i),
-            planner.get(i),
-            point.get(i),
-            seed.get(i),
-            trial.get(i),
-        ) else {
-            continue;
-        };
-        let values = metric_cols
-            .iter()
-            .map(|c| c.get(i).unwrap_or(f64::NAN))
-            .collect();
-        by.entry((sc.to_string(), pl.to_string()))
-            .or_default()
-            .entry(pt)
-            .or_insert_with(|| (name.get(i).unwrap_or("").to_string(), BTreeMap::new()))
-            .1
-            .insert((sd, tr), (success.get(i).unwrap_or(false), values));
-    }
+    let groups = per_trial_by(df, |i| {
+        Some((
+            scenario.get(i)?.to_string(),
+            planner.get(i)?.to_string(),
+            point.get(i)?,
+            name.get(i)?.to_string(),
+        ))
+    })?;
     let mut out = Vec::new();
-    for ((sc, pl), points) in by {
-        let mut it = points.into_iter();
-        let Some((_, (_, first))) = it.next() else {
-            continue;
-        };
-        for (pt, (point_name, trials)) in it {
-            let mut p = PairedPoint {
+    // The first point of the current (scenario, planner): its key and its trials.
+    type Key = (String, String, u32, String);
+    let mut first: Option<(&Key, &crate::tables::PerTrial)> = None;
+    for (key, trials) in &groups {
+        let (sc, pl, pt, point_name) = key;
+        match first {
+            Some(((s0, p0, _, _), reference)) if s0 == sc && p0 == pl => out.push(PairedPoint {
                 scenario: sc.clone(),
                 planner: pl.clone(),
-                point: pt,
-                point_name,
-                pairs: 0,
-                only_this: 0,
-                only_first: 0,
-                diffs: vec![Vec::new(); crate::tables::METRICS.len()],
-            };
-            for (key, (s_this, m_this)) in &trials {
-                let Some((s_first, m_first)) = first.get(key) else {
-                    continue;
-                };
-                p.pairs += 1;
-                p.only_this += u64::from(*s_this && !*s_first);
-                p.only_first += u64::from(!*s_this && *s_first);
-                for (k, d) in p.diffs.iter_mut().enumerate() {
-                    let x = m_this[k] - m_first[k];
-                    if x.is_finite() {
-                        d.push(x);
-                    }
-                }
-            }
-            out.push(p);
+                point: *pt,
+                point_name: point_name.clone(),
+                pairing: Pairing::of(trials, reference),
+            }),
+            _ => first = Some((key, trials)),
         }
     }
     Ok(out)

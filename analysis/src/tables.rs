@@ -109,6 +109,38 @@ pub const PAPER_INTERSECTION: PaperTable = PaperTable {
     ],
 };
 
+/// A column of `df` as u64 (nulls as 0).
+fn u64_column(df: &DataFrame, name: &str) -> PolarsResult<Vec<u64>> {
+    Ok(df
+        .column(name)?
+        .cast(&DataType::UInt64)?
+        .u64()?
+        .iter()
+        .map(|x| x.unwrap_or(0))
+        .collect())
+}
+
+/// A column of `df` as f64 (nulls as NaN).
+fn f64_column(df: &DataFrame, name: &str) -> PolarsResult<Vec<f64>> {
+    Ok(df
+        .column(name)?
+        .cast(&DataType::Float64)?
+        .f64()?
+        .iter()
+        .map(|x| x.unwrap_or(f64::NAN))
+        .collect())
+}
+
+/// A text column of `df` (nulls as "").
+fn str_column(df: &DataFrame, name: &str) -> PolarsResult<Vec<String>> {
+    Ok(df
+        .column(name)?
+        .str()?
+        .iter()
+        .map(|x| x.unwrap_or("").to_string())
+        .collect())
+}
+
 /// Per-planner statistics of one scenario's records, by a polars group-by (planners in
 /// [`PLANNER_ORDER`], others after in name order).
 pub fn planner_stats(df: &DataFrame) -> PolarsResult<Vec<PlannerStats>> {
@@ -134,24 +166,8 @@ pub fn planner_stats(df: &DataFrame) -> PolarsResult<Vec<PlannerStats>> {
         .sort(["planner"], SortMultipleOptions::default())
         .collect()?;
     let planners = out.column("planner")?.str()?.clone();
-    let u = |name: &str| -> PolarsResult<Vec<u64>> {
-        Ok(out
-            .column(name)?
-            .cast(&DataType::UInt64)?
-            .u64()?
-            .iter()
-            .map(|x| x.unwrap_or(0))
-            .collect())
-    };
-    let f = |name: &str| -> PolarsResult<Vec<f64>> {
-        Ok(out
-            .column(name)?
-            .cast(&DataType::Float64)?
-            .f64()?
-            .iter()
-            .map(|x| x.unwrap_or(f64::NAN))
-            .collect())
-    };
+    let u = |name: &str| u64_column(&out, name);
+    let f = |name: &str| f64_column(&out, name);
     let episodes = u("episodes")?;
     let successes = u("successes")?;
     let mut per_metric = Vec::new();
@@ -193,25 +209,14 @@ pub fn planner_stats(df: &DataFrame) -> PolarsResult<Vec<PlannerStats>> {
     Ok(stats)
 }
 
-/// One planner paired with `ours` on the trials both ran (same seed and trial: the same start).
-#[derive(Debug, Clone, PartialEq)]
-pub struct PairedWithOurs {
-    pub planner: String,
-    /// Trials both ran.
-    pub pairs: usize,
-    /// Pairs in which only this planner succeeded, and in which only `ours` did.
-    pub only_this: u64,
-    pub only_ours: u64,
-    /// Per metric (in the order of [`METRICS`]): this planner's value less `ours`' on each pair
-    /// where both are defined (the time to complete: where both completed).
-    pub diffs: Vec<Vec<f64>>,
-}
+/// Per trial `(seed, trial)`: success and the metrics of [`METRICS`] (NaN where undefined).
+pub type PerTrial = BTreeMap<(u64, u32), (bool, Vec<f64>)>;
 
-/// Per trial `(seed, trial)`: success and the metrics (NaN where undefined) of one planner.
-type PerTrial = BTreeMap<(u64, u32), (bool, Vec<f64>)>;
-
-fn per_trial(df: &DataFrame) -> PolarsResult<BTreeMap<String, PerTrial>> {
-    let planner = df.column("planner")?.str()?.clone();
+/// The rows of `df` by trial, grouped by `key` (a row's group; `None` leaves the row out).
+pub fn per_trial_by<K: Ord>(
+    df: &DataFrame,
+    key: impl Fn(usize) -> Option<K>,
+) -> PolarsResult<BTreeMap<K, PerTrial>> {
     let seed = df.column("seed")?.cast(&DataType::UInt64)?;
     let seed = seed.u64()?;
     let trial = df.column("trial")?.cast(&DataType::UInt32)?;
@@ -221,56 +226,88 @@ fn per_trial(df: &DataFrame) -> PolarsResult<BTreeMap<String, PerTrial>> {
     for (m, ..) in METRICS {
         metrics.push(df.column(m)?.cast(&DataType::Float64)?.f64()?.clone());
     }
-    let mut out: BTreeMap<String, PerTrial> = BTreeMap::new();
+    let mut out: BTreeMap<K, PerTrial> = BTreeMap::new();
     for i in 0..df.height() {
-        let (Some(p), Some(s), Some(t)) = (planner.get(i), seed.get(i), trial.get(i)) else {
+        let (Some(k), Some(s), Some(t)) = (key(i), seed.get(i), trial.get(i)) else {
             continue;
         };
         let values = metrics
             .iter()
             .map(|c| c.get(i).unwrap_or(f64::NAN))
             .collect();
-        out.entry(p.to_string())
+        out.entry(k)
             .or_default()
             .insert((s, t), (success.get(i).unwrap_or(false), values));
     }
     Ok(out)
 }
 
-fn paired_with_ours(df: &DataFrame, stats: &[PlannerStats]) -> PolarsResult<Vec<PairedWithOurs>> {
-    let all = per_trial(df)?;
-    let Some(ours) = all.get("ours") else {
-        return Ok(Vec::new());
-    };
-    let mut out = Vec::new();
-    for st in stats.iter().filter(|s| s.planner != "ours") {
-        let Some(this) = all.get(&st.planner) else {
-            continue;
-        };
-        let mut paired = PairedWithOurs {
-            planner: st.planner.clone(),
+/// Two runs of the same trials (same seed and trial: the same start, human and noise) compared
+/// pair by pair: what the paired tests read.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Pairing {
+    /// Trials both ran.
+    pub pairs: usize,
+    /// Pairs in which only this run succeeded, and in which only the other did.
+    pub only_this: u64,
+    pub only_other: u64,
+    /// Per metric (in the order of [`METRICS`]): this run's value less the other's on each pair
+    /// where both are defined (the time to complete: where both completed).
+    pub diffs: Vec<Vec<f64>>,
+}
+
+impl Pairing {
+    /// `this` against `other` on the trials both ran.
+    pub fn of(this: &PerTrial, other: &PerTrial) -> Self {
+        let mut p = Self {
             pairs: 0,
             only_this: 0,
-            only_ours: 0,
+            only_other: 0,
             diffs: vec![Vec::new(); METRICS.len()],
         };
         for (key, (s_this, m_this)) in this {
-            let Some((s_ours, m_ours)) = ours.get(key) else {
+            let Some((s_other, m_other)) = other.get(key) else {
                 continue;
             };
-            paired.pairs += 1;
-            paired.only_this += u64::from(*s_this && !*s_ours);
-            paired.only_ours += u64::from(!*s_this && *s_ours);
-            for (k, d) in paired.diffs.iter_mut().enumerate() {
-                let x = m_this[k] - m_ours[k];
+            p.pairs += 1;
+            p.only_this += u64::from(*s_this && !*s_other);
+            p.only_other += u64::from(!*s_this && *s_other);
+            for (k, d) in p.diffs.iter_mut().enumerate() {
+                let x = m_this[k] - m_other[k];
                 if x.is_finite() {
                     d.push(x);
                 }
             }
         }
-        out.push(paired);
+        p
     }
-    Ok(out)
+}
+
+/// One planner paired with `ours` on the trials both ran.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PairedWithOurs {
+    pub planner: String,
+    /// This planner against `ours`.
+    pub pairing: Pairing,
+}
+
+fn paired_with_ours(df: &DataFrame, stats: &[PlannerStats]) -> PolarsResult<Vec<PairedWithOurs>> {
+    let planner = df.column("planner")?.str()?.clone();
+    let all = per_trial_by(df, |i| planner.get(i).map(str::to_string))?;
+    let Some(ours) = all.get("ours") else {
+        return Ok(Vec::new());
+    };
+    Ok(stats
+        .iter()
+        .filter(|s| s.planner != "ours")
+        .filter_map(|st| {
+            let this = all.get(&st.planner)?;
+            Some(PairedWithOurs {
+                planner: st.planner.clone(),
+                pairing: Pairing::of(this, ours),
+            })
+        })
+        .collect())
 }
 
 /// One scenario's table.
@@ -442,7 +479,9 @@ impl ScenarioTable {
         };
         let mut row = vec!["Success (McNemar exact, paired)".to_string()];
         for s in &others {
-            row.push(cell(s, &|p| mcnemar_exact(p.only_this, p.only_ours)));
+            row.push(cell(s, &|p| {
+                mcnemar_exact(p.pairing.only_this, p.pairing.only_other)
+            }));
         }
         rows.push(row);
         for k in 0..METRICS.len() {
@@ -452,14 +491,14 @@ impl ScenarioTable {
             ] {
                 let mut row = vec![format!("{} ({test})", self.label(k))];
                 for s in &others {
-                    row.push(cell(s, &|p| f(&p.diffs[k])));
+                    row.push(cell(s, &|p| f(&p.pairing.diffs[k])));
                 }
                 rows.push(row);
             }
         }
         let mut row = vec!["Pairs (same trials)".to_string()];
         for s in &others {
-            row.push(paired(s).map_or("-".to_string(), |p| p.pairs.to_string()));
+            row.push(paired(s).map_or("-".to_string(), |p| p.pairing.pairs.to_string()));
         }
         rows.push(row);
         rows
@@ -528,7 +567,11 @@ impl ScenarioTable {
                 })
                 .unwrap_or_default();
             let mc = paired
-                .map(|q| mcnemar_exact(q.only_this, q.only_ours).p_value.to_string())
+                .map(|q| {
+                    mcnemar_exact(q.pairing.only_this, q.pairing.only_other)
+                        .p_value
+                        .to_string()
+                })
                 .unwrap_or_default();
             s.push_str(&format!(
                 "{},this run,{},success_rate,{},{},,{lo},{hi},{p},{mc},\n",
@@ -544,8 +587,10 @@ impl ScenarioTable {
                     .unwrap_or_default();
                 let (pt, pw) = paired.map_or((String::new(), String::new()), |q| {
                     (
-                        paired_t_test(&q.diffs[k]).p_value.to_string(),
-                        wilcoxon_signed_rank(&q.diffs[k]).p_value.to_string(),
+                        paired_t_test(&q.pairing.diffs[k]).p_value.to_string(),
+                        wilcoxon_signed_rank(&q.pairing.diffs[k])
+                            .p_value
+                            .to_string(),
                     )
                 });
                 s.push_str(&format!(
@@ -634,32 +679,9 @@ impl TypeTable {
             .group_by([col("planner"), col("human_type")])
             .agg(aggs)
             .collect()?;
-        let strs = |name: &str| -> PolarsResult<Vec<String>> {
-            Ok(out
-                .column(name)?
-                .str()?
-                .iter()
-                .map(|x| x.unwrap_or("").to_string())
-                .collect())
-        };
-        let u = |name: &str| -> PolarsResult<Vec<u64>> {
-            Ok(out
-                .column(name)?
-                .cast(&DataType::UInt64)?
-                .u64()?
-                .iter()
-                .map(|x| x.unwrap_or(0))
-                .collect())
-        };
-        let f = |name: &str| -> PolarsResult<Vec<f64>> {
-            Ok(out
-                .column(name)?
-                .cast(&DataType::Float64)?
-                .f64()?
-                .iter()
-                .map(|x| x.unwrap_or(f64::NAN))
-                .collect())
-        };
+        let strs = |name: &str| str_column(&out, name);
+        let u = |name: &str| u64_column(&out, name);
+        let f = |name: &str| f64_column(&out, name);
         let (planners, types) = (strs("planner")?, strs("human_type")?);
         let (episodes, success, limit, collision, ramp, t_n) = (
             u("episodes")?,
@@ -845,11 +867,11 @@ mod tests {
         .unwrap();
         let t = ScenarioTable::new("merge", &df).unwrap();
         assert_eq!(t.paired.len(), 1);
-        let p = &t.paired[0];
+        let p = &t.paired[0].pairing;
         // (1, 0), (1, 1), (1, 2) are pairs; idm (3, 0) and ours (2, 0) have no partner.
         assert_eq!(p.pairs, 3);
         // Trial 2: only idm succeeded; trials 0 and 1: only ours.
-        assert_eq!((p.only_this, p.only_ours), (1, 2));
+        assert_eq!((p.only_this, p.only_other), (1, 2));
         // Time: no trial where both completed; gap: idm - ours per trial 0, 1, 2.
         assert!(p.diffs[0].is_empty());
         assert_eq!(p.diffs[1], vec![1.0, 0.5, -1.5]);

@@ -407,25 +407,26 @@ pub fn paired_table(rows: &[PairedPoint]) -> (String, String) {
         "scenario,planner,point,pairs,only_this,only_first,p_mcnemar,time_diff_mean,time_diff_n,p_time_paired_t,p_time_wilcoxon,gap_diff_mean,gap_diff_n,p_gap_paired_t,p_gap_wilcoxon\n",
     );
     for r in rows {
-        let mc = mcnemar_exact(r.only_this, r.only_first);
+        let q = &r.pairing;
+        let mc = mcnemar_exact(q.only_this, q.only_other);
         let _ = write!(
             md,
             "| {} | {} | {} | {} | {} / {} | {} |",
             r.scenario,
             r.planner,
             r.point_name,
-            r.pairs,
-            r.only_this,
-            r.only_first,
+            q.pairs,
+            q.only_this,
+            q.only_other,
             p(&mc)
         );
         let _ = write!(
             csv,
             "{},{},{},{},{},{},{}",
-            r.scenario, r.planner, r.point_name, r.pairs, r.only_this, r.only_first, mc.p_value
+            r.scenario, r.planner, r.point_name, q.pairs, q.only_this, q.only_other, mc.p_value
         );
         for k in [0, 1] {
-            let d = &r.diffs[k];
+            let d = &q.diffs[k];
             let s = Summary::of(d.iter().copied());
             let (t, w) = (paired_t_test(d), wilcoxon_signed_rank(d));
             let mean = if s.mean.is_finite() {
