@@ -19,6 +19,14 @@
 //! are recorded for the episodes an invocation runs: resuming with `--traces` a run that was
 //! started without it keeps traces of the remaining episodes only (the command says how many
 //! are missing).
+//!
+//! `OUT/reproduce.json` fingerprints what the recorded episodes ran with: each scenario's file
+//! and each planner's parameters (its planner-file table and the mode library it reads). A run
+//! into an `OUT` whose records came from another file or other parameters (a changed
+//! `--planner-config`, or a newer build whose built-in files differ) is refused with a usage
+//! error that names what differs, instead of mixing the two in one table; scenarios and planners
+//! new to `OUT` are added. Records from before the fingerprints existed are resumed with a
+//! warning.
 
 use crate::resume::{self, Committer, Group};
 use anyhow::Context as _;
@@ -57,6 +65,100 @@ pub struct Plan {
 
 fn group_name(s: ScenarioKind, p: PlannerKind) -> String {
     format!("{}-{}", s.name(), p.name())
+}
+
+/// FNV-1a of `text`, as 16 hex digits.
+fn fingerprint(text: &str) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in text.bytes() {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x100_0000_01b3);
+    }
+    format!("{h:016x}")
+}
+
+/// What a planner's episodes depend on in the planner configuration (its table and, for the
+/// planners with a belief, the mode library), fingerprinted from their `Debug` form (every f64
+/// printed to round trip).
+fn planner_fingerprint(config: &PlannerConfig, p: PlannerKind) -> String {
+    let lib = &config.library;
+    fingerprint(&match p {
+        PlannerKind::Idm => String::from("idm"),
+        PlannerKind::Ours
+        | PlannerKind::OursNoprobe
+        | PlannerKind::OursNocvar
+        | PlannerKind::OursFlat => format!("{:?}{lib:?}", config.ours),
+        PlannerKind::ApIh => format!("{:?}{lib:?}", config.ap_ih),
+        PlannerKind::CcMpc => format!("{:?}{lib:?}", config.cc_mpc),
+        PlannerKind::ApMp => format!("{:?}{lib:?}", config.ap_mp),
+        PlannerKind::Cei => format!("{:?}", config.cei),
+    })
+}
+
+/// Checks `OUT/reproduce.json` against this plan (module docs) and writes it back with this
+/// plan's scenarios and planners added.
+fn check_manifest(plan: &Plan) -> anyhow::Result<()> {
+    let path = plan.out.join("reproduce.json");
+    let mut have: BTreeMap<String, BTreeMap<String, String>> = if path.is_file() {
+        let text = std::fs::read_to_string(&path).with_context(|| path.display().to_string())?;
+        serde_json::from_str(&text)
+            .with_context(|| format!("{}: not a reproduce manifest", path.display()))?
+    } else {
+        if plan.out.join("records").is_dir() || plan.out.join("parts").is_dir() {
+            eprintln!(
+                "{}: records from before reproduce fingerprinted its configuration; resuming them \
+                 unchecked",
+                plan.out.display()
+            );
+        }
+        BTreeMap::new()
+    };
+    let want = [
+        (
+            "scenarios",
+            plan.scenarios
+                .iter()
+                .map(|s| (s.name().to_string(), fingerprint(s.builtin_text())))
+                .collect::<Vec<_>>(),
+        ),
+        (
+            "planners",
+            plan.planners
+                .iter()
+                .map(|&p| (p.name().to_string(), planner_fingerprint(&plan.config, p)))
+                .collect(),
+        ),
+    ];
+    for (section, entries) in &want {
+        let known = have.entry(section.to_string()).or_default();
+        for (name, print) in entries {
+            match known.get(name) {
+                Some(old) if old != print => {
+                    let what = if *section == "scenarios" {
+                        format!(
+                            "the {name} scenario's episodes came from another scenario file (a build with other built-in files)"
+                        )
+                    } else {
+                        format!(
+                            "the {name} episodes ran with other planner parameters (its planner-file table or the mode library)"
+                        )
+                    };
+                    return Err(crate::UsageError(format!(
+                        "{}: {what}: give this run its own --out",
+                        plan.out.display()
+                    ))
+                    .into());
+                }
+                Some(_) => {}
+                None => {
+                    known.insert(name.clone(), print.clone());
+                }
+            }
+        }
+    }
+    let text = serde_json::to_string_pretty(&have)? + "\n";
+    beliefsteer::output::write_atomic(&path, text.as_bytes())?;
+    Ok(())
 }
 
 /// The recorded trials of each group, read from its parts and consolidated file.
@@ -110,6 +212,7 @@ impl resume::Pending for Uncommitted<'_> {
 pub fn reproduce(plan: &Plan, backend: &Backend) -> anyhow::Result<Vec<ScenarioTable>> {
     std::fs::create_dir_all(&plan.out)
         .with_context(|| format!("cannot create {}", plan.out.display()))?;
+    check_manifest(plan)?;
     let mut jobs = Vec::new();
     let mut per_scenario: BTreeMap<ScenarioKind, (u64, u64)> = BTreeMap::new();
     for &s in &plan.scenarios {

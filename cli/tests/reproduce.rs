@@ -294,3 +294,75 @@ fn an_interrupted_reproduction_resumes_to_the_same_tables() {
     }
     check_figures(cut.path(), &recs);
 }
+
+/// Records made with other planner parameters are not mixed into a run: a changed planner file
+/// is refused with a usage error naming the planner, the same one resumes, and a planner new to
+/// the directory is added.
+#[test]
+fn a_changed_configuration_is_refused_not_mixed() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let run = |planners: &str, config: Option<&Path>| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_beliefsteer"));
+        c.args([
+            "reproduce",
+            "--trials",
+            "1",
+            "--scenario",
+            "merge",
+            "--planners",
+            planners,
+        ])
+        .args(["--backend", "cpu", "--no-figures", "--out"])
+        .arg(&out)
+        .env("XDG_RUNTIME_DIR", std::env::temp_dir());
+        if let Some(f) = config {
+            c.arg("--planner-config").arg(f);
+        }
+        c.output().unwrap()
+    };
+    let first = run("idm,ours", None);
+    assert!(
+        first.status.success(),
+        "{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
+    let manifest = std::fs::read_to_string(out.join("reproduce.json")).unwrap();
+    assert!(
+        manifest.contains("\"ours\"") && manifest.contains("\"merge\""),
+        "{manifest}"
+    );
+    // Another alpha for ours: refused, naming ours and what to do, and nothing is written.
+    let file = dir.path().join("planner.toml");
+    std::fs::write(&file, "[ours]\nalpha = 0.1\n").unwrap();
+    let before = std::fs::read(out.join("records/merge-ours.parquet")).unwrap();
+    let refused = run("ours", Some(&file));
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert_eq!(refused.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("the ours episodes ran with other planner parameters"),
+        "{err}"
+    );
+    assert!(err.contains("its own --out"), "{err}");
+    assert_eq!(
+        std::fs::read(out.join("records/merge-ours.parquet")).unwrap(),
+        before
+    );
+    // The other planners' parameters do not matter to idm's episodes, and a planner new to the
+    // directory is added to the manifest.
+    let more = run("idm,cc-mpc", Some(&file));
+    assert!(
+        more.status.success(),
+        "{}",
+        String::from_utf8_lossy(&more.stderr)
+    );
+    let manifest = std::fs::read_to_string(out.join("reproduce.json")).unwrap();
+    assert!(manifest.contains("\"cc-mpc\""), "{manifest}");
+    // The original configuration resumes.
+    let again = run("idm,ours", None);
+    assert!(
+        again.status.success(),
+        "{}",
+        String::from_utf8_lossy(&again.stderr)
+    );
+}
