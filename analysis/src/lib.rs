@@ -180,11 +180,19 @@ pub fn paired_t_test(diffs: &[f64]) -> TestResult {
 /// Two-sided Wilcoxon signed-rank test of the paired differences `diffs` against a symmetric
 /// distribution about zero. Zero differences are dropped (Wilcoxon's convention) and tied
 /// absolute differences share their average rank. With at most 50 non-zero differences and no
-/// ties the p-value is exact (the null distribution of the rank sum by counting); otherwise it
+/// ties the p-value is exact (the null distribution of the rank sum by counting; scipy 1.11
+/// switches to the normal approximation when zeros were dropped, this does not); otherwise it
 /// is the normal approximation with the tie correction of the variance and a continuity
-/// correction of 1/2. The statistic is `min(W+, W-)`, as scipy reports it. No non-zero
-/// difference gives statistic 0 and p = 1.
+/// correction of 1/2 (none when the rank sum is at its mean). The statistic is `min(W+, W-)`,
+/// as scipy reports it. Differences that are all zero give statistic 0 and p = 1; no (finite)
+/// difference at all gives NaN.
 pub fn wilcoxon_signed_rank(diffs: &[f64]) -> TestResult {
+    if !diffs.iter().any(|x| x.is_finite()) {
+        return TestResult {
+            statistic: f64::NAN,
+            p_value: f64::NAN,
+        };
+    }
     let mut d: Vec<f64> = diffs
         .iter()
         .copied()
@@ -238,7 +246,12 @@ pub fn wilcoxon_signed_rank(diffs: &[f64]) -> TestResult {
         let mean = nf * (nf + 1.0) / 4.0;
         let var = (nf * (nf + 1.0) * (2.0 * nf + 1.0) - 0.5 * ties) / 24.0;
         let diff = w - mean;
-        let z = (diff - 0.5 * diff.signum()) / var.sqrt();
+        let correction = if diff == 0.0 {
+            0.0
+        } else {
+            0.5 * diff.signum()
+        };
+        let z = (diff - correction) / var.sqrt();
         erfc(z.abs() / SQRT_2)
     };
     TestResult {
@@ -438,6 +451,12 @@ mod tests {
         assert_eq!(w.statistic, 1082.0);
         assert!(close(w.p_value, 0.009_937_274_243_628_055, 1e-10), "{w:?}");
         assert_eq!(wilcoxon_signed_rank(&[0.0, 0.0]).p_value, 1.0);
+        // The rank sum at its mean: no continuity correction, p = 1 (scipy: statistic 5, p 1).
+        let w = wilcoxon_signed_rank(&[1.0, -1.0, 2.0, -2.0]);
+        assert_eq!((w.statistic, w.p_value), (5.0, 1.0));
+        // Nothing to test is not "no difference".
+        assert!(wilcoxon_signed_rank(&[]).p_value.is_nan());
+        assert!(wilcoxon_signed_rank(&[f64::NAN]).p_value.is_nan());
     }
 
     #[test]

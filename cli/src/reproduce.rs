@@ -21,7 +21,8 @@
 //! are missing).
 //!
 //! `OUT/reproduce.json` fingerprints what the recorded episodes ran with: each scenario's file
-//! and each planner's parameters (its planner-file table and the mode library it reads). A run
+//! and each planner's parameters (its planner-file table, the mode library it reads and, for the
+//! planners that evaluate, the evaluator backend). A run
 //! into an `OUT` whose records came from another file or other parameters (a changed
 //! `--planner-config`, or a newer build whose built-in files differ) is refused with a usage
 //! error that names what differs, instead of mixing the two in one table; scenarios and planners
@@ -77,27 +78,31 @@ fn fingerprint(text: &str) -> String {
     format!("{h:016x}")
 }
 
-/// What a planner's episodes depend on in the planner configuration (its table and, for the
-/// planners with a belief, the mode library), fingerprinted from their `Debug` form (every f64
-/// printed to round trip).
-fn planner_fingerprint(config: &PlannerConfig, p: PlannerKind) -> String {
+/// What a planner's episodes depend on: its table of the planner configuration and, for the
+/// planners with a belief, the mode library, fingerprinted from their `Debug` form (every f64
+/// printed to round trip), and for the planners that evaluate, the evaluator backend (`cpu` and
+/// `wgpu` agree within tolerances, not bit for bit).
+fn planner_fingerprint(config: &PlannerConfig, p: PlannerKind, backend: &Backend) -> String {
     let lib = &config.library;
-    fingerprint(&match p {
-        PlannerKind::Idm => String::from("idm"),
-        PlannerKind::Ours
-        | PlannerKind::OursNoprobe
-        | PlannerKind::OursNocvar
-        | PlannerKind::OursFlat => format!("{:?}{lib:?}", config.ours),
-        PlannerKind::ApIh => format!("{:?}{lib:?}", config.ap_ih),
-        PlannerKind::CcMpc => format!("{:?}{lib:?}", config.cc_mpc),
-        PlannerKind::ApMp => format!("{:?}{lib:?}", config.ap_mp),
-        PlannerKind::Cei => format!("{:?}", config.cei),
-    })
+    let evaluator = if p.evaluates() { backend.name() } else { "" };
+    fingerprint(
+        &(match p {
+            PlannerKind::Idm => String::from("idm"),
+            PlannerKind::Ours
+            | PlannerKind::OursNoprobe
+            | PlannerKind::OursNocvar
+            | PlannerKind::OursFlat => format!("{:?}{lib:?}", config.ours),
+            PlannerKind::ApIh => format!("{:?}{lib:?}", config.ap_ih),
+            PlannerKind::CcMpc => format!("{:?}{lib:?}", config.cc_mpc),
+            PlannerKind::ApMp => format!("{:?}{lib:?}", config.ap_mp),
+            PlannerKind::Cei => format!("{:?}", config.cei),
+        } + evaluator),
+    )
 }
 
 /// Checks `OUT/reproduce.json` against this plan (module docs) and writes it back with this
 /// plan's scenarios and planners added.
-fn check_manifest(plan: &Plan) -> anyhow::Result<()> {
+fn check_manifest(plan: &Plan, backend: &Backend) -> anyhow::Result<()> {
     let path = plan.out.join("reproduce.json");
     let mut have: BTreeMap<String, BTreeMap<String, String>> = if path.is_file() {
         let text = std::fs::read_to_string(&path).with_context(|| path.display().to_string())?;
@@ -125,7 +130,10 @@ fn check_manifest(plan: &Plan) -> anyhow::Result<()> {
             "planners",
             plan.planners
                 .iter()
-                .map(|&p| (p.name().to_string(), planner_fingerprint(&plan.config, p)))
+                .map(|&p| {
+                    let print = planner_fingerprint(&plan.config, p, backend);
+                    (p.name().to_string(), print)
+                })
                 .collect(),
         ),
     ];
@@ -140,7 +148,7 @@ fn check_manifest(plan: &Plan) -> anyhow::Result<()> {
                         )
                     } else {
                         format!(
-                            "the {name} episodes ran with other planner parameters (its planner-file table or the mode library)"
+                            "the {name} episodes ran with other planner parameters (its planner-file table or the mode library) or on another evaluator backend"
                         )
                     };
                     return Err(crate::UsageError(format!(
@@ -212,7 +220,7 @@ impl resume::Pending for Uncommitted<'_> {
 pub fn reproduce(plan: &Plan, backend: &Backend) -> anyhow::Result<Vec<ScenarioTable>> {
     std::fs::create_dir_all(&plan.out)
         .with_context(|| format!("cannot create {}", plan.out.display()))?;
-    check_manifest(plan)?;
+    check_manifest(plan, backend)?;
     let mut jobs = Vec::new();
     let mut per_scenario: BTreeMap<ScenarioKind, (u64, u64)> = BTreeMap::new();
     for &s in &plan.scenarios {

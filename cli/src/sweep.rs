@@ -401,7 +401,7 @@ pub fn paired_table(rows: &[PairedPoint]) -> (String, String) {
     use beliefsteer_analysis::tables::format_p_value as p;
     use beliefsteer_analysis::{Summary, mcnemar_exact, paired_t_test, wilcoxon_signed_rank};
     let mut md = String::from(
-        "| scenario | planner | point | pairs | succeeded only here / only at p000 | McNemar p | time diff (s) | paired t p | Wilcoxon p | gap diff (m) | paired t p | Wilcoxon p |\n|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+        "| scenario | planner | point | pairs | succeeded only here / only at the first point | McNemar p | time diff (s) | paired t p | Wilcoxon p | gap diff (m) | paired t p | Wilcoxon p |\n|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     let mut csv = String::from(
         "scenario,planner,point,pairs,only_this,only_first,p_mcnemar,time_diff_mean,time_diff_n,p_time_paired_t,p_time_wilcoxon,gap_diff_mean,gap_diff_n,p_gap_paired_t,p_gap_wilcoxon\n",
@@ -659,7 +659,7 @@ pub fn report(dir: &Path) -> anyhow::Result<(String, Vec<PathBuf>, usize)> {
     beliefsteer::output::write_atomic(&out.join("paired.csv"), paired_csv.as_bytes())?;
     let figs = plots(&rows, &keys, &out)?;
     let md = format!(
-        "{md}\nEvery point against the first (p000), paired on the same trials:\n\n{paired_md}"
+        "{md}\nEvery point against the first (p000), or the lowest point recorded, of its scenario and planner, paired on the same trials:\n\n{paired_md}"
     );
     Ok((md, figs, episodes))
 }

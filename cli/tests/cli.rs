@@ -250,6 +250,14 @@ fn inconsistent_risk_thresholds() {
         &["human.plan_step", "0.1", "divide the belief interval"],
     );
     assert_one_line(&out);
+    // A memory that is not a whole number of steps.
+    let f = edited(dir.path(), "memory = 2.0", "memory = 2.05");
+    let out = beliefsteer(&["run", "--config", &f], dir.path());
+    assert_usage_error(
+        &out,
+        &["human.memory", "2.05", "whole number of sim.dt (0.1 s)"],
+    );
+    assert_one_line(&out);
 }
 
 #[test]

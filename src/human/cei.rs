@@ -71,10 +71,10 @@
 //!   is `A u` with nothing subtracted (`A` = `human.max_accel`, 2.5 m/s^2 as in the original).
 //! * *The conflict* ([`ConflictBounds`]). In the merge the ramp runs beside the main lane, so
 //!   the ego's longitudinal coordinate is the human's (`Shared`, reach one car length: the
-//!   footprints overlap along the lane), and the ego only collides once it overlaps the lane
-//!   laterally; the driver predicts the ego's lateral position and weighs each belief instant's
-//!   risk by the probability that it is in the lane ([`LaneEntry`]; the original's lanes meet at
-//!   a point, so it has no lateral prediction). At the intersection the paths cross: the ego
+//!   footprints overlap along the lane), and the ego only collides once its footprint overlaps
+//!   the human's laterally; the driver predicts the ego's lateral position and weighs each
+//!   belief instant's risk by the probability that it is that far over ([`LaneEntry`]; the
+//!   original's lanes meet at a point, so it has no lateral prediction). At the intersection the paths cross: the ego
 //!   collides while both cars are in their zones of the conflict square (`Crossing`), and the
 //!   optimisation's smooth bounds shrink the interval outside the driver's zone with the
 //!   original's tanh steps. The fallback after a failed solve decides "ahead" by progress past

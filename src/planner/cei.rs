@@ -10,7 +10,9 @@
 //! driver cannot, so there it brakes and reports why. It sees the human as the human sees it:
 //! the other car's travelled distance, speed and net acceleration (with the scenario's sensor
 //! noise on the first two; `cei-merge` turns it off). Its command is `max_accel u` along its
-//! lane.
+//! lane. Its other parameters (horizon, belief rate, memory, saturation time, spreads) are the
+//! original's, not the scenario file's `[human]` values, which are the humans'; the shipped
+//! files keep the two equal.
 
 use super::{Observation, Plan, PlanStatus, Planner, PlannerContext};
 use crate::config::FieldError;

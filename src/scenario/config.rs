@@ -277,7 +277,7 @@ impl Common {
             "must be in (0, 70] m/s",
         )?;
         match &self.human {
-            Some(h) => Self::validate_human(h, &c),
+            Some(h) => Self::validate_human(h, self.sim.dt, &c),
             None => Ok(()),
         }
     }
@@ -292,7 +292,7 @@ impl Common {
         })
     }
 
-    fn validate_human(h: &HumanConfig, c: &Checker) -> Result<(), FieldError> {
+    fn validate_human(h: &HumanConfig, dt: f64, c: &Checker) -> Result<(), FieldError> {
         c.check(
             "human.horizon",
             h.horizon,
@@ -318,14 +318,15 @@ impl Common {
         c.check(
             "human.memory",
             h.memory,
-            h.memory > 0.0 && h.memory <= 10.0,
-            "must be in (0, 10] s",
+            h.memory > 0.0 && h.memory <= 10.0 && is_whole(h.memory / dt),
+            &format!("must be in (0, 10] s and a whole number of sim.dt ({dt} s)"),
         )?;
         c.check(
             "human.saturation_time",
             h.saturation_time,
-            (0.0..=30.0).contains(&h.saturation_time),
-            "must be in [0, 30] s",
+            (0.0..=30.0).contains(&h.saturation_time)
+                && (h.saturation_time == 0.0 || is_whole(h.saturation_time / dt)),
+            &format!("must be in [0, 30] s and a whole number of sim.dt ({dt} s)"),
         )?;
         c.check(
             "human.max_comfortable_accel",

@@ -92,7 +92,7 @@ pub struct Merge {
     /// The main lane (all humans drive it).
     pub main_lane: Lane,
     /// The conflict as the interacting human's CEI driver sees it: one shared axis, the ego
-    /// colliding within a car length once it overlaps the main lane laterally.
+    /// colliding within a car length once its footprint overlaps the human's laterally.
     pub cei: CeiConflict,
 }
 
@@ -208,8 +208,9 @@ impl Merge {
     }
 
     /// The conflict as the interacting human's CEI driver sees it: one shared axis, the ego
-    /// colliding within a car length of the human along it once its footprint overlaps the main
-    /// lane laterally (its lateral coordinate past `w - W`), predicted up to the lane's centre.
+    /// colliding within a car length of the human along it once its footprint overlaps the
+    /// human's laterally (its lateral coordinate past `w - W`; the human keeps the lane's centre),
+    /// its lateral position predicted up to the lane's centre.
     fn conflict(lane_width: f64, common: &Common) -> CeiConflict {
         CeiConflict {
             bounds: ConflictBounds::Shared {
