@@ -357,10 +357,6 @@ fn mean_std(mean: f64, std: f64) -> String {
 
 /// A p-value as the tables print it (`< 1e-16`, scientific below 0.001, `-` when undefined).
 pub fn format_p_value(t: &TestResult) -> String {
-    p_value(t)
-}
-
-fn p_value(t: &TestResult) -> String {
     if !t.p_value.is_finite() {
         "-".into()
     } else if t.p_value < 1e-16 {
@@ -457,7 +453,7 @@ impl ScenarioTable {
         let mut rows = vec![header];
         let mut success = vec!["Success (two-proportion z)".to_string()];
         for s in &others {
-            success.push(p_value(&two_proportion_z_test(
+            success.push(format_p_value(&two_proportion_z_test(
                 s.successes,
                 s.episodes,
                 ours.successes,
@@ -468,14 +464,17 @@ impl ScenarioTable {
         for k in 0..METRICS.len() {
             let mut row = vec![format!("{} (Welch t)", self.label(k))];
             for s in &others {
-                row.push(p_value(&welch_t_test(&s.metrics[k], &ours.metrics[k])));
+                row.push(format_p_value(&welch_t_test(
+                    &s.metrics[k],
+                    &ours.metrics[k],
+                )));
             }
             rows.push(row);
         }
         // The paired tests: every planner ran the same trials as ours.
         let paired = |s: &PlannerStats| self.paired.iter().find(|p| p.planner == s.planner);
         let cell = |s: &PlannerStats, f: &dyn Fn(&PairedWithOurs) -> TestResult| {
-            paired(s).map_or("-".to_string(), |p| p_value(&f(p)))
+            paired(s).map_or("-".to_string(), |p| format_p_value(&f(p)))
         };
         let mut row = vec!["Success (McNemar exact, paired)".to_string()];
         for s in &others {

@@ -263,7 +263,12 @@ pub fn cei_driver(
 /// the intersection): command acceleration `human.max_accel u`, nothing subtracted.
 pub fn cei_vehicle(common: &Common) -> crate::human::cei::PointMass {
     crate::human::cei::PointMass {
-        max_accel: common.human.as_ref().map_or(2.5, |h| h.max_accel),
+        max_accel: common
+            .human
+            .as_ref()
+            .map_or(crate::human::cei::PointMass::default().max_accel, |h| {
+                h.max_accel
+            }),
         quadratic: 0.0,
         constant: 0.0,
     }
