@@ -46,7 +46,8 @@
 //!   `cei-merge`): roads, the ego's dynamics, starts, rules, the humans they hold, the conflict
 //!   kinds.
 //! * [`sim`]: the world step, collisions, the paper's metrics.
-//! * [`belief`]: the ego's side of the human: the mode library, the filters, Algorithm 1.
+//! * [`belief`]: the ego's side of the human: the mode library and its identification from
+//!   recorded episodes, the filters, Algorithm 1.
 //! * [`risk`]: rollouts, costs, CVaR, `E[H]` and their gradients: the CPU evaluator.
 //! * [`gpu`]: the same evaluator in WGSL compute shaders (wgpu).
 //! * [`backend`]: evaluator selection and the lockstep batcher.
@@ -54,7 +55,8 @@
 //! * [`planner`]: the `Planner` trait, `ours` (Algorithm 2), its ablations, the baselines, and
 //!   `cei` (the ego driven by the CEI agent).
 //! * [`episode`]: the executor that runs a planner in the world: the loop, recorders, traces.
-//! * [`experiment`]: the batched runner, sweeps, belief confusion.
+//! * [`experiment`]: the batched runner, sweeps, belief confusion, identification episodes and
+//!   the probe-response diagnostic.
 
 #![allow(clippy::too_many_arguments)]
 

@@ -31,9 +31,107 @@ pub fn normal_interval_probability(mean: f64, sd: f64, lo: f64, hi: f64) -> f64 
     (normal_cdf((hi - mean) / sd) - normal_cdf((lo - mean) / sd)).max(0.0)
 }
 
+/// Minimises `f` from `x0` by the Nelder-Mead simplex method (reflection 1, expansion 2,
+/// contraction 1/2, shrink 1/2; the initial simplex steps `step` along each axis) until the
+/// simplex's values span less than `tol` or `max_evals` evaluations were spent. Returns the best
+/// point and its value. Non-finite values count as `+inf`, so `f` may refuse a region by
+/// returning NaN.
+pub fn nelder_mead(
+    mut f: impl FnMut(&[f64]) -> f64,
+    x0: &[f64],
+    step: f64,
+    tol: f64,
+    max_evals: usize,
+) -> (Vec<f64>, f64) {
+    let n = x0.len();
+    let mut eval = |x: &[f64]| {
+        let v = f(x);
+        if v.is_finite() { v } else { f64::INFINITY }
+    };
+    let mut simplex: Vec<(Vec<f64>, f64)> = Vec::with_capacity(n + 1);
+    simplex.push((x0.to_vec(), eval(x0)));
+    for i in 0..n {
+        let mut x = x0.to_vec();
+        x[i] += step;
+        let v = eval(&x);
+        simplex.push((x, v));
+    }
+    let mut evals = n + 1;
+    let point = |c: &[f64], d: &[f64], t: f64| -> Vec<f64> {
+        c.iter().zip(d).map(|(a, b)| a + t * (b - a)).collect()
+    };
+    while evals < max_evals {
+        simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
+        let (best, worst) = (simplex[0].1, simplex[n].1);
+        if (worst - best).abs() <= tol && worst.is_finite() {
+            break;
+        }
+        let mut c = vec![0.0; n];
+        for (x, _) in &simplex[..n] {
+            for (ci, xi) in c.iter_mut().zip(x) {
+                *ci += xi / n as f64;
+            }
+        }
+        let xr = point(&c, &simplex[n].0, -1.0);
+        let fr = eval(&xr);
+        evals += 1;
+        if fr < simplex[0].1 {
+            let xe = point(&c, &simplex[n].0, -2.0);
+            let fe = eval(&xe);
+            evals += 1;
+            simplex[n] = if fe < fr { (xe, fe) } else { (xr, fr) };
+        } else if fr < simplex[n - 1].1 {
+            simplex[n] = (xr, fr);
+        } else {
+            let (xc, fc) = if fr < simplex[n].1 {
+                let xc = point(&c, &xr, 0.5);
+                let v = eval(&xc);
+                (xc, v)
+            } else {
+                let xc = point(&c, &simplex[n].0, 0.5);
+                let v = eval(&xc);
+                (xc, v)
+            };
+            evals += 1;
+            if fc < simplex[n].1.min(fr) {
+                simplex[n] = (xc, fc);
+            } else {
+                let x_best = simplex[0].0.clone();
+                for s in simplex.iter_mut().skip(1) {
+                    s.0 = point(&x_best, &s.0, 0.5);
+                    s.1 = eval(&s.0);
+                }
+                evals += n;
+            }
+        }
+    }
+    simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
+    simplex.swap_remove(0)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn nelder_mead_finds_the_rosenbrock_minimum() {
+        let rosen = |x: &[f64]| (1.0 - x[0]).powi(2) + 100.0 * (x[1] - x[0] * x[0]).powi(2);
+        let (x, v) = nelder_mead(rosen, &[-1.2, 1.0], 0.5, 1e-14, 5000);
+        assert!(
+            (x[0] - 1.0).abs() < 1e-4 && (x[1] - 1.0).abs() < 1e-4,
+            "{x:?}"
+        );
+        assert!(v < 1e-8, "{v}");
+        // A refused region (NaN) is avoided: the minimum of x^2 over x > 0.5 is at its edge.
+        let (x, _) = nelder_mead(
+            |x: &[f64]| if x[0] > 0.5 { x[0] * x[0] } else { f64::NAN },
+            &[2.0],
+            0.3,
+            1e-12,
+            500,
+        );
+        assert!((x[0] - 0.5).abs() < 1e-3, "{x:?}");
+    }
 
     #[test]
     fn normal_cdf_reference_values() {

@@ -63,6 +63,8 @@ pub enum Stream {
     InitialCondition = 1,
     /// The ego's sensor noise on the other vehicles' states.
     SensorNoise = 2,
+    /// The exciting ego's probe sequence (identification data).
+    Excitation = 3,
 }
 
 /// A sequential reader over one counter-based stream `(trial, stream, step, 0..)`.

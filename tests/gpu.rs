@@ -388,7 +388,7 @@ fn edge_cases_agree_with_the_cpu() {
         let mut cases = random_cases(kind, 6, 30, 500, 0);
         for c in &mut cases {
             c.snapshot.human_v = 0.0;
-            c.snapshot.human_v_ref = -50.0;
+            c.snapshot.human_v_ref = -500.0;
         }
         compare(&ctx, &cpu, &cases, &format!("{kind:?} ties"));
         let gpu = GpuEvaluator::new(ctx.clone(), cpu.clone()).unwrap();

@@ -24,6 +24,9 @@ pub enum RecordsError {
 /// The prefix of the final-belief columns (`belief_cooperative`, ...).
 pub const BELIEF_PREFIX: &str = "belief_";
 
+/// The prefix of the decision-time belief columns (`decision_belief_cooperative`, ...).
+pub const DECISION_PREFIX: &str = "decision_belief_";
+
 /// The prefix of a scenario's own metric columns (`metric_entry_speed`, ...).
 pub const METRIC_PREFIX: &str = "metric_";
 
@@ -56,6 +59,7 @@ pub fn to_frame(records: &[EpisodeRecord]) -> PolarsResult<DataFrame> {
         "duration" => floats(|r| r.duration),
         "final_entropy" => floats(|r| r.final_entropy),
         "backend" => strings(|r| &r.backend),
+        "decision_time" => opts(|r| r.decision_time),
     )?;
     // The final belief, one column per intent (`belief_<intent>`, null where the planner has no
     // belief over it), the intents in the order first met.
@@ -76,6 +80,15 @@ pub fn to_frame(records: &[EpisodeRecord]) -> PolarsResult<DataFrame> {
             })
             .collect();
         df.with_column(Column::new(format!("{BELIEF_PREFIX}{name}").into(), v))?;
+        // The belief at the decision time, in the same intents (null without a decision).
+        let v: Vec<Option<f64>> = records
+            .iter()
+            .map(|r| {
+                let k = r.belief_intents.iter().position(|n| n == name)?;
+                r.decision_belief.get(k).copied()
+            })
+            .collect();
+        df.with_column(Column::new(format!("{DECISION_PREFIX}{name}").into(), v))?;
     }
     // The scenarios' own metric columns (`metric_<name>`, null where a record's scenario has no
     // such column), in the order first met.
@@ -234,32 +247,39 @@ pub fn keep_trials(df: DataFrame, seed: u64, trials: u32) -> PolarsResult<DataFr
         .collect()
 }
 
-/// The column [`with_belief_verdict`] adds.
+/// The columns [`with_belief_verdict`] adds: at the end and at the decision time.
 pub const TRUE_TYPE_MOST_LIKELY: &str = "true_type_most_likely";
+pub const TRUE_TYPE_AT_DECISION: &str = "true_type_at_decision";
 
-/// `df` with the column [`TRUE_TYPE_MOST_LIKELY`]: 1 where the final belief's most likely
+/// `df` with the columns [`TRUE_TYPE_MOST_LIKELY`] (from the final belief) and
+/// [`TRUE_TYPE_AT_DECISION`] (from the decision-time belief): 1 where that belief's most likely
 /// intent is the episode's true human type, 0 where another intent is, null where the record has
-/// no belief (a planner without one). A tie goes to the first intent in column order. Add it
-/// before [`without_beliefs`], which drops the belief columns it reads.
+/// no such belief (a planner without one; an episode without a decision). A tie goes to the
+/// first intent in column order. Add them before [`without_beliefs`], which drops the belief
+/// columns they read.
 pub fn with_belief_verdict(mut df: DataFrame) -> PolarsResult<DataFrame> {
-    let beliefs = belief_columns(&df)?;
     let types = df.column("human_type")?.str()?.clone();
-    let verdict: Vec<Option<f64>> = (0..df.height())
-        .map(|i| {
-            let mut best: Option<(&str, f64)> = None;
-            for (name, c) in &beliefs {
-                if let Some(x) = c.get(i)
-                    && x.is_finite()
-                    && best.is_none_or(|b| x > b.1)
-                {
-                    best = Some((name.as_str(), x));
+    let verdict = |beliefs: &[(String, Float64Chunked)]| -> Vec<Option<f64>> {
+        (0..df.height())
+            .map(|i| {
+                let mut best: Option<(&str, f64)> = None;
+                for (name, c) in beliefs {
+                    if let Some(x) = c.get(i)
+                        && x.is_finite()
+                        && best.is_none_or(|b| x > b.1)
+                    {
+                        best = Some((name.as_str(), x));
+                    }
                 }
-            }
-            let (name, _) = best?;
-            Some(f64::from(u8::from(Some(name) == types.get(i))))
-        })
-        .collect();
-    df.with_column(Column::new(TRUE_TYPE_MOST_LIKELY.into(), verdict))?;
+                let (name, _) = best?;
+                Some(f64::from(u8::from(Some(name) == types.get(i))))
+            })
+            .collect()
+    };
+    let at_end = verdict(&belief_columns(&df)?);
+    let at_decision = verdict(&prefixed_columns(&df, DECISION_PREFIX)?);
+    df.with_column(Column::new(TRUE_TYPE_MOST_LIKELY.into(), at_end))?;
+    df.with_column(Column::new(TRUE_TYPE_AT_DECISION.into(), at_decision))?;
     Ok(df)
 }
 
@@ -339,6 +359,12 @@ pub fn from_frame(df: &DataFrame) -> PolarsResult<Vec<EpisodeRecord>> {
     let ent = f("final_entropy")?;
     let backend = s("backend")?;
     let beliefs = belief_columns(df)?;
+    let decision_beliefs = prefixed_columns(df, DECISION_PREFIX)?;
+    // Files from before the decision time have neither its column nor its beliefs.
+    let decision_time: Vec<Option<f64>> = match df.column("decision_time") {
+        Ok(c) => c.f64()?.iter().collect(),
+        Err(_) => vec![None; df.height()],
+    };
     let own_metrics = prefixed_columns(df, METRIC_PREFIX)?;
     // Files of the first format held the belief as two list columns.
     let lists = match (df.column("final_belief"), df.column("belief_intents")) {
@@ -363,6 +389,18 @@ pub fn from_frame(df: &DataFrame) -> PolarsResult<Vec<EpisodeRecord>> {
                 n.extend(s.str()?.iter().map(|x| x.unwrap_or("").to_string()));
             }
         }
+        let decided: Vec<f64> = n
+            .iter()
+            .filter_map(|name| {
+                let (_, c) = decision_beliefs.iter().find(|(d, _)| d == name)?;
+                c.get(i)
+            })
+            .collect();
+        let decision_belief = if decided.len() == n.len() {
+            decided
+        } else {
+            Vec::new()
+        };
         let (mut mn, mut mv) = (Vec::new(), Vec::new());
         for (name, col) in &own_metrics {
             if let Some(x) = col.get(i) {
@@ -392,6 +430,8 @@ pub fn from_frame(df: &DataFrame) -> PolarsResult<Vec<EpisodeRecord>> {
             final_belief: b,
             belief_intents: n,
             final_entropy: ent[i],
+            decision_time: decision_time[i],
+            decision_belief,
             backend: backend[i].clone(),
             scenario_metric_names: mn,
             scenario_metrics: mv,
@@ -408,6 +448,7 @@ pub fn without_beliefs(df: DataFrame) -> DataFrame {
         .into_iter()
         .filter(|c| {
             c.starts_with(BELIEF_PREFIX)
+                || c.starts_with(DECISION_PREFIX)
                 || c.as_str() == "final_belief"
                 || c.as_str() == "belief_intents"
         })
@@ -457,6 +498,8 @@ mod tests {
             final_belief: Vec::new(),
             belief_intents: Vec::new(),
             final_entropy: f64::NAN,
+            decision_time: None,
+            decision_belief: Vec::new(),
             backend: "none".into(),
             scenario_metric_names: metrics.iter().map(|(n, _)| n.to_string()).collect(),
             scenario_metrics: metrics.iter().map(|(_, v)| *v).collect(),

@@ -636,6 +636,11 @@ pub struct TypeRow {
     /// from the records' [`crate::records::TRUE_TYPE_MOST_LIKELY`] column; NaN for planners
     /// without a belief or frames without the column.
     pub belief_names_type: f64,
+    /// The same at the decision time ([`crate::records::TRUE_TYPE_AT_DECISION`]), over the
+    /// episodes that reached one; NaN where none did or the frame lacks the column.
+    pub belief_at_decision: f64,
+    /// Episodes that reached a decision time (0 for frames without the column).
+    pub decided: u64,
 }
 
 /// The outcomes by the interacting human's true type, per planner: where a planner's
@@ -672,6 +677,15 @@ impl TypeTable {
         if has_verdict {
             aggs.push(col(verdict).mean().alias("verdict"));
         }
+        let at_decision = crate::records::TRUE_TYPE_AT_DECISION;
+        let has_decision = df.column(at_decision).is_ok();
+        if has_decision {
+            aggs.push(col(at_decision).mean().alias("at_decision"));
+        }
+        let has_decision_time = df.column("decision_time").is_ok();
+        if has_decision_time {
+            aggs.push(col("decision_time").count().alias("decided"));
+        }
         let out = df
             .clone()
             .lazy()
@@ -696,6 +710,16 @@ impl TypeTable {
         } else {
             vec![f64::NAN; out.height()]
         };
+        let at_decision = if has_decision {
+            f("at_decision")?
+        } else {
+            vec![f64::NAN; out.height()]
+        };
+        let decided = if has_decision_time {
+            u("decided")?
+        } else {
+            vec![0; out.height()]
+        };
         let mut rows: Vec<TypeRow> = (0..out.height())
             .map(|i| TypeRow {
                 planner: planners[i].clone(),
@@ -711,6 +735,8 @@ impl TypeTable {
                     std: t_std[i],
                 },
                 belief_names_type: verdicts[i],
+                belief_at_decision: at_decision[i],
+                decided: decided[i],
             })
             .collect();
         let rank = |p: &str| {
@@ -747,6 +773,13 @@ impl TypeTable {
 
     fn cells(&self) -> Vec<Vec<String>> {
         let pct = |k: u64, n: u64| format!("{:.1}%", 100.0 * k as f64 / n.max(1) as f64);
+        let share = |x: f64| {
+            if x.is_finite() {
+                format!("{:.1}%", 100.0 * x)
+            } else {
+                "-".to_string()
+            }
+        };
         let mut rows = vec![
             [
                 "Planner",
@@ -757,6 +790,8 @@ impl TypeTable {
                 "Collision",
                 "Ramp end",
                 "Time (s)",
+                "Decided",
+                "Belief names the type at the decision",
                 "Final belief names the type",
             ]
             .map(String::from)
@@ -772,11 +807,9 @@ impl TypeTable {
                 pct(r.collisions, r.episodes),
                 pct(r.ramp_ends, r.episodes),
                 mean_std(r.time.mean, r.time.std),
-                if r.belief_names_type.is_finite() {
-                    format!("{:.1}%", 100.0 * r.belief_names_type)
-                } else {
-                    "-".to_string()
-                },
+                pct(r.decided, r.episodes),
+                share(r.belief_at_decision),
+                share(r.belief_names_type),
             ]);
         }
         rows
@@ -788,14 +821,14 @@ impl TypeTable {
     }
 
     /// CSV: scenario, planner, human_type, episodes, successes, stand_offs, collisions,
-    /// ramp_ends, time_mean, time_std, belief_names_type.
+    /// ramp_ends, time_mean, time_std, decided, belief_at_decision, belief_names_type.
     pub fn csv(&self) -> String {
         let mut s = String::from(
-            "scenario,planner,human_type,episodes,successes,stand_offs,collisions,ramp_ends,time_mean,time_std,belief_names_type\n",
+            "scenario,planner,human_type,episodes,successes,stand_offs,collisions,ramp_ends,time_mean,time_std,decided,belief_at_decision,belief_names_type\n",
         );
         for r in &self.rows {
             s.push_str(&format!(
-                "{},{},{},{},{},{},{},{},{},{},{}\n",
+                "{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
                 self.scenario,
                 r.planner,
                 r.human_type,
@@ -806,6 +839,8 @@ impl TypeTable {
                 r.ramp_ends,
                 r.time.mean,
                 r.time.std,
+                r.decided,
+                r.belief_at_decision,
                 r.belief_names_type
             ));
         }
@@ -927,7 +962,7 @@ mod tests {
         // Without the verdict column the belief's share is "-".
         assert!(
             md.contains(
-                "| ours | cooperative | 3 | 66.7% | 33.3% | 0.0% | 0.0% | 5.00 ± 1.41 | - |"
+                "| ours | cooperative | 3 | 66.7% | 33.3% | 0.0% | 0.0% | 5.00 ± 1.41 | 0.0% | - | - |"
             ),
             "{md}"
         );
@@ -941,6 +976,10 @@ mod tests {
             "belief_aggressive" => [Some(0.1), Some(0.2), Some(0.5), None, Some(0.3)],
             "belief_neutral" => [Some(0.2), Some(0.5), Some(0.3), None, Some(0.3)],
             "belief_cooperative" => [Some(0.7), Some(0.3), Some(0.2), None, Some(0.4)],
+            "decision_time" => [Some(1.0), None, Some(2.0), Some(3.0), Some(1.5)],
+            "decision_belief_aggressive" => [Some(0.6), None, Some(0.5), None, Some(0.1)],
+            "decision_belief_neutral" => [Some(0.2), None, Some(0.3), None, Some(0.1)],
+            "decision_belief_cooperative" => [Some(0.2), None, Some(0.2), None, Some(0.8)],
         )
         .unwrap();
         let with = crate::records::with_belief_verdict(with).unwrap();
@@ -956,6 +995,12 @@ mod tests {
         assert!((t.rows[1].belief_names_type - 2.0 / 3.0).abs() < 1e-12);
         assert_eq!(t.rows[0].belief_names_type, 1.0);
         assert!(t.rows[2].belief_names_type.is_nan());
+        // At the decision: ours' first cooperative episode read it as aggressive, the second
+        // never decided, the third read it right; idm decided without a belief.
+        assert_eq!((t.rows[1].decided, t.rows[1].belief_at_decision), (2, 0.5));
+        assert_eq!((t.rows[0].decided, t.rows[0].belief_at_decision), (1, 1.0));
+        assert_eq!(t.rows[2].decided, 1);
+        assert!(t.rows[2].belief_at_decision.is_nan());
         assert!(
             t.csv()
                 .lines()

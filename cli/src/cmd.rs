@@ -6,7 +6,9 @@
 pub mod bench;
 pub mod confusion;
 pub mod covsteer;
+pub mod fit_modes;
 pub mod gpu_info;
+pub mod probe_response;
 pub mod report;
 pub mod reproduce;
 pub mod run;

@@ -59,10 +59,7 @@ pub fn planner_backend(
     let backend = resolve_backend(flag.unwrap_or(config.backend))?;
     // A model the backend cannot hold is refused before anything runs.
     backend
-        .check(
-            &config.ours.risk(),
-            &beliefsteer::belief::ModeLibrary::builtin(),
-        )
+        .check(&config.ours.risk(), &config.library)
         .map_err(|e| UsageError(e.to_string()))?;
     let line = match pool {
         Some(p) => p.install(|| backend.describe()),

@@ -49,6 +49,17 @@ enum Command {
     /// Check the mode library against the simulated CEI drivers: the confusion matrix of the
     /// belief's most likely intent against the true type, observed from a passive idm ego.
     Confusion(cmd::confusion::ConfusionArgs),
+    /// Identify the mode library from the simulated CEI drivers: episodes of every type against
+    /// a persistently exciting ego (random creep, hold, brake and press probes) on a training
+    /// and a held-out seed, a maximum-likelihood fit of the modes and the pressure feature, the
+    /// held-out one-step predictive log-likelihood of the fitted and the starting library side
+    /// by side, and the fitted library written with its provenance.
+    FitModes(cmd::fit_modes::FitModesArgs),
+    /// Check the mode library's response to the ego's probes against the simulated drivers':
+    /// each type's measured speed response to creep, brake and press (against hold) beside the
+    /// library's predicted one, their sign agreement, and the belief's confusion matrices at
+    /// 1 s and 3 s behind a passive and a probing ego (Markdown, CSV, figures).
+    ProbeResponse(cmd::probe_response::ProbeResponseArgs),
     /// List the GPU adapters wgpu sees (name, type, API, driver, limits) and which one
     /// `--backend auto` and `--backend wgpu` would use.
     ///
@@ -113,6 +124,8 @@ fn main() -> ExitCode {
         Some(Command::Report(args)) => cmd::report::run(args),
         Some(Command::Bench(command)) => cmd::bench::run(command),
         Some(Command::Confusion(args)) => cmd::confusion::run(args),
+        Some(Command::FitModes(args)) => cmd::fit_modes::run(args),
+        Some(Command::ProbeResponse(args)) => cmd::probe_response::run(args),
         Some(Command::GpuInfo(args)) => cmd::gpu_info::run(args),
         Some(Command::Covsteer(args)) => cmd::covsteer::run(args),
     };

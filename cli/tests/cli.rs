@@ -366,10 +366,10 @@ fn a_planner_config_file_is_read_and_checked() {
     let header = csv.lines().next().unwrap();
     for col in [
         "pi_aggressive",
-        "w_cooperative_firm-yield",
+        ",w_cooperative_",
         "entropy",
         "expected_entropy",
-        "cvar_neutral_cruise",
+        ",cvar_neutral_",
         "slack_max",
         "qp_failures",
         "effort",
@@ -589,4 +589,85 @@ fn bench_evaluator_reports_sample_steps_per_second() {
         assert_usage_error(&out, needles);
         assert_one_line(&out);
     }
+}
+
+#[test]
+fn fit_modes_writes_a_library_with_its_provenance_and_refuses_reserved_seeds() {
+    let dir = tempfile::tempdir().unwrap();
+    for (args, needle) in [
+        (
+            vec!["fit-modes", "--train-seed", "0"],
+            "--train-seed 0: that is the tuning seed",
+        ),
+        (
+            vec!["fit-modes", "--held-out-seed", "2026"],
+            "--held-out-seed 2026: that is the evaluation seed",
+        ),
+        (
+            vec!["fit-modes", "--train-seed", "5", "--held-out-seed", "5"],
+            "must differ from --train-seed",
+        ),
+        (
+            vec!["fit-modes", "--episodes", "1"],
+            "--episodes 1: must be at least 2",
+        ),
+        (
+            vec!["probe-response", "--episodes", "0"],
+            "--episodes 0: must be at least 1",
+        ),
+    ] {
+        let out = beliefsteer(&args, dir.path());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+    }
+    let out = beliefsteer(
+        &[
+            "fit-modes",
+            "--episodes",
+            "3",
+            "--rounds",
+            "1",
+            "--em-iterations",
+            "1",
+            "--out",
+            "lib/fitted.toml",
+        ],
+        dir.path(),
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let table = String::from_utf8_lossy(&out.stdout);
+    assert!(table.contains("| all | all | 18 |"), "{table}");
+    let text = std::fs::read_to_string(dir.path().join("lib/fitted.toml")).unwrap();
+    assert!(text.contains("[provenance]"), "{text}");
+    assert!(
+        text.contains("command = \"beliefsteer fit-modes --episodes 3 --rounds 1 --em-iterations 1 --out lib/fitted.toml\""),
+        "{text}"
+    );
+    // The written library is a planner file's `modes`.
+    std::fs::write(dir.path().join("p.toml"), "modes = \"lib/fitted.toml\"\n").unwrap();
+    let out = beliefsteer(
+        &[
+            "run",
+            "--planner",
+            "ours",
+            "--planner-config",
+            "p.toml",
+            "--backend",
+            "cpu",
+            "--out",
+            "o",
+            "--no-plot",
+        ],
+        dir.path(),
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }

@@ -88,6 +88,7 @@ mod error;
 mod hierarchical;
 mod tracker;
 
+pub mod fit;
 pub mod modes;
 
 pub use error::{BeliefError, Distribution};

@@ -200,6 +200,50 @@ pub struct FeatureParams {
     pub crossing_scale: f64,
 }
 
+/// A library's held-out score on one group of episodes.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Score {
+    pub scenario: String,
+    pub human_type: String,
+    pub episodes: usize,
+    /// Predicted observations.
+    pub steps: usize,
+    /// The summed log-likelihood (nats).
+    pub log_likelihood: f64,
+}
+
+impl Score {
+    /// Nats per predicted observation.
+    pub fn per_step(&self) -> f64 {
+        self.log_likelihood / self.steps.max(1) as f64
+    }
+}
+
+/// Where a fitted library came from (`beliefsteer fit-modes` writes it; a hand-written library
+/// has none).
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Provenance {
+    /// The command line that wrote it.
+    pub command: String,
+    /// The engine's version.
+    pub version: String,
+    pub scenarios: Vec<String>,
+    /// The experiment seed of the training episodes and of the held-out ones.
+    pub train_seed: u64,
+    pub held_out_seed: u64,
+    /// Episodes per scenario and type, in each of the two sets.
+    pub episodes_per_type: u32,
+    /// Observations predicted in the training set.
+    pub train_steps: usize,
+    /// The training log-likelihood (nats per step) after each round of the fit.
+    pub train_per_step: Vec<f64>,
+    /// The held-out score of this library, and of the library the fit started from, per
+    /// scenario and type (the last row is the total).
+    pub held_out: Vec<Score>,
+    pub held_out_start: Vec<Score>,
+}
+
 /// The validated library.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -207,10 +251,16 @@ pub struct ModeLibrary {
     pub features: FeatureParams,
     #[serde(rename = "intent")]
     pub intents: Vec<Intent>,
+    /// Set for a fitted library.
+    #[serde(default)]
+    pub provenance: Option<Provenance>,
 }
 
-/// The shipped library, compiled in.
+/// The shipped library, compiled in: the one identified from the simulated drivers by
+/// `beliefsteer fit-modes`.
 pub const MODES_TOML: &str = include_str!("../../experiments/modes.toml");
+/// The hand-written (expert) library, compiled in.
+pub const MODES_EXPERT_TOML: &str = include_str!("../../experiments/modes_expert.toml");
 
 impl FeatureParams {
     /// The ego's pressure `phi` on the conflict (module docs) from the ego's path state
@@ -252,10 +302,87 @@ impl ConfigFile for ModeLibrary {
 }
 
 impl ModeLibrary {
-    /// The shipped `experiments/modes.toml`.
+    /// The shipped `experiments/modes.toml` (the identified library).
     pub fn builtin() -> Self {
         Self::from_toml_str(MODES_TOML, "experiments/modes.toml")
             .expect("the shipped mode library is valid (tested)")
+    }
+
+    /// The shipped hand-written `experiments/modes_expert.toml`.
+    pub fn expert() -> Self {
+        Self::from_toml_str(MODES_EXPERT_TOML, "experiments/modes_expert.toml")
+            .expect("the shipped expert library is valid (tested)")
+    }
+
+    /// The library as a file of the form of `experiments/modes.toml`, each line led by
+    /// `header`'s comment lines; it parses back to an equal library (floats are written in
+    /// their shortest exact form).
+    pub fn to_toml(&self, header: &str) -> String {
+        use std::fmt::Write;
+        let q = |s: &str| toml::Value::String(s.to_string()).to_string();
+        let mut o = String::new();
+        for line in header.lines() {
+            let _ = if line.is_empty() {
+                writeln!(o, "#")
+            } else {
+                writeln!(o, "# {line}")
+            };
+        }
+        let f = &self.features;
+        let _ = writeln!(o, "\n[features]");
+        for (k, v) in [
+            ("lateral_lookahead", f.lateral_lookahead),
+            ("lateral_scale", f.lateral_scale),
+            ("longitudinal_scale", f.longitudinal_scale),
+            ("time_scale", f.time_scale),
+            ("near_time", f.near_time),
+            ("near_scale", f.near_scale),
+            ("speed_floor", f.speed_floor),
+            ("crossing_scale", f.crossing_scale),
+        ] {
+            let _ = writeln!(o, "{k} = {v:?}");
+        }
+        for intent in &self.intents {
+            let _ = writeln!(
+                o,
+                "\n[[intent]]\nname = {}\nprior = {:?}",
+                q(&intent.name),
+                intent.prior
+            );
+            for m in &intent.modes {
+                let t = &m.ego_target;
+                let place = match t.place {
+                    Place::Ahead => "ahead",
+                    Place::Behind => "behind",
+                };
+                let _ = writeln!(
+                    o,
+                    "\n[[intent.mode]]\nname = {}\nweight = {:?}\ntarget_speed = [{:?}, {:?}]\nspeed_gain = {:?}\npressure_gain = {:?}\naccel_sd = {:?}\nego_target = {{ place = \"{place}\", gap = {:?}, gap_sd = {:?}, speed_sd = {:?}, lateral_sd = {:?} }}",
+                    q(&m.name),
+                    m.weight,
+                    m.target_speed[0],
+                    m.target_speed[1],
+                    m.speed_gain,
+                    m.pressure_gain,
+                    m.accel_sd,
+                    t.gap,
+                    t.gap_sd,
+                    t.speed_sd,
+                    t.lateral_sd
+                );
+            }
+        }
+        if let Some(p) = &self.provenance {
+            let table = toml::Value::try_from(p).expect("the provenance is plain data");
+            let mut wrapped = toml::Table::new();
+            wrapped.insert("provenance".into(), table);
+            let _ = write!(
+                o,
+                "\n{}",
+                toml::to_string(&wrapped).expect("the provenance serialises")
+            );
+        }
+        o
     }
 
     /// Reads and validates a library file.
@@ -433,6 +560,7 @@ impl ModeLibrary {
         Self {
             features: self.features,
             intents,
+            provenance: None,
         }
     }
 
@@ -471,7 +599,7 @@ mod tests {
 
     #[test]
     fn shipped_library_is_valid_and_three_by_three() {
-        let lib = ModeLibrary::builtin();
+        let lib = ModeLibrary::expert();
         assert_eq!(lib.shape(), vec![3, 3, 3]);
         let names: Vec<_> = lib.intents.iter().map(|i| i.name.as_str()).collect();
         assert_eq!(names, ["aggressive", "neutral", "cooperative"]);
@@ -485,8 +613,31 @@ mod tests {
     }
 
     fn edited(from: &str, to: &str) -> Result<ModeLibrary, ConfigError> {
-        assert!(MODES_TOML.contains(from));
-        ModeLibrary::from_toml_str(&MODES_TOML.replacen(from, to, 1), "m.toml")
+        assert!(MODES_EXPERT_TOML.contains(from));
+        ModeLibrary::from_toml_str(&MODES_EXPERT_TOML.replacen(from, to, 1), "m.toml")
+    }
+
+    /// Both shipped libraries load; a library written by `to_toml` reads back equal, with its
+    /// provenance; the shipped library carries its provenance.
+    #[test]
+    fn libraries_round_trip_through_their_file_form() {
+        for lib in [ModeLibrary::builtin(), ModeLibrary::expert()] {
+            let text = lib.to_toml("a header\nof two lines");
+            assert!(text.starts_with("# a header\n# of two lines\n"));
+            assert_eq!(ModeLibrary::from_toml_str(&text, "back.toml").unwrap(), lib);
+        }
+        assert!(ModeLibrary::expert().provenance.is_none());
+        let p = ModeLibrary::builtin()
+            .provenance
+            .expect("the fitted library's provenance");
+        assert!(p.command.contains("fit-modes"), "{}", p.command);
+        assert_ne!(p.train_seed, p.held_out_seed);
+        for seed in [p.train_seed, p.held_out_seed] {
+            assert!(seed != 0 && seed != 2026, "{seed}");
+        }
+        let (fit, start) = (p.held_out.last().unwrap(), p.held_out_start.last().unwrap());
+        assert_eq!((fit.scenario.as_str(), fit.steps), ("all", start.steps));
+        assert!(fit.per_step() > start.per_step(), "{fit:?} {start:?}");
     }
 
     #[test]
@@ -529,7 +680,7 @@ mod tests {
 
     #[test]
     fn pressure_is_bounded_and_its_gradient_is_exact() {
-        let lib = ModeLibrary::builtin();
+        let lib = ModeLibrary::expert();
         let f = lib.features;
         let geoms = [
             Interaction::Merge {
@@ -582,7 +733,7 @@ mod tests {
     /// + kp phi dt with variance (1 - kv dt)^2 r + (kv dt)^2 Sigma + (sa dt)^2.
     #[test]
     fn filter_likelihoods_in_closed_form_and_braking_reads_cooperative() {
-        let lib = ModeLibrary::builtin();
+        let lib = ModeLibrary::expert();
         let g = Interaction::Merge {
             line_d: 1.75,
             ramp_end: 100.0,

@@ -13,7 +13,7 @@ use crate::belief::BeliefTracker;
 use crate::belief::modes::{Interaction, ModeLibrary};
 use crate::episode::{Recorder, StepRecord, run_episode};
 use crate::human::HumanType;
-use crate::planner::PlannerKind;
+use crate::planner::{Planner, PlannerKind};
 use crate::scenario::{Scenario, ScenarioKind};
 
 /// Counts of (true type, most likely intent).
@@ -55,20 +55,22 @@ impl ConfusionMatrix {
     }
 }
 
-struct Probe<'a> {
+/// Follows the interacting human's belief through an episode and takes its most likely intent
+/// at each of the `after` times (at the episode's end for those it does not reach).
+struct Watcher<'a> {
     tracker: BeliefTracker,
     library: &'a ModeLibrary,
     interaction: Interaction,
     dt: f64,
     sensor_sd: f64,
     gamma: f64,
-    after: f64,
-    verdict: Option<usize>,
+    after: &'a [f64],
+    verdicts: Vec<usize>,
 }
 
-impl Recorder for Probe<'_> {
+impl Recorder for Watcher<'_> {
     fn on_step(&mut self, s: &StepRecord<'_>) {
-        if self.verdict.is_some() {
+        if self.verdicts.len() == self.after.len() {
             return;
         }
         let h = s.observed[0];
@@ -82,20 +84,18 @@ impl Recorder for Probe<'_> {
             self.sensor_sd,
             self.gamma,
         );
-        if s.t + 1e-9 >= self.after {
-            self.verdict = Some(self.tracker.belief.most_likely_intent());
+        while self.verdicts.len() < self.after.len()
+            && s.t + 1e-9 >= self.after[self.verdicts.len()]
+        {
+            self.verdicts.push(self.tracker.belief.most_likely_intent());
         }
     }
 }
 
 /// The scenario with every interacting human of type `ty`.
-pub fn with_type(scenario: &Scenario, ty: HumanType) -> Scenario {
-    let mut weights = [0.0; 3];
-    weights[ty.index()] = 1.0;
-    scenario.with_type_weights(weights)
-}
+pub use super::identify::with_type;
 
-/// The confusion matrix (module docs).
+/// The confusion matrix (module docs) behind a passive `idm` ego.
 pub fn confusion_matrix(
     kind: ScenarioKind,
     library: &ModeLibrary,
@@ -104,13 +104,39 @@ pub fn confusion_matrix(
     seed: u64,
     gamma: f64,
 ) -> ConfusionMatrix {
+    let make = || PlannerKind::Idm.build();
+    confusion_matrices(kind, library, &make, episodes, &[after], seed, gamma)
+        .pop()
+        .expect("one matrix per time")
+}
+
+/// The confusion matrices behind the ego `make` builds, one per time of `after` (increasing),
+/// from the same episodes.
+pub fn confusion_matrices(
+    kind: ScenarioKind,
+    library: &ModeLibrary,
+    make: &(dyn Fn() -> Box<dyn Planner> + Sync),
+    episodes: u32,
+    after: &[f64],
+    seed: u64,
+    gamma: f64,
+) -> Vec<ConfusionMatrix> {
+    use rayon::prelude::*;
     let base = Scenario::builtin(kind);
-    let mut counts = [[0u32; 3]; 3];
-    for ty in HumanType::ALL {
-        let sc = with_type(&base, ty);
-        let mut planner = PlannerKind::Idm.build();
-        for trial in 0..episodes {
-            let mut probe = Probe {
+    let typed: Vec<Scenario> = HumanType::ALL
+        .iter()
+        .map(|&t| with_type(&base, t))
+        .collect();
+    let jobs: Vec<(HumanType, u32)> = HumanType::ALL
+        .iter()
+        .flat_map(|&ty| (0..episodes).map(move |t| (ty, t)))
+        .collect();
+    let verdicts: Vec<(HumanType, Vec<usize>)> = jobs
+        .par_iter()
+        .map(|&(ty, trial)| {
+            let sc = &typed[ty.index()];
+            let mut planner = make();
+            let mut w = Watcher {
                 tracker: BeliefTracker::new(library),
                 library,
                 interaction: sc.interaction(),
@@ -118,19 +144,29 @@ pub fn confusion_matrix(
                 sensor_sd: sc.common.sensor.velocity_std.max(1e-3),
                 gamma,
                 after,
-                verdict: None,
+                verdicts: Vec::new(),
             };
-            run_episode(&sc, planner.as_mut(), seed, trial, &mut [&mut probe]);
-            let predicted = probe
-                .verdict
-                .unwrap_or_else(|| probe.tracker.belief.most_likely_intent());
-            counts[ty.index()][predicted.min(2)] += 1;
-        }
-    }
-    ConfusionMatrix {
-        scenario: kind.name().into(),
-        counts,
-        episodes_per_type: episodes,
-        after_seconds: after,
-    }
+            run_episode(sc, planner.as_mut(), seed, trial, &mut [&mut w]);
+            while w.verdicts.len() < after.len() {
+                w.verdicts.push(w.tracker.belief.most_likely_intent());
+            }
+            (ty, w.verdicts)
+        })
+        .collect();
+    after
+        .iter()
+        .enumerate()
+        .map(|(j, &a)| {
+            let mut counts = [[0u32; 3]; 3];
+            for (ty, v) in &verdicts {
+                counts[ty.index()][v[j].min(2)] += 1;
+            }
+            ConfusionMatrix {
+                scenario: kind.name().into(),
+                counts,
+                episodes_per_type: episodes,
+                after_seconds: a,
+            }
+        })
+        .collect()
 }

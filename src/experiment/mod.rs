@@ -2,5 +2,7 @@
 //! sweeps.
 
 pub mod confusion;
+pub mod identify;
+pub mod probe_response;
 pub mod runner;
 pub mod sweep;

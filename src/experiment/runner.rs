@@ -73,6 +73,14 @@ pub struct EpisodeRecord {
     pub belief_intents: Vec<String>,
     /// The belief's entropy at the last planning step (NaN without a belief).
     pub final_entropy: f64,
+    /// The decision time (s): the first step at which the order of the two cars at the
+    /// conflict is decided ([`crate::scenario::Interaction::committed`]); `None` if it never is.
+    #[serde(default)]
+    pub decision_time: Option<f64>,
+    /// The intent belief at the decision time (the intents of `belief_intents`); empty for
+    /// planners without a belief and for episodes without a decision.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub decision_belief: Vec<f64>,
     /// The evaluator backend the episode ran on (`cpu`, `wgpu`; `none` for planners that do not
     /// evaluate).
     pub backend: String,
@@ -117,6 +125,11 @@ impl EpisodeRecord {
                     .map(|x| x.to_bits())
                     .collect::<Vec<_>>(),
                 self.final_entropy.to_bits(),
+                self.decision_time.map(f64::to_bits),
+                self.decision_belief
+                    .iter()
+                    .map(|x| x.to_bits())
+                    .collect::<Vec<_>>(),
                 &self.scenario_metric_names,
                 self.scenario_metrics
                     .iter()
@@ -128,12 +141,14 @@ impl EpisodeRecord {
 }
 
 /// Collects what the record needs from the planner's diagnostics.
-#[derive(Debug, Default)]
+#[derive(Debug)]
 struct Collector {
     qp_failures: u32,
     belief: Vec<f64>,
     intents: Vec<String>,
     entropy: f64,
+    interaction: crate::scenario::Interaction,
+    decision: Option<(f64, Vec<f64>)>,
 }
 
 impl Recorder for Collector {
@@ -153,6 +168,12 @@ impl Recorder for Collector {
                 self.qp_failures += *v as u32;
             }
         }
+        if self.decision.is_none()
+            && let Some(h) = s.humans.first()
+            && self.interaction.committed(&s.ego_path, h.s)
+        {
+            self.decision = Some((s.t, self.belief.clone()));
+        }
     }
 
     fn on_finish(&mut self, _last: &FinalRecord<'_>, _summary: &EpisodeSummary) {}
@@ -168,8 +189,12 @@ pub fn run_job(
 ) -> EpisodeRecord {
     let mut planner = job.planner.build_on(config, backend);
     let mut collector = Collector {
+        qp_failures: 0,
+        belief: Vec::new(),
+        intents: Vec::new(),
         entropy: f64::NAN,
-        ..Collector::default()
+        interaction: scenario.interaction(),
+        decision: None,
     };
     let summary = {
         let mut recorders: Vec<&mut dyn Recorder> = vec![&mut collector];
@@ -206,6 +231,8 @@ pub fn run_job(
         duration: m.duration,
         scenario_metric_names: m.scenario.iter().map(|(n, _)| n.clone()).collect(),
         scenario_metrics: m.scenario.iter().map(|(_, v)| *v).collect(),
+        decision_time: collector.decision.as_ref().map(|d| d.0),
+        decision_belief: collector.decision.map(|d| d.1).unwrap_or_default(),
         final_belief: collector.belief,
         belief_intents: collector.intents,
         final_entropy: collector.entropy,

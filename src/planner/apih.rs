@@ -59,11 +59,11 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ApIhParams {
-    /// Probing stops once `max_i pi_i` reaches this (tuned). Default 0.7.
+    /// Probing stops once `max_i pi_i` reaches this. Default 0.8.
     pub confidence: f64,
     /// W, steps a probe maneuver is held (and its response predicted). Default 10.
     pub probe_window: usize,
-    /// a_p, the probes' longitudinal acceleration (m/s^2). Default 1.5.
+    /// a_p, the probes' longitudinal acceleration (m/s^2; tuned). Default 2.5.
     pub probe_accel: f64,
     /// The merge probes' lateral target next to the lane line (m from the ramp's centre).
     /// Default 1.2.
@@ -100,9 +100,9 @@ mpc_block!(ApIhParams);
 impl Default for ApIhParams {
     fn default() -> Self {
         Self {
-            confidence: 0.7,
+            confidence: 0.8,
             probe_window: 10,
-            probe_accel: 1.5,
+            probe_accel: 2.5,
             probe_nudge: 1.2,
             probe_time_max: 4.0,
             task_weight: 0.01,

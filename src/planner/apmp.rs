@@ -58,7 +58,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ApMpParams {
-    /// lambda_H, the probing weight (`ours`: 0.5; tuned: 1). Default 1.
+    /// lambda_H, the probing weight (as `ours`: 0.5). Default 0.5.
     pub lambda_h: f64,
     /// L, expected-entropy lookahead (steps). Default 5.
     pub lookahead: usize,
@@ -66,7 +66,7 @@ pub struct ApMpParams {
     pub entropy_samples: usize,
     /// The risk threshold on `R = max_t R_t` (in [0, 1]). Default 0.3.
     pub risk_limit: f64,
-    /// Scale of the footprint units the Wasserstein distance is measured in. Default 1.
+    /// Scale of the footprint units the Wasserstein distance is measured in (tuned). Default 1.25.
     pub risk_scale: f64,
     /// gamma, intent persistence (as `ours`). Default 0.95.
     pub gamma: f64,
@@ -96,11 +96,11 @@ impl Default for ApMpParams {
     fn default() -> Self {
         let r = RiskParams::default();
         Self {
-            lambda_h: 1.0,
+            lambda_h: 0.5,
             lookahead: r.entropy_lookahead,
             entropy_samples: r.entropy_samples,
             risk_limit: 0.3,
-            risk_scale: 1.0,
+            risk_scale: 1.25,
             gamma: 0.95,
             horizon: r.horizon,
             block: 3,

@@ -56,10 +56,9 @@ pub struct CcMpcParams {
     /// eps, the chance constraint's risk level (the CVaR tail fraction). Default 0.05.
     pub eps: f64,
     /// Modes with `omega_ik <= mode_threshold` are left out of the constraints (the paper's
-    /// epsilon is 1e-5; tuned: 1e-5). Default 1e-5.
+    /// epsilon is 1e-5; tuned: 0.05). Default 0.05.
     pub mode_threshold: f64,
-    /// Deterministic clearance margin (m) beyond bumper contact, before tightening (tuned: 0).
-    /// Default 0.
+    /// Deterministic clearance margin (m) beyond bumper contact, before tightening. Default 0.5.
     pub margin: f64,
     /// gamma, intent persistence (as `ours`). Default 0.95.
     pub gamma: f64,
@@ -89,8 +88,8 @@ impl Default for CcMpcParams {
     fn default() -> Self {
         Self {
             eps: 0.05,
-            mode_threshold: 1e-5,
-            margin: 0.0,
+            mode_threshold: 0.05,
+            margin: 0.5,
             gamma: 0.95,
             horizon: 30,
             block: 3,

@@ -13,7 +13,10 @@ use crate::belief::ModeLibrary;
 use crate::config::{ConfigError, ConfigFile, FieldError, Source};
 use serde::Deserialize;
 
-/// The `modes` key's name for the shipped hand-written library (`experiments/modes.toml`).
+/// The `modes` key's name for the shipped identified library (`experiments/modes.toml`, written
+/// by `beliefsteer fit-modes`), the default.
+pub const FITTED_MODES: &str = "fitted";
+/// The `modes` key's name for the shipped hand-written library (`experiments/modes_expert.toml`).
 pub const EXPERT_MODES: &str = "expert";
 
 /// A planner parameter file (`experiments/planner.toml`): the evaluator `backend`, the mode
@@ -27,8 +30,8 @@ pub struct PlannerConfig {
     /// ([`crate::backend::Backend::resolve`]) and passes the result to
     /// [`PlannerKind::build_on`](super::PlannerKind::build_on).
     pub backend: BackendChoice,
-    /// The `modes` key as written: [`EXPERT_MODES`] (the default) or the path of a
-    /// mode-library file, relative to the planner file.
+    /// The `modes` key as written: [`FITTED_MODES`] (the default), [`EXPERT_MODES`] or the
+    /// path of a mode-library file, relative to the planner file.
     pub modes: String,
     /// The mode library `modes` names, loaded and validated with the planner file: the ego's
     /// model of the human for every planner that has one (`ours`, its ablations and the
@@ -49,7 +52,7 @@ impl Default for PlannerConfig {
     fn default() -> Self {
         Self {
             backend: BackendChoice::default(),
-            modes: EXPERT_MODES.to_string(),
+            modes: FITTED_MODES.to_string(),
             library: ModeLibrary::builtin(),
             ours: OursParams::default(),
             ap_ih: ApIhParams::default(),
@@ -89,16 +92,20 @@ impl ConfigFile for PlannerConfig {
         raw.cc_mpc.validate()?;
         raw.ap_mp.validate()?;
         raw.cei.validate()?;
-        let modes = raw.modes.unwrap_or_else(|| EXPERT_MODES.to_string());
-        let library = if modes == EXPERT_MODES {
+        let modes = raw.modes.unwrap_or_else(|| FITTED_MODES.to_string());
+        let library = if modes == FITTED_MODES {
             ModeLibrary::builtin()
+        } else if modes == EXPERT_MODES {
+            ModeLibrary::expert()
         } else {
             let path = source.dir.join(&modes);
             ModeLibrary::from_path(&path).map_err(|e| {
                 FieldError::new(
                     "modes",
                     format!("{modes:?}"),
-                    format!("must be \"{EXPERT_MODES}\" or a valid mode-library file: {e}"),
+                    format!(
+                        "must be \"{FITTED_MODES}\", \"{EXPERT_MODES}\" or a valid mode-library file: {e}"
+                    ),
                 )
             })?
         };
@@ -200,8 +207,11 @@ mod tests {
     #[test]
     fn the_modes_key_names_the_library() {
         let c = PlannerConfig::from_toml_str("", "p.toml").unwrap();
-        assert_eq!(c.modes, EXPERT_MODES);
+        assert_eq!(c.modes, FITTED_MODES);
         assert_eq!(c.library, ModeLibrary::builtin());
+        let c = PlannerConfig::from_toml_str("modes = \"expert\"\n", "p.toml").unwrap();
+        assert_eq!(c.library, ModeLibrary::expert());
+        assert_ne!(ModeLibrary::expert(), ModeLibrary::builtin());
         // A path, relative to the planner file's folder.
         let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments");
         let path = dir.join("p.toml");
@@ -215,7 +225,7 @@ mod tests {
             .to_string();
         assert!(
             e.starts_with(
-                "p.toml: field `modes` = \"no/such/library.toml\": must be \"expert\" or"
+                "p.toml: field `modes` = \"no/such/library.toml\": must be \"fitted\", \"expert\" or"
             ) && e.contains("cannot read"),
             "{e}"
         );

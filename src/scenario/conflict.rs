@@ -41,6 +41,20 @@ const WGSL_MERGE: &str = include_str!("../../shaders/conflict_merge.wgsl");
 const WGSL_CROSSING: &str = include_str!("../../shaders/conflict_crossing.wgsl");
 
 impl Interaction {
+    /// Whether the order of the two cars at the conflict is decided at this state: in the merge,
+    /// once the ego's centre is over the lane line (it is then in the slot ahead of or behind the
+    /// human); at a crossing, once either car's front has entered its zone (the first to enter
+    /// goes first). The records' *decision time* is the first step at which this holds.
+    pub fn committed(&self, ego: &crate::vehicle::PathState, human_s: f64) -> bool {
+        match *self {
+            Self::Merge { line_d, .. } => ego.d > line_d,
+            Self::Crossing {
+                ego_zone,
+                human_zone,
+            } => ego.s > ego_zone.0 || human_s > human_zone.0,
+        }
+    }
+
     /// The kind's name (`merge`, `crossing`): it names the GPU pipelines compiled for it.
     pub fn kind(&self) -> &'static str {
         match self {
