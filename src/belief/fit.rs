@@ -324,13 +324,9 @@ fn train_per_step(lib: &ModeLibrary, prepared: &[Prepared<'_>]) -> f64 {
     ll / prepared.iter().map(Prepared::steps).sum::<usize>().max(1) as f64
 }
 
-/// One EM iteration of intent `i` (module docs).
-fn em_step(lib: &mut ModeLibrary, i: usize, data: &[&Prepared<'_>], opts: &FitOptions) {
-    let modes = lib.intents[i].modes.clone();
-    let k = modes.len();
-    // E-step.
-    let resp: Vec<Vec<f64>> = data
-        .par_iter()
+/// The E-step: each episode's posterior over `modes`, `r_ek ∝ w_k prod_t l_kt`.
+fn responsibilities(modes: &[Mode], data: &[&Prepared<'_>]) -> Vec<Vec<f64>> {
+    data.par_iter()
         .map(|p| {
             let l: Vec<f64> = modes
                 .iter()
@@ -339,7 +335,14 @@ fn em_step(lib: &mut ModeLibrary, i: usize, data: &[&Prepared<'_>], opts: &FitOp
             let z = log_sum_exp(l.iter().copied());
             l.iter().map(|v| (v - z).exp()).collect()
         })
-        .collect();
+        .collect()
+}
+
+/// One EM iteration of intent `i` (module docs).
+fn em_step(lib: &mut ModeLibrary, i: usize, data: &[&Prepared<'_>], opts: &FitOptions) {
+    let modes = lib.intents[i].modes.clone();
+    let k = modes.len();
+    let resp = responsibilities(&modes, data);
     // Weights.
     let mut w: Vec<f64> = (0..k)
         .map(|j| resp.iter().map(|r| r[j]).sum::<f64>() / data.len().max(1) as f64)
@@ -463,18 +466,7 @@ pub fn fit(
 fn finish(lib: &mut ModeLibrary, prepared: &[Prepared<'_>]) {
     for (i, intent) in lib.intents.iter_mut().enumerate() {
         let data: Vec<&Prepared<'_>> = prepared.iter().filter(|p| p.intent == i).collect();
-        let modes = intent.modes.clone();
-        let resp: Vec<Vec<f64>> = data
-            .iter()
-            .map(|p| {
-                let l: Vec<f64> = modes
-                    .iter()
-                    .map(|m| m.weight.max(1e-300).ln() + p.log_likelihood(m))
-                    .collect();
-                let z = log_sum_exp(l.iter().copied());
-                l.iter().map(|v| (v - z).exp()).collect()
-            })
-            .collect();
+        let resp = responsibilities(&intent.modes, &data);
         let mut names: Vec<String> = Vec::new();
         for (j, m) in intent.modes.iter_mut().enumerate() {
             let (mut first, mut all) = (0.0, 0.0);

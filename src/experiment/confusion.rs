@@ -55,24 +55,31 @@ impl ConfusionMatrix {
     }
 }
 
-/// Follows the interacting human's belief through an episode and takes its most likely intent
-/// at each of the `after` times (at the episode's end for those it does not reach).
-struct Watcher<'a> {
-    tracker: BeliefTracker,
+/// A belief that follows the interacting human from the ego's observations in an episode, as
+/// `ours` does (refused observations leave it unchanged).
+pub struct Follower<'a> {
+    pub tracker: BeliefTracker,
     library: &'a ModeLibrary,
     interaction: Interaction,
     dt: f64,
     sensor_sd: f64,
     gamma: f64,
-    after: &'a [f64],
-    verdicts: Vec<usize>,
 }
 
-impl Recorder for Watcher<'_> {
-    fn on_step(&mut self, s: &StepRecord<'_>) {
-        if self.verdicts.len() == self.after.len() {
-            return;
+impl<'a> Follower<'a> {
+    pub fn new(scenario: &Scenario, library: &'a ModeLibrary, gamma: f64) -> Self {
+        Self {
+            tracker: BeliefTracker::new(library),
+            library,
+            interaction: scenario.interaction(),
+            dt: scenario.dt,
+            sensor_sd: scenario.common.sensor.velocity_std.max(1e-3),
+            gamma,
         }
+    }
+
+    /// Feeds the step's observation of the interacting human.
+    pub fn observe(&mut self, s: &StepRecord<'_>) {
         let h = s.observed[0];
         let _ = self.tracker.observe(
             self.library,
@@ -84,10 +91,28 @@ impl Recorder for Watcher<'_> {
             self.sensor_sd,
             self.gamma,
         );
+    }
+}
+
+/// Follows the interacting human's belief through an episode and takes its most likely intent
+/// at each of the `after` times (at the episode's end for those it does not reach).
+struct Watcher<'a> {
+    follower: Follower<'a>,
+    after: &'a [f64],
+    verdicts: Vec<usize>,
+}
+
+impl Recorder for Watcher<'_> {
+    fn on_step(&mut self, s: &StepRecord<'_>) {
+        if self.verdicts.len() == self.after.len() {
+            return;
+        }
+        self.follower.observe(s);
+        let tracker = &self.follower.tracker;
         while self.verdicts.len() < self.after.len()
             && s.t + 1e-9 >= self.after[self.verdicts.len()]
         {
-            self.verdicts.push(self.tracker.belief.most_likely_intent());
+            self.verdicts.push(tracker.belief.most_likely_intent());
         }
     }
 }
@@ -137,18 +162,14 @@ pub fn confusion_matrices(
             let sc = &typed[ty.index()];
             let mut planner = make();
             let mut w = Watcher {
-                tracker: BeliefTracker::new(library),
-                library,
-                interaction: sc.interaction(),
-                dt: sc.dt,
-                sensor_sd: sc.common.sensor.velocity_std.max(1e-3),
-                gamma,
+                follower: Follower::new(sc, library, gamma),
                 after,
                 verdicts: Vec::new(),
             };
             run_episode(sc, planner.as_mut(), seed, trial, &mut [&mut w]);
             while w.verdicts.len() < after.len() {
-                w.verdicts.push(w.tracker.belief.most_likely_intent());
+                w.verdicts
+                    .push(w.follower.tracker.belief.most_likely_intent());
             }
             (ty, w.verdicts)
         })

@@ -27,7 +27,7 @@
 //! (the persistently exciting ego of [`super::identify`], whose probes are drawn anew in every
 //! episode), on the same seed.
 
-use super::confusion::{ConfusionMatrix, confusion_matrices};
+use super::confusion::{ConfusionMatrix, Follower, confusion_matrices};
 use super::identify::{ExcitingEgo, ProbeKind, ScriptedProbe, with_type};
 use crate::belief::{BeliefTracker, ModeLibrary};
 use crate::episode::{Recorder, StepRecord, run_episode};
@@ -201,14 +201,9 @@ struct Run {
 }
 
 struct RunRecorder<'a> {
-    library: &'a ModeLibrary,
-    interaction: Interaction,
-    dt: f64,
-    sensor_sd: f64,
-    gamma: f64,
+    follower: Follower<'a>,
     onset_step: usize,
     run: Run,
-    tracker: BeliefTracker,
 }
 
 impl Recorder for RunRecorder<'_> {
@@ -216,19 +211,9 @@ impl Recorder for RunRecorder<'_> {
         let x = s.ego_path;
         self.run.ego.push([x.s, x.s_dot, x.d, x.d_dot]);
         self.run.human_v.push(s.humans[0].v);
-        let h = s.observed[0];
-        let _ = self.tracker.observe(
-            self.library,
-            &self.interaction,
-            &s.ego_path,
-            h.s,
-            h.v,
-            self.dt,
-            self.sensor_sd,
-            self.gamma,
-        );
+        self.follower.observe(s);
         if s.step as usize == self.onset_step {
-            self.run.at_onset = Some((self.tracker.clone(), h.s));
+            self.run.at_onset = Some((self.follower.tracker.clone(), s.observed[0].s));
         }
     }
 }
@@ -242,18 +227,13 @@ fn scripted_run(
 ) -> Run {
     let mut ego = ScriptedProbe::new(kind, o.onset, o.duration);
     let mut rec = RunRecorder {
-        library: lib,
-        interaction: sc.interaction(),
-        dt: sc.dt,
-        sensor_sd: sc.common.sensor.velocity_std.max(1e-3),
-        gamma: o.gamma,
+        follower: Follower::new(sc, lib, o.gamma),
         onset_step: (o.onset / sc.dt).round() as usize,
         run: Run {
             ego: Vec::new(),
             human_v: Vec::new(),
             at_onset: None,
         },
-        tracker: BeliefTracker::new(lib),
     };
     run_episode(sc, &mut ego, o.seed, trial, &mut [&mut rec]);
     rec.run
