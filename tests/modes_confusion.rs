@@ -1,6 +1,6 @@
 //! How well the shipped (identified) mode library reads the CEI driver's types behind a passive
 //! ego: the intent most likely after 3 s of observation, 100 episodes per type of the fit's
-//! held-out seed 12 (`beliefsteer confusion --seed 12`).
+//! held-out seed 12 (`beliefsteer confusion`).
 //!
 //! Measured when the library was identified (recall, aggressive / neutral / cooperative): merge
 //! 56 / 40 / 93%, intersection 83 / 44 / 31%; the hand-written library on the same episodes:

@@ -19,8 +19,9 @@ pub struct ConfusionArgs {
     /// Seconds of observation before the belief's verdict.
     #[arg(long, default_value_t = 3.0)]
     after: f64,
-    /// Experiment seed.
-    #[arg(long, default_value_t = 0)]
+    /// Experiment seed (by default the mode fit's held-out seed, disjoint from tuning and
+    /// evaluation).
+    #[arg(long, default_value_t = 12)]
     seed: u64,
     /// A mode library file of the form of experiments/modes.toml (the shipped one by default).
     #[arg(long, value_name = "FILE")]
