@@ -256,8 +256,19 @@ pub const TRUE_TYPE_AT_DECISION: &str = "true_type_at_decision";
 /// intent is the episode's true human type, 0 where another intent is, null where the record has
 /// no such belief (a planner without one; an episode without a decision). A tie goes to the
 /// first intent in column order. Add them before [`without_beliefs`], which drops the belief
-/// columns they read.
+/// columns they read. A frame without a `decision_time` column (records from before it was
+/// recorded) gets one, all null: such episodes count as undecided.
 pub fn with_belief_verdict(mut df: DataFrame) -> PolarsResult<DataFrame> {
+    // Records from before the decision time was recorded lack its column: null there, so that
+    // their frames stack with newer ones.
+    if df.column("decision_time").is_err() {
+        let n = df.height();
+        df.with_column(Column::full_null(
+            "decision_time".into(),
+            n,
+            &DataType::Float64,
+        ))?;
+    }
     let types = df.column("human_type")?.str()?.clone();
     let verdict = |beliefs: &[(String, Float64Chunked)]| -> Vec<Option<f64>> {
         (0..df.height())
@@ -504,6 +515,55 @@ mod tests {
             scenario_metric_names: metrics.iter().map(|(n, _)| n.to_string()).collect(),
             scenario_metrics: metrics.iter().map(|(_, v)| *v).collect(),
         }
+    }
+
+    /// The decision time and the belief there go through a frame and come back; frames of
+    /// planners with and without a belief, and frames from before the decision time was
+    /// recorded, stack once their verdicts are added and their beliefs dropped.
+    #[test]
+    fn decision_beliefs_round_trip_and_frames_stack() {
+        let mut ours = record("merge", &[]);
+        ours.planner = "ours".into();
+        ours.belief_intents = vec!["aggressive".into(), "neutral".into(), "cooperative".into()];
+        ours.final_belief = vec![0.2, 0.7, 0.1];
+        ours.final_entropy = 1.5;
+        ours.decision_time = Some(2.5);
+        ours.decision_belief = vec![0.1, 0.3, 0.6];
+        let mut undecided = ours.clone();
+        undecided.trial = 3;
+        undecided.decision_time = None;
+        undecided.decision_belief = Vec::new();
+        let df = to_frame(&[ours.clone(), undecided.clone()]).unwrap();
+        assert_eq!(from_frame(&df).unwrap(), vec![ours, undecided]);
+        let verdict = |df: DataFrame, c: &str| -> Vec<Option<f64>> {
+            with_belief_verdict(df)
+                .unwrap()
+                .column(c)
+                .unwrap()
+                .f64()
+                .unwrap()
+                .iter()
+                .collect()
+        };
+        // The true type is neutral: named at the end, not at the decision (cooperative).
+        assert_eq!(
+            verdict(df.clone(), TRUE_TYPE_MOST_LIKELY),
+            [Some(1.0), Some(1.0)]
+        );
+        assert_eq!(
+            verdict(df.clone(), TRUE_TYPE_AT_DECISION),
+            [Some(0.0), None]
+        );
+        let idm = to_frame(&[record("merge", &[])]).unwrap();
+        let old = idm.clone().drop("decision_time").unwrap();
+        let ready = |d: DataFrame| without_beliefs(with_belief_verdict(d).unwrap());
+        let stacked = ready(df)
+            .vstack(&ready(idm))
+            .unwrap()
+            .vstack(&ready(old))
+            .unwrap();
+        assert_eq!(stacked.height(), 4);
+        assert_eq!(stacked.column("decision_time").unwrap().null_count(), 3);
     }
 
     /// A scenario's own columns become `metric_<name>` (null for records of scenarios without

@@ -5,11 +5,12 @@
 //! A sweep record is a reproduction record ([`crate::records`]) plus `point` (its index),
 //! `point_name` (`p000`, ...) and one column per swept key, named by the key
 //! (`planner.ours.alpha`): a float when every value of the key is a number or a boolean, text
-//! otherwise. Every file of a sweep has the same columns in the same order (the belief columns of
-//! every intent of the mode library are always there, null for planners without a belief), so
+//! otherwise. Every file of a sweep has the same columns in the same order (the final and the
+//! decision-time belief columns of every intent of the mode library are always there, null for
+//! planners without a belief), so
 //! that shards and partial results stack with a plain lazy concatenation.
 
-use crate::records::{BELIEF_PREFIX, RecordsError};
+use crate::records::{BELIEF_PREFIX, DECISION_PREFIX, RecordsError};
 use crate::{Summary, Z_95, wilson_interval};
 use beliefsteer::experiment::runner::EpisodeRecord;
 use beliefsteer::experiment::sweep::{Point, Sweep, Value};
@@ -47,15 +48,17 @@ pub fn to_frame(sweep: &Sweep, records: &[(u32, EpisodeRecord)]) -> PolarsResult
     let mut order: Vec<PlSmallStr> = df
         .get_column_names()
         .into_iter()
-        .filter(|c| !c.starts_with(BELIEF_PREFIX))
+        .filter(|c| !c.starts_with(BELIEF_PREFIX) && !c.starts_with(DECISION_PREFIX))
         .cloned()
         .collect();
-    for intent in intents() {
-        let name: PlSmallStr = format!("{BELIEF_PREFIX}{intent}").into();
-        if df.column(&name).is_err() {
-            df.with_column(Column::full_null(name.clone(), n, &DataType::Float64))?;
+    for prefix in [BELIEF_PREFIX, DECISION_PREFIX] {
+        for intent in intents() {
+            let name: PlSmallStr = format!("{prefix}{intent}").into();
+            if df.column(&name).is_err() {
+                df.with_column(Column::full_null(name.clone(), n, &DataType::Float64))?;
+            }
+            order.push(name);
         }
-        order.push(name);
     }
     let point_of = |i: u32| sweep.points.get(i as usize);
     df.with_column(Column::new(

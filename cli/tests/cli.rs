@@ -671,3 +671,18 @@ fn fit_modes_writes_a_library_with_its_provenance_and_refuses_reserved_seeds() {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+#[test]
+fn fit_modes_refuses_seeds_its_file_cannot_hold() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = beliefsteer(
+        &["fit-modes", "--train-seed", "9223372036854775808"],
+        dir.path(),
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("--train-seed 9223372036854775808: must be at most 9223372036854775807"),
+        "{err}"
+    );
+}

@@ -9,7 +9,10 @@
 //! function the belief's tracker runs), so an episode of type i has the likelihood
 //! `sum_k w_ik prod_t l_ikt`. The mode is fixed within an episode, as the filters assume.
 //!
-//! **The fit** alternates, for `rounds` rounds:
+//! **The fit** maximises within boxes (the ranges of `features_from_x` and `mode_from_x`:
+//! for instance a lateral lookahead of at most 4 s, a time scale of at least 0.02 s, a speed
+//! floor of at most 10 m/s), so a parameter that ends on a bound says that the form wants more
+//! than the range allows. It alternates, for `rounds` rounds:
 //! 1. expectation-maximisation per intent (`em_iterations` iterations): the responsibilities
 //!    `r_ek ∝ w_ik prod_t l_ikt` of each episode e of the intent's type; the weights
 //!    `w_ik = mean_e r_ek` (floored at `min_weight`, renormalised); each mode's parameters
@@ -108,7 +111,7 @@ impl<'a> Prepared<'a> {
         let dt = self.seq.dt;
         self.phi
             .iter()
-            .zip(&self.seq.human_v[1..])
+            .zip(self.seq.human_v.iter().skip(1))
             .map(|(&phi, &z)| mode.filter_step(&mut f, phi, z, dt, self.r))
             .sum()
     }

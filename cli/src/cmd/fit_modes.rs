@@ -83,6 +83,19 @@ pub fn run(args: FitModesArgs) -> anyhow::Result<()> {
             .into());
         }
     }
+    for (flag, seed) in [
+        ("--train-seed", args.train_seed),
+        ("--held-out-seed", args.held_out_seed),
+    ] {
+        // The provenance is TOML, whose integers are signed 64-bit.
+        if i64::try_from(seed).is_err() {
+            return Err(UsageError(format!(
+                "{flag} {seed}: must be at most {} (the library file's integers are signed 64-bit)",
+                i64::MAX
+            ))
+            .into());
+        }
+    }
     if args.train_seed == args.held_out_seed {
         return Err(UsageError(format!(
             "--held-out-seed {}: must differ from --train-seed",
