@@ -278,8 +278,6 @@ pub struct Sequence {
     /// Per step: the interacting human's observed position and speed.
     pub human_s: Vec<f64>,
     pub human_v: Vec<f64>,
-    /// Per step: its true speed.
-    pub human_true_v: Vec<f64>,
     /// Whether the human was further past its conflict entry than the ego past its own at the
     /// end (in the merge: ahead of the ego).
     pub human_first: bool,
@@ -567,7 +565,6 @@ mod tests {
                         ego: Vec::new(),
                         human_s: Vec::new(),
                         human_v: Vec::new(),
-                        human_true_v: Vec::new(),
                         human_first: false,
                         dt: 0.1,
                         sensor_velocity_sd: 0.1,
@@ -582,7 +579,6 @@ mod tests {
                         q.ego.push(ego);
                         q.human_s.push(s);
                         q.human_v.push(v + 0.1 * rng.normal());
-                        q.human_true_v.push(v);
                         let phi: f64 = truth.features.pressure(&g, &ego, s, v);
                         let a = mode.accel(vt, v, phi) + mode.accel_sd * rng.normal();
                         s += v * 0.1;

@@ -20,7 +20,7 @@
 //!
 //! **What is recorded** ([`Sequence`]): per step, the ego's exact path-frame state and the
 //! human's *observed* position and speed (the ego's sensor, with its noise), which is exactly
-//! what the belief's tracker reads, plus the human's true speed and who went first.
+//! what the belief's tracker reads, plus who went first.
 
 pub use crate::belief::fit::Sequence;
 use crate::episode::{FinalRecord, Recorder, StepRecord, run_episode};
@@ -87,30 +87,15 @@ fn merge_target(kind: ProbeKind, current: f64, line_d: f64, back: bool) -> f64 {
 }
 
 /// The persistently exciting ego (module docs).
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct ExcitingEgo {
     rng: Option<CounterRng>,
     interaction: Option<Interaction>,
     v0: f64,
-    /// The current segment: its probe, acceleration, end time and lateral target.
-    kind: ProbeKind,
+    /// The current segment: its acceleration, end time and lateral target.
     accel: f64,
     until: f64,
     target_d: f64,
-}
-
-impl Default for ExcitingEgo {
-    fn default() -> Self {
-        Self {
-            rng: None,
-            interaction: None,
-            v0: 0.0,
-            kind: ProbeKind::Hold,
-            accel: 0.0,
-            until: 0.0,
-            target_d: 0.0,
-        }
-    }
 }
 
 impl ExcitingEgo {
@@ -122,7 +107,6 @@ impl ExcitingEgo {
         let strength = rng.uniform();
         let back = rng.uniform() < 0.5;
         self.until = t + rng.uniform_in(0.5, 2.0);
-        self.kind = kind;
         self.accel = match kind {
             ProbeKind::Creep => 0.2 + 0.6 * strength,
             ProbeKind::Hold => 0.0,
@@ -135,21 +119,18 @@ impl ExcitingEgo {
     }
 }
 
-/// The stream of the exciting ego's draws (disjoint from the world's streams).
-const EXCITATION_STREAM: Stream = Stream::Excitation;
-
 impl Planner for ExcitingEgo {
     fn name(&self) -> &str {
         "exciting"
     }
 
     fn reset(&mut self, ctx: &PlannerContext<'_>) {
-        self.rng = Some(CounterRng::new(ctx.seed, ctx.trial, EXCITATION_STREAM, 0));
-        self.interaction = Some(ctx.scenario.interaction());
-        self.kind = ProbeKind::Hold;
-        self.accel = 0.0;
-        self.until = 0.0;
-        self.target_d = 0.0;
+        // Its own stream, disjoint from the world's.
+        *self = Self {
+            rng: Some(CounterRng::new(ctx.seed, ctx.trial, Stream::Excitation, 0)),
+            interaction: Some(ctx.scenario.interaction()),
+            ..Self::default()
+        };
     }
 
     fn plan(&mut self, obs: &Observation<'_>, _diag: &mut [f64]) -> Plan {
@@ -257,7 +238,6 @@ impl SequenceRecorder {
                 ego: Vec::new(),
                 human_s: Vec::new(),
                 human_v: Vec::new(),
-                human_true_v: Vec::new(),
                 human_first: false,
                 dt: scenario.dt,
                 sensor_velocity_sd: scenario.common.sensor.velocity_std.max(1e-3),
@@ -273,7 +253,6 @@ impl Recorder for SequenceRecorder {
         q.ego.push([x.s, x.s_dot, x.d, x.d_dot]);
         q.human_s.push(s.observed[0].s);
         q.human_v.push(s.observed[0].v);
-        q.human_true_v.push(s.humans[0].v);
     }
 
     fn on_finish(&mut self, last: &FinalRecord<'_>, _summary: &crate::episode::EpisodeSummary) {

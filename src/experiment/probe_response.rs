@@ -313,13 +313,17 @@ pub fn response_cells(
     let mut cells = Vec::new();
     for ty in HumanType::ALL {
         let sc = with_type(&base, ty);
-        // Per start: the hold run, then each probe's run.
-        let runs: Vec<Vec<Run>> = (0..o.episodes)
+        // Per start: the hold run, then each probe's run, each with its modes' predictions.
+        let runs: Vec<Vec<(Run, Vec<[f64; 3]>)>> = (0..o.episodes)
             .into_par_iter()
             .map(|trial| {
                 std::iter::once(ProbeKind::Hold)
                     .chain(PROBES)
-                    .map(|k| scripted_run(&sc, lib, k, o, trial))
+                    .map(|k| {
+                        let run = scripted_run(&sc, lib, k, o, trial);
+                        let predicted = predict(lib, &g, &run, onset, dt);
+                        (run, predicted)
+                    })
                     .collect()
             })
             .collect();
@@ -327,9 +331,7 @@ pub fn response_cells(
             let mut measured: [Vec<f64>; 3] = Default::default();
             let mut per_mode: Vec<[Vec<f64>; 3]> = vec![Default::default(); lib.num_modes()];
             for r in &runs {
-                let (hold, run) = (&r[0], &r[p + 1]);
-                let ph = predict(lib, &g, hold, onset, dt);
-                let pp = predict(lib, &g, run, onset, dt);
+                let ((hold, ph), (run, pp)) = (&r[0], &r[p + 1]);
                 for (j, &st) in steps.iter().enumerate() {
                     let at = onset + st;
                     if let (Some(a), Some(b)) = (run.human_v.get(at), hold.human_v.get(at)) {

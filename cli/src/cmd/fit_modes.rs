@@ -82,11 +82,6 @@ pub fn run(args: FitModesArgs) -> anyhow::Result<()> {
             ))
             .into());
         }
-    }
-    for (flag, seed) in [
-        ("--train-seed", args.train_seed),
-        ("--held-out-seed", args.held_out_seed),
-    ] {
         // The provenance is TOML, whose integers are signed 64-bit.
         if i64::try_from(seed).is_err() {
             return Err(UsageError(format!(
