@@ -43,13 +43,24 @@ fn pressure_value(x: vec4<f32>, sh: f32, vh: f32) -> f32 {
     return adv * near * sigm(params.geom.y - x.x) * sigm(params.geom.w - sh) * params.feat1.w;
 }
 
-// One step's cost at the state after it.
+// A footprint's overlap with the conflict square, the smooth indicator of its centre's offset d
+// from the zone's centre inside +- half (value, derivative in d).
+fn inside(d: f32, half: f32) -> vec2<f32> {
+    let ks = params.cost.w;
+    let a = sigm((d + half) / ks);
+    let b = sigm((half - d) / ks);
+    return vec2<f32>(a * b, a * b * (b - a) / ks);
+}
+
+// One step's cost at the state after it: the clearance's exponential, weighted by both
+// footprints' overlap with the conflict square.
 fn step_cost(x: vec4<f32>, sh: f32) -> f32 {
     let eps2 = params.cost.z * params.cost.z;
     let de = x.x - 0.5 * (params.geom.x + params.geom.y);
     let dh = sh - 0.5 * (params.geom.z + params.geom.w);
     let gap = sqrt(de * de + dh * dh + eps2) - 0.5 * (params.body.x + params.body.y);
-    return exp((params.cost.x - gap) / params.cost.y);
+    let w = inside(de, 0.5 * (params.geom.y - params.geom.x)).x * inside(dh, 0.5 * (params.geom.w - params.geom.z)).x;
+    return w * exp((params.cost.x - gap) / params.cost.y);
 }
 
 fn step_cost_grad(x: vec4<f32>, sh: f32) -> CostGrad {
@@ -60,8 +71,11 @@ fn step_cost_grad(x: vec4<f32>, sh: f32) -> CostGrad {
     let dh = sh - 0.5 * (params.geom.z + params.geom.w);
     let r = sqrt(de * de + dh * dh + eps2);
     let c = exp((params.cost.x - (r - 0.5 * (params.body.x + params.body.y))) / kappa);
-    g.ego = vec4<f32>(-c / kappa * de / r, 0.0, 0.0, 0.0);
-    g.sh = -c / kappa * dh / r;
+    let oe = inside(de, 0.5 * (params.geom.y - params.geom.x));
+    let oh = inside(dh, 0.5 * (params.geom.w - params.geom.z));
+    let w = oe.x * oh.x;
+    g.ego = vec4<f32>(-w * c / kappa * de / r + c * oe.y * oh.x, 0.0, 0.0, 0.0);
+    g.sh = -w * c / kappa * dh / r + c * oe.x * oh.y;
     return g;
 }
 

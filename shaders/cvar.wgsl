@@ -69,7 +69,7 @@ struct Sampled {
 
 fn first_block(req: Request, mode: Mode, sample: u32) -> Sampled {
     let z = normals4(risk_counter(req.key, req.info.x, 1u, sample, 0u), req.key.xy);
-    return Sampled(req.human.z + mode.target_mean + mode.target_sd * z.w, z.xyz);
+    return Sampled(req.v_star.x + req.v_star.y * z.w, z.xyz);
 }
 
 // The state after one step (ego, human (s, v)) and whether the human's speed was clipped.

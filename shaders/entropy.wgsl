@@ -178,7 +178,12 @@ fn lookahead(ri: u32, j: u32) -> D {
     for (var t = 0u; t < params.lookahead; t = t + 1u) {
         let z4 = normals4(risk_counter(req.key, req.info.x, 2u, j, t), req.key.xy);
         if t == 0u {
-            v_target = req.human.z + mode.target_mean + mode.target_sd * z4.z;
+            // The posterior over the true mode's target speed: its filter's, else its prior.
+            if has_filters {
+                v_target = beliefs[fb + 5u * truth + 1u] + sqrt(max(beliefs[fb + 5u * truth + 4u], 0.0)) * z4.z;
+            } else {
+                v_target = req.human.z + mode.target_mean + mode.target_sd * z4.z;
+            }
         }
         let uc = controls[ri * n + t];
         let a_s = dvar(uc.x, 2u * t);

@@ -74,6 +74,8 @@ struct Request {
     key: vec4<u32>,
     // (request id, mode, offset of the belief in `beliefs`, 1 when the belief has filters)
     info: vec4<u32>,
+    // The belief's posterior over the request mode's target speed v*: (mean, sd, 0, 0)
+    v_star: vec4<f32>,
 }
 
 // One dispatch's slice of the pass's request list.

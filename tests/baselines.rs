@@ -154,16 +154,16 @@ const TRIALS: std::ops::Range<u32> = 0..8;
 
 /// Each baseline on the paired seeds: no panics, every outcome recorded, success at least the
 /// level measured on these seeds less one episode (measured, release and debug alike since the
-/// episodes are deterministic: ap-ih 8/8 merge and 8/8 intersection, cc-mpc 8/8 and 6/8 (two
-/// intersection deadlocks with a human waiting at the conflict zone), ap-mp 8/8 and 7/8; no
-/// collisions).
+/// episodes are deterministic, with every prediction from the belief's posterior over the
+/// modes' target speeds: ap-ih 6/8 merge (two ramp ends) and 8/8 intersection, cc-mpc 8/8 and
+/// 8/8, ap-mp 8/8 and 7/8 (one stand-off); no collisions).
 #[test]
 fn baselines_succeed_on_paired_seeds() {
     let config = PlannerConfig::default();
     // (planner, merge successes of 8 at least, intersection successes of 8 at least)
     for (kind, merge_min, cross_min) in [
-        (PlannerKind::ApIh, 7, 7),
-        (PlannerKind::CcMpc, 7, 5),
+        (PlannerKind::ApIh, 5, 7),
+        (PlannerKind::CcMpc, 7, 7),
         (PlannerKind::ApMp, 7, 6),
     ] {
         for (sc, min) in [

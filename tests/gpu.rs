@@ -387,8 +387,13 @@ fn edge_cases_agree_with_the_cpu() {
         let cpu = evaluator(kind, params);
         let mut cases = random_cases(kind, 6, 30, 500, 0);
         for c in &mut cases {
+            // The posterior (or, without filters, the prior) targets far below zero: the human
+            // stands still in every sample.
             c.snapshot.human_v = 0.0;
             c.snapshot.human_v_ref = -500.0;
+            for f in &mut c.snapshot.filters {
+                f.vt = -500.0;
+            }
         }
         compare(&ctx, &cpu, &cases, &format!("{kind:?} ties"));
         let gpu = GpuEvaluator::new(ctx.clone(), cpu.clone()).unwrap();

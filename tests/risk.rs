@@ -371,3 +371,116 @@ fn feedback_gains_keep_gradients_exact_and_tighten_the_tail() {
         );
     }
 }
+
+/// The rollouts draw each sample's target speed from the belief's posterior over the mode's
+/// `v*` (its filter's `N(vt, p11)`), exactly where a prior `N(v_ref + mu, Sigma)` with the same
+/// mean and variance would put it: a library whose priors are the posteriors, with no filters,
+/// gives the same numbers bit for bit (values chosen so that `v_ref + (vt - v_ref)` is exact).
+#[test]
+fn rollouts_draw_the_target_speed_from_the_posterior() {
+    for kind in ScenarioKind::PAPER {
+        let mut snap = snapshot(kind);
+        snap.human_v_ref = 6.0;
+        let (vt, p11) = (0.5, 0.25);
+        for f in &mut snap.filters {
+            f.vt = vt;
+            f.p11 = p11;
+        }
+        let mut prior_lib = ModeLibrary::builtin();
+        for i in &mut prior_lib.intents {
+            for m in &mut i.modes {
+                m.target_speed = [vt - 6.0, p11];
+            }
+        }
+        let mut bare = snap.clone();
+        bare.filters.clear();
+        let posterior = evaluator(kind, RiskParams::default());
+        let prior = CpuEvaluator {
+            library: prior_lib,
+            ..posterior.clone()
+        };
+        let u = plan(30, 1.0, 0.4);
+        for mode in [0, 4, 8] {
+            let a = eval(&posterior, &snap, mode, &u, false);
+            let b = eval(&prior, &bare, mode, &u, false);
+            assert_eq!(a.cvar.to_bits(), b.cvar.to_bits(), "{kind:?} mode {mode}");
+            assert_eq!(a.mean.to_bits(), b.mean.to_bits(), "{kind:?} mode {mode}");
+            assert_eq!(a.cvar_grad, b.cvar_grad, "{kind:?} mode {mode}");
+        }
+    }
+}
+
+/// At the crossing, a human the belief has seen standing (posterior target speed about zero) is
+/// predicted to stay put: driving through the zone in front of it is far less risky than
+/// against the same human predicted from its mode's prior target speed.
+#[test]
+fn a_human_seen_standing_is_predicted_to_stand() {
+    let kind = ScenarioKind::INTERSECTION;
+    let ev = evaluator(kind, RiskParams::default());
+    let mut prior = snapshot(kind);
+    prior.human_s = -9.0;
+    prior.human_v = 0.0;
+    prior.human_v_ref = 6.0;
+    prior.filters = ev.library.filters_init(0.0, 6.0, 0.01);
+    let mut standing = prior.clone();
+    for f in &mut standing.filters {
+        f.vt = 0.0;
+        f.p11 = 0.01;
+    }
+    let u = plan(30, 1.5, 0.0);
+    for mode in 0..ev.library.num_modes() {
+        let a = eval(&ev, &standing, mode, &u, false);
+        let b = eval(&ev, &prior, mode, &u, false);
+        assert!(
+            a.cvar < 0.5 * b.cvar,
+            "mode {mode}: standing {} against prior {}",
+            a.cvar,
+            b.cvar
+        );
+    }
+}
+
+/// The crossing's step cost is built from the footprints' overlap with the conflict square: a
+/// human standing short of the square costs a passing ego next to nothing however close it
+/// stands, and the cost is the clearance's exponential once both cars overlap the square.
+#[test]
+fn the_crossing_cost_counts_only_cars_that_overlap_the_conflict_square() {
+    let sc = Scenario::builtin(ScenarioKind::INTERSECTION);
+    let Interaction::Crossing {
+        ego_zone,
+        human_zone,
+    } = sc.interaction()
+    else {
+        panic!("the intersection is a crossing");
+    };
+    let c = beliefsteer::risk::CostParams::default();
+    let (l, w) = (sc.footprint.length, sc.footprint.width);
+    let ce = 0.5 * (ego_zone.0 + ego_zone.1);
+    let ch = 0.5 * (human_zone.0 + human_zone.1);
+    let cost = |se: f64, sh: f64| c.step_cost(&sc.interaction(), l, w, &[se, 5.0, 0.0, 0.0], sh);
+    let clearance = |se: f64, sh: f64| {
+        ((se - ce).powi(2) + (sh - ch).powi(2) + c.smoothing.powi(2)).sqrt() - 0.5 * (l + w)
+    };
+    // The human standing 0.5, 1 and 2 m short of the square, the ego in its middle.
+    for short in [0.5, 1.0, 2.0] {
+        let sh = human_zone.0 - short;
+        let unweighted = ((c.safe_gap - clearance(ce, sh)) / c.scale).exp();
+        assert!(
+            cost(ce, sh) < 0.05 * unweighted && cost(ce, sh) < 0.1,
+            "{short} m short: {} (clearance term {unweighted})",
+            cost(ce, sh)
+        );
+    }
+    // The ego waiting 1 m short of its zone while the human crosses its middle.
+    assert!(cost(ego_zone.0 - 1.0, ch) < 0.01);
+    // Both in the middle of their zones: the weight is 1 up to the logistic tails.
+    let both = ((c.safe_gap - clearance(ce, ch)) / c.scale).exp();
+    assert!(
+        (cost(ce, ch) / both - 1.0).abs() < 1e-6,
+        "{} vs {both}",
+        cost(ce, ch)
+    );
+    // At an entry the car counts half.
+    let at_entry = ((c.safe_gap - clearance(ce, human_zone.0)) / c.scale).exp();
+    assert!((cost(ce, human_zone.0) / at_entry - 0.5).abs() < 1e-6);
+}

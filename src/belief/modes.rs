@@ -30,7 +30,9 @@
 //! computed from the states the ego observed at the previous step), so each mode runs a
 //! two-state Kalman filter ([`ModeFilter`]) started at the first observation with
 //! `(v, v*) ~ N((z_0, v_ref + mu_ik), diag(sv^2, Sigma_ik))`, and `l_ik` is its one-step predictive
-//! density of the new observation, `N(z; v^-, P^-_vv + sv^2)`. These are the exact sequential
+//! density of the new observation, `N(z; v^-, P^-_vv + sv^2)`. The filter's marginal over `v*`,
+//! `N(vt, p11)`, is the belief's posterior over the mode's target speed: every prediction from
+//! the mode starts from it ([`ModeLibrary::target_posterior`]). These are the exact sequential
 //! likelihoods `p(z(t) | z(<t), i, k)` of the mode's model (no double counting of the sensor
 //! noise, which consecutive speed differences would do).
 //!
@@ -561,6 +563,28 @@ impl ModeLibrary {
             features: self.features,
             intents,
             provenance: None,
+        }
+    }
+
+    /// The belief's posterior over mode `m`'s target speed `v*`, as (mean, variance): its
+    /// filter's marginal `N(vt, p11)` when `filters` holds every mode's filter (after the first
+    /// observation), else the mode's prior `N(v_ref + mu, Sigma)`. (A filter starts at the prior,
+    /// [`Mode::filter_init`], so the two agree at the first observation.) Every prediction of the
+    /// human from a mode (rollouts, the entropy lookahead, the influence targets, the baselines'
+    /// predictions) draws or takes `v*` from here: a driver seen standing for seconds is
+    /// predicted to stand, not to accelerate back to its prior target.
+    pub fn target_posterior(
+        &self,
+        filters: &[ModeFilter<f64>],
+        v_ref: f64,
+        m: usize,
+    ) -> (f64, f64) {
+        match filters.get(m) {
+            Some(f) if filters.len() >= self.num_modes() => (f.vt, f.p11.max(0.0)),
+            _ => {
+                let mode = self.modes().nth(m).expect("mode index");
+                (v_ref + mode.target_mean(), mode.target_var())
+            }
         }
     }
 

@@ -47,6 +47,11 @@ impl BeliefTracker {
         }
     }
 
+    /// The posterior mean of mode `m`'s target speed ([`ModeLibrary::target_posterior`]).
+    pub fn target_mean(&self, library: &ModeLibrary, m: usize) -> f64 {
+        library.target_posterior(&self.filters, self.v_ref, m).0
+    }
+
     /// One observation (see the module docs). A non-finite observation (NaN, infinite) is
     /// refused with an error naming it and changes nothing; an absurd but finite one (1e6 m/s)
     /// is evidence like any other and leaves a valid belief.

@@ -369,6 +369,10 @@ impl GpuEvaluator {
                     r.key.step,
                 ],
                 info: [r.key.request, r.mode as u32, belief, has_filters],
+                v_star: {
+                    let (mean, sd) = s.target_posterior(&self.model.library, r.mode);
+                    [mean as f32, sd as f32, 0.0, 0.0]
+                },
             });
             controls.extend(r.controls.iter().map(|u| [u.a_s as f32, u.a_d as f32]));
         }

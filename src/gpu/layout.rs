@@ -62,6 +62,8 @@ pub struct GpuRequest {
     pub human: [f32; 4],
     pub key: [u32; 4],
     pub info: [u32; 4],
+    /// The posterior over the request mode's target speed: (mean, sd, 0, 0).
+    pub v_star: [f32; 4],
 }
 
 /// `Chunk` in `model.wgsl` (a uniform at a dynamic offset, one per dispatch).

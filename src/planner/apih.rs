@@ -475,7 +475,7 @@ impl Planner for ApIhPlanner {
             library: &self.library,
             goal: best,
             setting: &setting,
-            v_ref: self.tracker.v_ref,
+            goal_target_speed: self.tracker.target_mean(&self.library, best),
             cruise_speed: self.cruise_speed,
             xi,
             hs: h.s,

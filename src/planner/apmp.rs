@@ -66,7 +66,7 @@ pub struct ApMpParams {
     pub entropy_samples: usize,
     /// The risk threshold on `R = max_t R_t` (in [0, 1]). Default 0.3.
     pub risk_limit: f64,
-    /// Scale of the footprint units the Wasserstein distance is measured in (tuned). Default 1.25.
+    /// Scale of the footprint units the Wasserstein distance is measured in (tuned). Default 1.0.
     pub risk_scale: f64,
     /// gamma, intent persistence (as `ours`). Default 0.95.
     pub gamma: f64,
@@ -100,7 +100,7 @@ impl Default for ApMpParams {
             lookahead: r.entropy_lookahead,
             entropy_samples: r.entropy_samples,
             risk_limit: 0.3,
-            risk_scale: 1.25,
+            risk_scale: 1.0,
             gamma: 0.95,
             horizon: r.horizon,
             block: 3,
@@ -435,7 +435,7 @@ impl ApMpPlanner {
             library: &self.library,
             goal,
             setting,
-            v_ref: self.tracker.v_ref,
+            goal_target_speed: self.tracker.target_mean(&self.library, goal),
             cruise_speed: self.cruise_speed,
             xi: *xi,
             hs,

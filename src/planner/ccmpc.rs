@@ -302,7 +302,7 @@ impl Planner for CcMpcPlanner {
             library: &self.library,
             goal,
             setting: &setting,
-            v_ref: self.tracker.v_ref,
+            goal_target_speed: self.tracker.target_mean(&self.library, goal),
             cruise_speed: self.cruise_speed,
             xi,
             hs: h.s,

@@ -193,8 +193,9 @@ pub enum TargetRule {
 }
 
 /// A mode's target `mu*` and its side, by the rule of `ours` (`crate::planner::ours`, module
-/// docs): the human's noise-free mean response along the ego's `plan` gives its position and
-/// speed at the horizon; merge: the ego `gap` ahead of it (only if reachable at 60% of the ego's
+/// docs): the human's noise-free mean response along the ego's `plan`, with the mode's target
+/// speed `v_target` (the belief's posterior mean, [`crate::belief::BeliefTracker::target_mean`]),
+/// gives its position and speed at the horizon; merge: the ego `gap` ahead of it (only if reachable at 60% of the ego's
 /// acceleration) or behind it (with [`TargetRule::SingleGoal`] only if the ego can still drop
 /// back there braking at 60% of its limit, and ahead is reachable), in the main lane at its
 /// speed; crossing: past the zone at the cruising speed, or stopped before it until the human has
@@ -203,7 +204,7 @@ pub fn mode_target(
     library: &ModeLibrary,
     mode: usize,
     setting: &Setting,
-    v_ref: f64,
+    v_target: f64,
     cruise_speed: f64,
     xi: &PathState,
     hs: f64,
@@ -215,7 +216,6 @@ pub fn mode_target(
     let dt = setting.dt;
     let mut x = [xi.s, xi.s_dot, xi.d, xi.d_dot];
     let (mut sh, mut vh) = (hs, hv);
-    let v_target = v_ref + m.target_mean();
     for u in plan {
         let phi = library.features.pressure(&setting.interaction, &x, sh, vh);
         let a = m.accel(v_target, vh, phi);
@@ -304,8 +304,8 @@ pub struct GoalProblem<'a> {
     /// The mode whose target the ego steers to.
     pub goal: usize,
     pub setting: &'a Setting,
-    /// The human's reference speed and the ego's cruising speed (targets).
-    pub v_ref: f64,
+    /// The goal mode's target speed (the belief's posterior mean) and the ego's cruising speed.
+    pub goal_target_speed: f64,
     pub cruise_speed: f64,
     /// The ego's path-frame state and the human's observed position and speed.
     pub xi: PathState,
@@ -387,7 +387,7 @@ pub fn solve_goal(
             pr.library,
             pr.goal,
             pr.setting,
-            pr.v_ref,
+            pr.goal_target_speed,
             pr.cruise_speed,
             &pr.xi,
             pr.hs,

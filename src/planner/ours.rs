@@ -30,7 +30,8 @@
 //!    the other side's weight exceeds it by `commit_margin` (a departure from Algorithm 2).
 //!
 //! Mode targets (`J_influence`): the human's mean response under the mode along the ego's warm
-//!    start gives its predicted position and speed at the horizon; the mode's `ego_target` puts
+//!    start, with the mode's target speed at the belief's posterior mean (its filter's `vt`),
+//!    gives its predicted position and speed at the horizon; the mode's `ego_target` puts
 //!    the ego `gap` ahead of or behind it in the main lane at its speed (merge; "ahead" only if
 //!    the ego can reach that point at 60% of its acceleration, else behind), or past the
 //!    conflict zone at the ego's cruising speed / stopped before it until the human has cleared
@@ -424,7 +425,7 @@ impl OursPlanner {
             &self.library,
             mode,
             setting,
-            self.tracker.v_ref,
+            self.tracker.target_mean(&self.library, mode),
             self.cruise_speed,
             xi,
             hs,

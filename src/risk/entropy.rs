@@ -152,7 +152,8 @@ fn expected_entropy_n<const N: usize>(
             // target speed's, at t = 0): the rest is not computed.
             let z = if t == 0 {
                 let z = super::rollout::normals3(key, &r.key, RiskStream::Entropy, j, t, 0);
-                v_target = snap.human_v_ref + mode.target_mean() + mode.target_var().sqrt() * z[2];
+                let (mean, sd) = snap.target_posterior(&ev.library, truth);
+                v_target = mean + sd * z[2];
                 [z[0], z[1]]
             } else {
                 super::rollout::normals2(key, &r.key, RiskStream::Entropy, j, t, 0)

@@ -17,8 +17,10 @@
 //! `xi_{t+1} = A xi_t + B u_t + w_t`, one standard normal disturbance per axis and step scaled
 //! by `process_noise` (so `w_t = (n_s z_1, n_sd z_1, n_d z_2, n_dd z_2)`, like an unmodelled
 //! acceleration); the human follows the
-//! mode's response model (`crate::belief::modes`) with its target speed drawn once per sample,
-//! `v* ~ N(v_ref + mu_ik, Sigma_ik)`, and response noise `e_t ~ N(0, sa_ik^2)`:
+//! mode's response model (`crate::belief::modes`) with its target speed drawn once per sample
+//! from the belief's posterior over it, `v* ~ N(vt_ik, p11_ik)` (the mode's likelihood filter,
+//! [`Snapshot::target_posterior`]; the prior `N(v_ref + mu_ik, Sigma_ik)` before the first
+//! observation), and response noise `e_t ~ N(0, sa_ik^2)`:
 //! `a_t = kv (v* - v_t) + kp phi(xi_t, s_t, v_t) + e_t`, `v_{t+1} = max(0, v_t + a_t dt)`,
 //! `s_{t+1} = s_t + (v_t + v_{t+1}) dt / 2`. The ego's controls move the human through the
 //! pressure `phi`: that is the influence channel the gradient sees.
@@ -33,12 +35,18 @@
 //! and rising steeply as the clearance `g_t` goes to zero: merge, `g = sqrt(ds^2 + eps^2) - L`
 //! (bumper to bumper along the lane) weighted by the ego's lateral overlap with the main lane
 //! `lambda = sigma((d - (d_lane - W)) / kappa_d)`; crossing, `g = sqrt(de^2 + dh^2 + eps^2) - (L + W)/2`
-//! from the two cars' distances to the conflict point along their perpendicular paths,
-//! `lambda = 1`.
+//! from the two cars' distances `de`, `dh` to the conflict point along their perpendicular
+//! paths, weighted by both footprints' overlap with the conflict square,
+//! `lambda = o(de, h_e) o(dh, h_h)`, `o(d, h) = sigma((d + h) / kappa_d) sigma((h - d) / kappa_d)`
+//! with `h` half of each car's zone interval (the positions in which its footprint overlaps the
+//! square). Two cars on crossing lanes can only touch inside the square, so a human predicted to
+//! stay short of it costs a passing ego next to nothing however close it stands, and a human
+//! predicted to enter it while the ego is there costs the clearance's exponential.
 //!
 //! **Expected entropy.** `S_H` lookahead samples, the true mode of sample j stratified over the
 //! current joint weights `omega` (inverse CDF at `(j + 1/2) / S_H`); the ego follows the plan's
-//! mean, the human the sample's mode with noise, the ego observes its speed with sensor noise and
+//! mean, the human the sample's mode with noise and its target speed drawn from the posterior
+//! (as in the rollouts), the ego observes its speed with sensor noise and
 //! updates the belief by Algorithm 1 (with gamma) at each of the L steps; `E[H]` is the mean of
 //! the final entropies. Derivatives are exact (dual numbers through the whole lookahead,
 //! including the belief updates).

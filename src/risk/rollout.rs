@@ -18,7 +18,8 @@ pub struct CostParams {
     pub scale: f64,
     /// eps (m): smoothing of |ds| and of the distance. Default 0.5.
     pub smoothing: f64,
-    /// kappa_d (m): logistic scale of the merge's lateral overlap weight. Default 0.15.
+    /// kappa_d (m): logistic scale of the overlap weights (the merge's lateral overlap with the
+    /// main lane; at a crossing, each footprint's overlap with the conflict square). Default 0.15.
     pub lateral_scale: f64,
 }
 
@@ -83,9 +84,16 @@ impl CostParams {
             } => {
                 let de = ego[0] - 0.5 * (ego_zone.0 + ego_zone.1);
                 let dh = sh - 0.5 * (human_zone.0 + human_zone.1);
+                // Each footprint's overlap with the conflict square: a smooth indicator of the
+                // car's centre inside its zone interval (centre +- half).
+                let ks = self.lateral_scale;
+                let inside =
+                    |d: T, half: f64| ((d + half) / ks).sigmoid() * ((-d + half) / ks).sigmoid();
+                let w = inside(de, 0.5 * (ego_zone.1 - ego_zone.0))
+                    * inside(dh, 0.5 * (human_zone.1 - human_zone.0));
                 (
                     (de * de + dh * dh + eps2).sqrt() - 0.5 * (length + width),
-                    T::cst(1.0),
+                    w,
                 )
             }
         };
@@ -106,8 +114,23 @@ pub struct Snapshot {
     /// The belief: pi (one per intent) and w (flattened, intent-major), for the entropy.
     pub pi: Vec<f64>,
     pub w: Vec<f64>,
-    /// Every mode's likelihood filter (intent-major), for the entropy lookahead.
+    /// Every mode's likelihood filter (intent-major): the posterior over each mode's target
+    /// speed and the entropy lookahead's belief updates. Empty (before the first observation, or
+    /// for a caller without a belief) means every prediction uses the modes' priors.
     pub filters: Vec<crate::belief::modes::ModeFilter<f64>>,
+}
+
+impl Snapshot {
+    /// The posterior over mode `m`'s target speed as (mean, standard deviation)
+    /// ([`crate::belief::modes::ModeLibrary::target_posterior`]).
+    pub fn target_posterior(
+        &self,
+        library: &crate::belief::modes::ModeLibrary,
+        m: usize,
+    ) -> (f64, f64) {
+        let (mean, var) = library.target_posterior(&self.filters, self.human_v_ref, m);
+        (mean, var.sqrt())
+    }
 }
 
 /// The Philox counter of block `block` of (sample, t) in a request's `stream`.
@@ -405,10 +428,11 @@ impl RolloutNoise {
     }
 }
 
-/// The sample's target speed `v* = v_ref + mu + sqrt(Sigma) z` from its normal.
+/// The sample's target speed `v* = m + sd z` from its normal, with `(m, sd)` the belief's
+/// posterior over the request mode's target speed ([`Snapshot::target_posterior`]).
 #[inline]
-fn target_speed(r: &Request<'_>, mode: &Mode, z: f64) -> f64 {
-    r.snapshot.human_v_ref + mode.target_mean() + mode.target_var().sqrt() * z
+fn target_speed(posterior: (f64, f64), z: f64) -> f64 {
+    posterior.0 + posterior.1 * z
 }
 
 /// One step of the rollout from `(x, sh, vh)` (module docs). Returns the new state and whether
@@ -561,10 +585,11 @@ fn all_costs(
     samples: usize,
 ) -> Vec<f64> {
     let mut costs = vec![0.0; samples];
+    let posterior = r.snapshot.target_posterior(&ev.library, r.mode);
     let group = |(g, out): (usize, &mut [f64])| {
         let (ks, real) = group_lanes(g * LANES, samples);
         noise.with_group(ks, |tz, z| {
-            let v_target = tz.map(|tz| target_speed(r, mode, tz));
+            let v_target = tz.map(|tz| target_speed(posterior, tz));
             out.copy_from_slice(&group_costs(ev, r, mode, &v_target, z)[..real]);
         });
     };
@@ -693,9 +718,10 @@ pub(crate) fn evaluate_cvar(ev: &CpuEvaluator, r: &Request<'_>) -> Evaluation {
     let mut grad = vec![PathControl::default(); n];
     let mut g = vec![PathControl::default(); n];
     let mut traj = Trajectory::default();
+    let posterior = r.snapshot.target_posterior(&ev.library, r.mode);
     for &k in &worst {
         noise.with_sample(k, |tz, z| {
-            let v_target = target_speed(r, mode, tz);
+            let v_target = target_speed(posterior, tz);
             sample_gradient(ev, r, mode, v_target, z, &mut traj, &mut g);
         });
         for (a, b) in grad.iter_mut().zip(&g) {
