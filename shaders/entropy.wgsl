@@ -1,9 +1,10 @@
 // The expected posterior entropy E[H] after an L-step lookahead and its exact gradient with
-// respect to u_0..u_{L-1}: one workgroup per request, one thread per lookahead sample (strided),
+// respect to u_0..u_{L-1} held over blocks of params.entropy_block steps (one derivative per
+// block and axis, spread evenly over the block's controls): one workgroup per request, one thread per lookahead sample (strided),
 // forward-mode dual numbers through the whole lookahead, belief updates included
 // (src/risk/entropy.rs is the specification). Composed after rng.wgsl and model.wgsl.
 
-// A dual number with up to 16 derivative slots: (a_s, a_d) of each lookahead step.
+// A dual number with up to 16 derivative slots: (a_s, a_d) of each lookahead block.
 struct D {
     v: f32,
     g0: vec4<f32>,
@@ -186,8 +187,8 @@ fn lookahead(ri: u32, j: u32) -> D {
             }
         }
         let uc = controls[ri * n + t];
-        let a_s = dvar(uc.x, 2u * t);
-        let a_d = dvar(uc.y, 2u * t + 1u);
+        let a_s = dvar(uc.x, 2u * (t / params.entropy_block));
+        let a_d = dvar(uc.y, 2u * (t / params.entropy_block) + 1u);
         // The true human responds to the ego's current state.
         let phi = dpressure(x0, x1, x2, x3, sh, vh);
         let a = daddc(dadd(dscale(daddc(dscale(vh, -1.0), v_target), mode.speed_gain), dscale(phi, mode.pressure_gain)), z4.x * mode.accel_sd);
@@ -340,7 +341,11 @@ fn entropy_main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation
         for (var t = 0u; t < n; t = t + 1u) {
             var g = vec2<f32>(0.0);
             if t < params.lookahead {
-                g = vec2<f32>(slot(mean, 2u * t), slot(mean, 2u * t + 1u));
+                // The block's derivative spread evenly over its controls.
+                let eb = params.entropy_block;
+                let b = t / eb;
+                let len = f32(min(eb, params.lookahead - b * eb));
+                g = vec2<f32>(slot(mean, 2u * b), slot(mean, 2u * b + 1u)) / len;
             }
             results[out + 4u + 2u * n + 2u * t] = g.x;
             results[out + 5u + 2u * n + 2u * t] = g.y;

@@ -39,7 +39,8 @@ struct Params {
     entropy_samples: u32,
     num_modes: u32,
     num_intents: u32,
-    _reserved: u32,
+    // The E[H] gradient's block length (steps sharing one derivative per axis).
+    entropy_block: u32,
     feedback_steps: u32,
     result_stride: u32,
     _pad0: u32,

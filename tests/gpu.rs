@@ -475,6 +475,18 @@ fn edge_cases_agree_with_the_cpu() {
         }
     }
     compare(&ctx, &cpu, &cases, "Intersection L=8 N=12");
+    // A lookahead over most of the horizon with the gradient in blocks of 3 steps (the planner's
+    // default), in both scenarios.
+    for kind in [ScenarioKind::MERGE, ScenarioKind::INTERSECTION] {
+        let params = RiskParams {
+            entropy_lookahead: 24,
+            entropy_block: 3,
+            ..RiskParams::default()
+        };
+        let cpu = evaluator(kind, params);
+        let cases = random_cases(kind, 8, 30, 950, 1);
+        compare(&ctx, &cpu, &cases, &format!("{kind:?} L=24 in blocks of 3"));
+    }
     let _ = (&lib, &mut r);
 }
 

@@ -19,6 +19,8 @@ struct Run {
     entropy: Vec<f64>,
     /// (CVaR of the mixed plans' worst mode, its recorded excess over J_bar) per step.
     cvar: Vec<(f64, f64)>,
+    /// The change of u_0 (a_s, a_d) that the probing term caused, per step.
+    probe_du0: Vec<(f64, f64)>,
 }
 
 fn run(kind: PlannerKind, trial: u32) -> Run {
@@ -32,8 +34,10 @@ fn run(kind: PlannerKind, trial: u32) -> Run {
         col("cvar_mixed_max"),
         col("cvar_excess_max"),
     );
+    let (du_s, du_d) = (col("probe_du0_s"), col("probe_du0_d"));
     let mut entropy = Vec::new();
     let mut cvar = Vec::new();
+    let mut probe_du0 = Vec::new();
     for r in &rec.trace.rows {
         if let Some(a) = &r.action {
             if let Some(h) = h {
@@ -42,12 +46,16 @@ fn run(kind: PlannerKind, trial: u32) -> Run {
             if let (Some(c), Some(e)) = (cv, ex) {
                 cvar.push((a.diagnostics[c], a.diagnostics[e]));
             }
+            if let (Some(s), Some(d)) = (du_s, du_d) {
+                probe_du0.push((a.diagnostics[s], a.diagnostics[d]));
+            }
         }
     }
     Run {
         outcome: s.metrics.outcome,
         entropy,
         cvar,
+        probe_du0,
     }
 }
 
@@ -131,5 +139,36 @@ fn probing_cvar_and_success_on_30_paired_seeds() {
     let steps: usize = ours.iter().map(|r| r.cvar.len()).sum();
     println!(
         "CVaR at or above J_bar = {j_bar} in {active} of {steps} steps; above it (excess recorded) in {over}"
+    );
+
+    // The trace records what the probing term did to the applied control: NaN without it; with
+    // it, recorded at nearly every step and within twice the trust region (both solutions lie
+    // within the trust region of the same plan).
+    assert!(
+        noprobe
+            .iter()
+            .flat_map(|r| &r.probe_du0)
+            .all(|(s, d)| s.is_nan() && d.is_nan())
+    );
+    let trust = beliefsteer::planner::OursParams::default().trust_region;
+    let du: Vec<(f64, f64)> = ours
+        .iter()
+        .flat_map(|r| r.probe_du0.iter().copied())
+        .filter(|(s, _)| !s.is_nan())
+        .collect();
+    let total: usize = ours.iter().map(|r| r.probe_du0.len()).sum();
+    assert!(10 * du.len() >= 9 * total, "{} of {total} steps", du.len());
+    assert!(
+        du.iter()
+            .all(|(s, d)| s.abs() <= 2.0 * trust + 1e-9 && d.abs() <= 2.0 * trust + 1e-9)
+    );
+    let mut mags: Vec<f64> = du.iter().map(|(s, d)| s.hypot(*d)).collect();
+    mags.sort_by(f64::total_cmp);
+    println!(
+        "probing's change of u_0: median {:.4}, 90th percentile {:.4}, max {:.4} m/s^2 over {} steps",
+        mags[mags.len() / 2],
+        mags[9 * mags.len() / 10],
+        mags[mags.len() - 1],
+        mags.len()
     );
 }

@@ -484,3 +484,69 @@ fn the_crossing_cost_counts_only_cars_that_overlap_the_conflict_square() {
     let at_entry = ((c.safe_gap - clearance(ce, human_zone.0)) / c.scale).exp();
     assert!((cost(ce, human_zone.0) / at_entry - 0.5).abs() < 1e-6);
 }
+
+/// With the lookahead's controls in blocks, the gradient is the exact derivative along each
+/// block's direction (all its controls moved together), spread evenly over the block: a central
+/// difference moving a whole block agrees with the block's summed gradient.
+#[test]
+fn the_blocked_entropy_gradient_is_exact_along_each_block() {
+    for kind in ScenarioKind::PAPER {
+        let params = RiskParams {
+            entropy_lookahead: 23,
+            entropy_block: 3,
+            ..RiskParams::default()
+        };
+        let ev = evaluator(kind, params);
+        let snap = snapshot(kind);
+        let u = plan(30, 0.8, 0.5);
+        let got = eval(&ev, &snap, 0, &u, true);
+        assert!(
+            got.entropy_grad[23..]
+                .iter()
+                .all(|g| *g == PathControl::default())
+        );
+        let scale = got
+            .entropy_grad
+            .iter()
+            .map(|g| g.a_s.abs().max(g.a_d.abs()))
+            .fold(0.0, f64::max);
+        assert!(scale > 0.0);
+        // Blocks [0, 3), [3, 6), ..., [21, 23) (the last one shorter).
+        for b in 0..8 {
+            let steps = 3 * b..(3 * b + 3).min(23);
+            // Every control of the block carries the same share.
+            for t in steps.clone() {
+                assert_eq!(got.entropy_grad[t], got.entropy_grad[steps.start]);
+            }
+            for lateral in [false, true] {
+                let h = 1e-5;
+                let at = |dx: f64| {
+                    let mut v = u.clone();
+                    for t in steps.clone() {
+                        if lateral {
+                            v[t].a_d += dx
+                        } else {
+                            v[t].a_s += dx
+                        }
+                    }
+                    eval(&ev, &snap, 0, &v, true).expected_entropy
+                };
+                let fd = (at(h) - at(-h)) / (2.0 * h);
+                let g: f64 = steps
+                    .clone()
+                    .map(|t| {
+                        if lateral {
+                            got.entropy_grad[t].a_d
+                        } else {
+                            got.entropy_grad[t].a_s
+                        }
+                    })
+                    .sum();
+                assert!(
+                    (g - fd).abs() <= 1e-6 * scale.max(1e-3) + 1e-6 * fd.abs(),
+                    "{kind} block {b} lateral {lateral}: {g} vs {fd}"
+                );
+            }
+        }
+    }
+}

@@ -216,7 +216,7 @@ impl GpuEvaluator {
             entropy_samples: p.entropy_samples as u32,
             num_modes: nm as u32,
             num_intents: shape.len() as u32,
-            _reserved: 0,
+            entropy_block: p.entropy_block.max(1) as u32,
             feedback_steps: model.feedback.as_ref().map_or(0, |g| g.len() as u32),
             result_stride: 0,
             _pad0: [0; 2],

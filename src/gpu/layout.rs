@@ -35,8 +35,8 @@ pub struct GpuParams {
     pub entropy_samples: u32,
     pub num_modes: u32,
     pub num_intents: u32,
-    /// Unused (the conflict kind is chosen at pipeline creation).
-    pub _reserved: u32,
+    /// The `E[H]` gradient's block length (`RiskParams::entropy_block`).
+    pub entropy_block: u32,
     pub feedback_steps: u32,
     pub result_stride: u32,
     pub _pad0: [u32; 2],

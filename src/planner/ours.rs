@@ -16,7 +16,12 @@
 //!    alpha = 0.05), solves every mode's QP, and accepts a mode's new plan when its merit
 //!    `J_influence + beta max(0, CVaR - J_bar)` does not increase (otherwise it halves that mode's
 //!    trust region). The probing term uses `grad E[H]` at the warm-start mixed plan, estimated
-//!    once per step (its L = 5-step lookahead only sees the first controls).
+//!    once per step over an L = 12-step lookahead (1.2 s: the simulated driver answers a probe
+//!    after about a second, `beliefsteer probe-response`), exact in the QP's own variables (the
+//!    gradient's blocks are the QP's move blocks, `RiskParams::entropy_block`). After the SCP,
+//!    each mode's final QP is solved once more without the probing term, and the trace records
+//!    what the term changed in the applied control (`probe_du0_s`, `probe_du0_d`: the mixed
+//!    weighted mean of the modes' `u_0` with the term less `u_0` without it).
 //! 5. **Mix**: `u_total = sum omega_ik nu_ik / sum omega_ik` over the modes whose plans came from
 //!    successful solves; apply its first control. If no mode's solve succeeded the planner falls
 //!    back to braking while keeping its lane, and says so.
@@ -77,7 +82,8 @@ pub struct OursParams {
     pub epsilon: f64,
     /// N, horizon steps. Default 30 (paper).
     pub horizon: usize,
-    /// L, expected-entropy lookahead. Default 5.
+    /// L, expected-entropy lookahead (steps; its gradient comes in the QP's blocks of `block`
+    /// steps, at most 8 of them). Default 12.
     pub lookahead: usize,
     /// Lookahead samples for `E[H]`. Default 64.
     pub entropy_samples: usize,
@@ -129,7 +135,7 @@ impl Default for OursParams {
             gamma: 0.95,
             epsilon: 1e-5,
             horizon: r.horizon,
-            lookahead: r.entropy_lookahead,
+            lookahead: 12,
             entropy_samples: r.entropy_samples,
             cvar_limit: 10.0,
             sqp_iterations: 2,
@@ -237,7 +243,15 @@ impl OursParams {
                 "must be in [0, 1]",
             );
         }
-        self.risk().validate().map_err(|e| e.within("ours"))
+        self.risk().validate().map_err(|mut e| {
+            // The planner file's names for the evaluator's fields.
+            match e.field.as_str() {
+                "entropy_lookahead" => e.field = "lookahead".into(),
+                "entropy_block" => e.field = "block".into(),
+                _ => {}
+            }
+            e.within("ours")
+        })
     }
 
     /// The evaluator parameters this planner uses.
@@ -248,6 +262,9 @@ impl OursParams {
             horizon: self.horizon,
             process_noise: self.process_noise,
             entropy_lookahead: self.lookahead,
+            // The QP holds its controls over the same blocks: the E[H] gradient is exact in
+            // the QP's own variables.
+            entropy_block: self.block,
             entropy_samples: self.entropy_samples,
             cost: self.cost,
         }
@@ -561,6 +578,8 @@ struct Slots {
     qp_ms: usize,
     cvar_excess_max: usize,
     feedback_active: usize,
+    probe_du0_s: usize,
+    probe_du0_d: usize,
     len: usize,
 }
 
@@ -586,7 +605,9 @@ impl Slots {
             qp_ms: after + 6,
             cvar_excess_max: after + 7,
             feedback_active: after + 8,
-            len: after + 9,
+            probe_du0_s: after + 9,
+            probe_du0_d: after + 10,
+            len: after + 11,
         }
     }
 
@@ -616,6 +637,8 @@ impl Slots {
             (self.qp_ms, "qp_ms"),
             (self.cvar_excess_max, "cvar_excess_max"),
             (self.feedback_active, "feedback_active"),
+            (self.probe_du0_s, "probe_du0_s"),
+            (self.probe_du0_d, "probe_du0_d"),
         ] {
             names[slot] = name.to_string();
         }
@@ -645,6 +668,10 @@ struct Diagnostics {
     /// can be met by a plan whose true CVaR is above the limit): recorded, not hidden.
     cvar_excess_max: f64,
     feedback_active: f64,
+    /// The change of the applied `u_0` (a_s, a_d) that the probing term caused: the mixed
+    /// weighted mean of each mode's final QP solved with and without it (NaN without probing).
+    probe_du0_s: f64,
+    probe_du0_d: f64,
 }
 
 impl Diagnostics {
@@ -665,6 +692,8 @@ impl Diagnostics {
         out[s.qp_ms] = self.qp_ms;
         out[s.cvar_excess_max] = self.cvar_excess_max;
         out[s.feedback_active] = self.feedback_active;
+        out[s.probe_du0_s] = self.probe_du0_s;
+        out[s.probe_du0_d] = self.probe_du0_d;
     }
 }
 
@@ -686,6 +715,10 @@ struct Solved {
     ok: Vec<bool>,
     failures: u32,
     slack_max: f64,
+    /// Per mode, what the probing term did to the first control of its final QP: the solution's
+    /// `u_0` with the term less the solution's `u_0` without it, both solved from the same final
+    /// plan, CVaR linearisation and trust region (`None` without probing or where a solve failed).
+    probe_du0: Vec<Option<PathControl>>,
 }
 
 /// Seconds spent evaluating and solving in a step.
@@ -732,8 +765,12 @@ impl OursPlanner {
             &key,
             &mut clock,
         );
-        let (mixed, total) = self.mix(&weighted, &targets, &solved);
+        let (mixed, total, probe_du0) = self.mix(&weighted, &targets, &solved);
         let mut d = self.diagnostics(&weighted, &solved, probe.as_ref(), model);
+        if let Some(du) = probe_du0 {
+            d.probe_du0_s = du.a_s;
+            d.probe_du0_d = du.a_d;
+        }
         if total <= 0.0 {
             d.eval_ms = 1e3 * clock.eval;
             d.qp_ms = 1e3 * clock.qp;
@@ -1025,6 +1062,42 @@ impl OursPlanner {
             evaluate(&self.plans, &mut evals);
             clock.eval += t3.elapsed().as_secs_f64();
         }
+        // What the probing term changed: each mode's final QP solved with and without it.
+        let mut probe_du0 = vec![None; n];
+        if let Some(pg) = probe_grad {
+            let t4 = std::time::Instant::now();
+            for (j, &m) in active.iter().enumerate() {
+                if !ok[m] {
+                    continue;
+                }
+                let e = &evals[j];
+                let mut solve = |probe: Option<&[PathControl]>| {
+                    let sol = self.qps[m].solve(&QpData {
+                        xi0: xi,
+                        target: targets[m].0,
+                        u_prev: self.last_control,
+                        nominal: &self.plans[m],
+                        cvar: if p.use_cvar {
+                            Some((e.cvar, &e.cvar_grad))
+                        } else {
+                            None
+                        },
+                        cvar_limit: p.cvar_limit,
+                        probe_grad: probe,
+                        bounds,
+                        trust_region: self.trust[m],
+                    });
+                    sol.status.is_ok().then(|| sol.u[0])
+                };
+                if let (Some(with), Some(without)) = (solve(Some(pg)), solve(None)) {
+                    probe_du0[m] = Some(PathControl {
+                        a_s: with.a_s - without.a_s,
+                        a_d: with.a_d - without.a_d,
+                    });
+                }
+            }
+            clock.qp += t4.elapsed().as_secs_f64();
+        }
         for m in active {
             self.trust[*m] = (self.trust[*m] * 1.5).min(p.trust_region);
         }
@@ -1033,18 +1106,20 @@ impl OursPlanner {
             ok,
             failures,
             slack_max,
+            probe_du0,
         }
     }
 
     /// Step 5: `u_total = sum omega_ik nu_ik` over the modes whose plans came from successful
-    /// solves (over the committed side's modes only with `commit = true`), and the weight it
-    /// was summed over (not yet divided by it).
+    /// solves (over the committed side's modes only with `commit = true`), the weight it
+    /// was summed over (not yet divided by it), and the same weighted mean of the probing term's
+    /// change of `u_0` ([`Solved::probe_du0`]; `None` where no mixed mode has one).
     fn mix(
         &mut self,
         weighted: &Weighted,
         targets: &[([f64; 4], [f64; 4], Place)],
         solved: &Solved,
-    ) -> (Vec<PathControl>, f64) {
+    ) -> (Vec<PathControl>, f64, Option<PathControl>) {
         let p = self.params;
         let (active, omega, ok) = (&weighted.active, &weighted.omega, &solved.ok);
         if p.commit {
@@ -1070,6 +1145,7 @@ impl OursPlanner {
         }
         let mut total = 0.0;
         let mut mixed = vec![PathControl::default(); p.horizon];
+        let (mut du0, mut du0_weight) = (PathControl::default(), 0.0);
         for &m in active {
             if !ok[m] || (p.commit && Some(targets[m].2) != self.side) {
                 continue;
@@ -1079,8 +1155,17 @@ impl OursPlanner {
                 a.a_s += omega[m] * b.a_s;
                 a.a_d += omega[m] * b.a_d;
             }
+            if let Some(d) = solved.probe_du0[m] {
+                du0.a_s += omega[m] * d.a_s;
+                du0.a_d += omega[m] * d.a_d;
+                du0_weight += omega[m];
+            }
         }
-        (mixed, total)
+        let probe_du0 = (du0_weight > 0.0).then(|| PathControl {
+            a_s: du0.a_s / du0_weight,
+            a_d: du0.a_d / du0_weight,
+        });
+        (mixed, total, probe_du0)
     }
 
     /// Normalises the mixed plan, keeps it as the next warm start, and returns its first
@@ -1137,6 +1222,8 @@ impl OursPlanner {
             qp_ms: f64::NAN,
             cvar_excess_max: excess,
             feedback_active: f64::from(u8::from(model.feedback.is_some())),
+            probe_du0_s: f64::NAN,
+            probe_du0_d: f64::NAN,
         }
     }
 }

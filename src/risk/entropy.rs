@@ -2,14 +2,14 @@
 //! gradient (see the parent module's docs), with Algorithm 1 written over [`Real`] so that dual
 //! numbers carry derivatives through the belief updates.
 
-use super::{CpuEvaluator, MAX_LOOKAHEAD, Request, RiskStream};
+use super::{CpuEvaluator, MAX_ENTROPY_BLOCKS, Request, RiskStream};
 use crate::autodiff::{Dual, Real};
 use crate::rng::key_from_seed;
 use crate::vehicle::PathControl;
 use rayon::prelude::*;
 
-/// Derivative slots: (a_s, a_d) of each lookahead step, at most.
-const MAX_SLOTS: usize = 2 * MAX_LOOKAHEAD;
+/// Derivative slots: (a_s, a_d) of each lookahead block, at most.
+const MAX_SLOTS: usize = 2 * MAX_ENTROPY_BLOCKS;
 
 /// `log sum exp` of the values.
 fn log_sum_exp<T: Real>(xs: impl Iterator<Item = T> + Clone) -> T {
@@ -87,31 +87,38 @@ pub fn entropy_log<T: Real>(log_pi: &[T], log_w: &[T]) -> T {
     log_w.iter().fold(h, term)
 }
 
-/// `E[H]` and `dE[H]/du_t` (t < L; zero beyond) for a request.
+/// `E[H]` and its gradient for a request: with the lookahead's controls in blocks of `B =
+/// entropy_block` steps, `G_b = sum_{t in block b} dE[H]/du_t` exactly (the derivative along the
+/// block's direction), returned spread evenly over the block's controls (`G_b / |b|` for each
+/// t < L; zero beyond), so that any sum over a block, as a QP with controls held over the same
+/// blocks forms, gives `G_b`. With `B = 1` this is the per-control gradient.
 ///
-/// The dual numbers carry one slot per lookahead control (`2 L`, at most `2 L_MAX`). A slot
-/// is computed from the same slot of the operands and from values only, and values never read a
-/// slot, so slots beyond `2 L` never reach a result: the lookahead runs with the narrowest width
-/// that holds `2 L` slots, with results bit for bit those of the full width.
+/// The dual numbers carry one slot per block and axis (`2 ceil(L / B)`, at most
+/// `2 MAX_ENTROPY_BLOCKS`). A slot is computed from the same slot of the operands and from
+/// values only, and values never read a slot, so slots beyond those never reach a result: the
+/// lookahead runs with the narrowest width that holds them, with results bit for bit those of
+/// the full width.
 pub(crate) fn expected_entropy(ev: &CpuEvaluator, r: &Request<'_>) -> (f64, Vec<PathControl>) {
     let lookahead = ev.params.entropy_lookahead.min(r.controls.len());
-    match lookahead {
-        0 | 1 => expected_entropy_n::<2>(ev, r, lookahead),
-        2 => expected_entropy_n::<4>(ev, r, lookahead),
-        3 => expected_entropy_n::<6>(ev, r, lookahead),
-        4 => expected_entropy_n::<8>(ev, r, lookahead),
-        5 => expected_entropy_n::<10>(ev, r, lookahead),
-        6 => expected_entropy_n::<12>(ev, r, lookahead),
-        7 => expected_entropy_n::<14>(ev, r, lookahead),
-        _ => expected_entropy_n::<MAX_SLOTS>(ev, r, lookahead),
+    let block = ev.params.entropy_block.max(1);
+    match lookahead.div_ceil(block) {
+        0 | 1 => expected_entropy_n::<2>(ev, r, lookahead, block),
+        2 => expected_entropy_n::<4>(ev, r, lookahead, block),
+        3 => expected_entropy_n::<6>(ev, r, lookahead, block),
+        4 => expected_entropy_n::<8>(ev, r, lookahead, block),
+        5 => expected_entropy_n::<10>(ev, r, lookahead, block),
+        6 => expected_entropy_n::<12>(ev, r, lookahead, block),
+        7 => expected_entropy_n::<14>(ev, r, lookahead, block),
+        _ => expected_entropy_n::<MAX_SLOTS>(ev, r, lookahead, block),
     }
 }
 
-/// [`expected_entropy`] with `N >= 2 lookahead` derivative slots.
+/// [`expected_entropy`] with `N >= 2 ceil(lookahead / block)` derivative slots.
 fn expected_entropy_n<const N: usize>(
     ev: &CpuEvaluator,
     r: &Request<'_>,
     lookahead: usize,
+    block: usize,
 ) -> (f64, Vec<PathControl>) {
     let p = &ev.params;
     let shape = ev.library.shape();
@@ -159,8 +166,8 @@ fn expected_entropy_n<const N: usize>(
                 super::rollout::normals2(key, &r.key, RiskStream::Entropy, j, t, 0)
             };
             let c = &r.controls[t];
-            let a_s = Dual::<N>::var(c.a_s, 2 * t);
-            let a_d = Dual::<N>::var(c.a_d, 2 * t + 1);
+            let a_s = Dual::<N>::var(c.a_s, 2 * (t / block));
+            let a_d = Dual::<N>::var(c.a_d, 2 * (t / block) + 1);
             // The true human responds to the ego's current state.
             let phi = ev.library.features.pressure(&ev.interaction, &x, sh, vh);
             let a = mode.accel(v_target, vh, phi) + z[0] * mode.accel_sd;
@@ -215,9 +222,11 @@ fn expected_entropy_n<const N: usize>(
     let mean = total / samples as f64;
     let mut grad = vec![PathControl::default(); r.controls.len()];
     for (t, g) in grad.iter_mut().enumerate().take(lookahead) {
+        let b = t / block;
+        let len = (lookahead - b * block).min(block) as f64;
         *g = PathControl {
-            a_s: mean.d[2 * t],
-            a_d: mean.d[2 * t + 1],
+            a_s: mean.d[2 * b] / len,
+            a_d: mean.d[2 * b + 1] / len,
         };
     }
     (mean.v, grad)

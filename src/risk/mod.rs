@@ -88,6 +88,12 @@ pub struct RiskParams {
     pub process_noise: [f64; 4],
     /// L, expected-entropy lookahead in steps. Default 5.
     pub entropy_lookahead: usize,
+    /// The `E[H]` gradient's blocks: the lookahead's controls in blocks of this many steps (from
+    /// t = 0) share one derivative per axis, so the gradient is exact with respect to controls
+    /// held over those blocks (a planner whose QP holds its controls over the same blocks gets
+    /// the exact gradient in its own variables). Default 1 (per control). At most
+    /// [`MAX_ENTROPY_BLOCKS`] blocks.
+    pub entropy_block: usize,
     /// S_H, lookahead samples. Default 64.
     pub entropy_samples: usize,
     pub cost: CostParams,
@@ -101,19 +107,26 @@ impl Default for RiskParams {
             horizon: 30,
             process_noise: [0.02, 0.05, 0.01, 0.02],
             entropy_lookahead: 5,
+            entropy_block: 1,
             entropy_samples: 64,
             cost: CostParams::default(),
         }
     }
 }
 
-/// The most lookahead steps supported (the dual numbers are `2 L_MAX` wide).
-pub const MAX_LOOKAHEAD: usize = 8;
+/// The most derivative blocks of the `E[H]` lookahead (the dual numbers are two per block wide,
+/// 16 at most, on the CPU and in the shaders).
+pub const MAX_ENTROPY_BLOCKS: usize = 8;
 
 impl RiskParams {
     /// The tail size `m = max(1, ceil(alpha S))`.
     pub fn tail_size(&self) -> usize {
         tail_size(self.alpha, self.samples)
+    }
+
+    /// The lookahead's derivative blocks, `ceil(L / entropy_block)`.
+    pub fn entropy_blocks(&self) -> usize {
+        self.entropy_lookahead.div_ceil(self.entropy_block.max(1))
     }
 
     /// Checks ranges; the message names the field, the value and what is allowed.
@@ -136,11 +149,30 @@ impl RiskParams {
                 "must be in [1, 255] steps",
             );
         }
-        if self.entropy_lookahead == 0 || self.entropy_lookahead > MAX_LOOKAHEAD.min(self.horizon) {
+        if self.entropy_lookahead == 0 || self.entropy_lookahead > self.horizon {
             return e(
                 "entropy_lookahead",
                 self.entropy_lookahead.to_string(),
-                "must be in [1, min(8, horizon)] steps",
+                "must be in [1, horizon] steps",
+            );
+        }
+        if self.entropy_block == 0 || self.entropy_block > self.horizon {
+            return e(
+                "entropy_block",
+                self.entropy_block.to_string(),
+                "must be in [1, horizon] steps",
+            );
+        }
+        if self.entropy_blocks() > MAX_ENTROPY_BLOCKS {
+            return e(
+                "entropy_lookahead",
+                self.entropy_lookahead.to_string(),
+                &format!(
+                    "needs {} gradient blocks of {} steps; at most {MAX_ENTROPY_BLOCKS} \
+                     (shorten the lookahead or lengthen the blocks)",
+                    self.entropy_blocks(),
+                    self.entropy_block
+                ),
             );
         }
         if self.entropy_samples == 0 || self.entropy_samples > 1 << 19 {
