@@ -90,6 +90,34 @@ fn eval(
     })
 }
 
+/// The central difference of `E[H]` with every control of `steps` moved together along one axis.
+fn entropy_difference(
+    ev: &CpuEvaluator,
+    snap: &Snapshot,
+    u: &[PathControl],
+    steps: std::ops::Range<usize>,
+    lateral: bool,
+) -> f64 {
+    let h = 1e-5;
+    let at = |dx: f64| {
+        let mut v = u.to_vec();
+        for t in steps.clone() {
+            if lateral {
+                v[t].a_d += dx
+            } else {
+                v[t].a_s += dx
+            }
+        }
+        eval(ev, snap, 0, &v, true).expected_entropy
+    };
+    (at(h) - at(-h)) / (2.0 * h)
+}
+
+/// The gradient's `a_d` (lateral) or `a_s` component at step t.
+fn component(g: &[PathControl], t: usize, lateral: bool) -> f64 {
+    if lateral { g[t].a_d } else { g[t].a_s }
+}
+
 #[test]
 fn tail_sizes() {
     assert_eq!(tail_size(0.05, 100), 5);
@@ -244,22 +272,8 @@ fn expected_entropy_and_its_gradient() {
         assert!(scale > 0.0);
         for t in 0..5 {
             for lateral in [false, true] {
-                let h = 1e-5;
-                let at = |dx: f64| {
-                    let mut v = u.clone();
-                    if lateral {
-                        v[t].a_d += dx
-                    } else {
-                        v[t].a_s += dx
-                    }
-                    eval(&ev, &snap, 0, &v, true).expected_entropy
-                };
-                let fd = (at(h) - at(-h)) / (2.0 * h);
-                let g = if lateral {
-                    got.entropy_grad[t].a_d
-                } else {
-                    got.entropy_grad[t].a_s
-                };
+                let fd = entropy_difference(&ev, &snap, &u, t..t + 1, lateral);
+                let g = component(&got.entropy_grad, t, lateral);
                 assert!(
                     (g - fd).abs() <= 1e-6 * scale.max(1e-3) + 1e-6 * fd.abs(),
                     "{kind} t {t} lateral {lateral}: {g} vs {fd}"
@@ -519,28 +533,10 @@ fn the_blocked_entropy_gradient_is_exact_along_each_block() {
                 assert_eq!(got.entropy_grad[t], got.entropy_grad[steps.start]);
             }
             for lateral in [false, true] {
-                let h = 1e-5;
-                let at = |dx: f64| {
-                    let mut v = u.clone();
-                    for t in steps.clone() {
-                        if lateral {
-                            v[t].a_d += dx
-                        } else {
-                            v[t].a_s += dx
-                        }
-                    }
-                    eval(&ev, &snap, 0, &v, true).expected_entropy
-                };
-                let fd = (at(h) - at(-h)) / (2.0 * h);
+                let fd = entropy_difference(&ev, &snap, &u, steps.clone(), lateral);
                 let g: f64 = steps
                     .clone()
-                    .map(|t| {
-                        if lateral {
-                            got.entropy_grad[t].a_d
-                        } else {
-                            got.entropy_grad[t].a_s
-                        }
-                    })
+                    .map(|t| component(&got.entropy_grad, t, lateral))
                     .sum();
                 assert!(
                     (g - fd).abs() <= 1e-6 * scale.max(1e-3) + 1e-6 * fd.abs(),

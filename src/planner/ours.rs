@@ -721,6 +721,39 @@ struct Solved {
     probe_du0: Vec<Option<PathControl>>,
 }
 
+/// What every steering-QP solve of a step shares.
+struct StepQp {
+    xi: PathState,
+    u_prev: PathControl,
+    bounds: (f64, f64, f64),
+    use_cvar: bool,
+    cvar_limit: f64,
+}
+
+impl StepQp {
+    /// A mode's QP data at its plan `nominal`, with that plan's CVaR evaluation `e`.
+    fn data<'a>(
+        &self,
+        target: [f64; 4],
+        nominal: &'a [PathControl],
+        e: &'a Evaluation,
+        probe_grad: Option<&'a [PathControl]>,
+        trust_region: f64,
+    ) -> QpData<'a> {
+        QpData {
+            xi0: self.xi,
+            target,
+            u_prev: self.u_prev,
+            nominal,
+            cvar: self.use_cvar.then_some((e.cvar, e.cvar_grad.as_slice())),
+            cvar_limit: self.cvar_limit,
+            probe_grad,
+            bounds: self.bounds,
+            trust_region,
+        }
+    }
+}
+
 /// Seconds spent evaluating and solving in a step.
 #[derive(Default)]
 struct Clock {
@@ -971,11 +1004,17 @@ impl OursPlanner {
             };
             qp.influence_cost(&xi, &targets[m].0, &last_control, u) + c
         };
-        let bounds = (
-            self.limits.accel_min,
-            self.limits.accel_max,
-            p.lateral_accel_max,
-        );
+        let shared = StepQp {
+            xi,
+            u_prev: self.last_control,
+            bounds: (
+                self.limits.accel_min,
+                self.limits.accel_max,
+                p.lateral_accel_max,
+            ),
+            use_cvar: p.use_cvar,
+            cvar_limit: p.cvar_limit,
+        };
         let n = weighted.omega.len();
         let mut evals: Vec<Evaluation> = Vec::new();
         let t0 = std::time::Instant::now();
@@ -994,22 +1033,13 @@ impl OursPlanner {
             let mut candidates: Vec<Option<(Vec<PathControl>, f64)>> =
                 Vec::with_capacity(active.len());
             for (j, &m) in active.iter().enumerate() {
-                let e = &evals[j];
-                let sol = self.qps[m].solve(&QpData {
-                    xi0: xi,
-                    target: targets[m].0,
-                    u_prev: self.last_control,
-                    nominal: &self.plans[m],
-                    cvar: if p.use_cvar {
-                        Some((e.cvar, &e.cvar_grad))
-                    } else {
-                        None
-                    },
-                    cvar_limit: p.cvar_limit,
+                let sol = self.qps[m].solve(&shared.data(
+                    targets[m].0,
+                    &self.plans[m],
+                    &evals[j],
                     probe_grad,
-                    bounds,
-                    trust_region: self.trust[m],
-                });
+                    self.trust[m],
+                ));
                 if sol.status.is_ok() {
                     candidates.push(Some((sol.u, sol.slack)));
                 } else {
@@ -1070,23 +1100,14 @@ impl OursPlanner {
                 if !ok[m] {
                     continue;
                 }
-                let e = &evals[j];
                 let mut solve = |probe: Option<&[PathControl]>| {
-                    let sol = self.qps[m].solve(&QpData {
-                        xi0: xi,
-                        target: targets[m].0,
-                        u_prev: self.last_control,
-                        nominal: &self.plans[m],
-                        cvar: if p.use_cvar {
-                            Some((e.cvar, &e.cvar_grad))
-                        } else {
-                            None
-                        },
-                        cvar_limit: p.cvar_limit,
-                        probe_grad: probe,
-                        bounds,
-                        trust_region: self.trust[m],
-                    });
+                    let sol = self.qps[m].solve(&shared.data(
+                        targets[m].0,
+                        &self.plans[m],
+                        &evals[j],
+                        probe,
+                        self.trust[m],
+                    ));
                     sol.status.is_ok().then(|| sol.u[0])
                 };
                 if let (Some(with), Some(without)) = (solve(Some(pg)), solve(None)) {
