@@ -2,9 +2,9 @@
 //!
 //! Every planner sees the same 30 initial conditions (seed 0, trials 0..30). The test prints the
 //! success rates of `ours`, `ours-noprobe` and `idm` side by side and checks that `ours`
-//! succeeds in at least 90% (it no longer matches `idm`, which succeeds in all 30), that probing
-//! lowers the belief's entropy, and that every step where the CVaR of the mixed plans exceeds
-//! J_bar records the excess.
+//! succeeds in at least 90% (all three succeed in all 30), that probing lowers the belief's
+//! mean entropy, that every step where the CVaR of the mixed plans exceeds J_bar records the
+//! excess, and that the trace records what probing changed in the applied control.
 
 use beliefsteer::episode::{TraceRecorder, run_episode};
 use beliefsteer::planner::PlannerKind;
@@ -76,10 +76,10 @@ fn probing_cvar_and_success_on_30_paired_seeds() {
             println!("  trial {t}: ours {:?}, idm {:?}", o.outcome, i.outcome);
         }
     }
-    // Measured with the CEI driver as the human: ours 29/30 (trial 14 runs into the ramp's
-    // end), ours-noprobe 28/30, idm 30/30. Ours does not beat idm here (with the CEI-style
-    // driver before, all three had 30/30); the test holds ours to the 90% it must not fall
-    // below, and the README reports the comparison.
+    // Measured with the CEI driver as the human and predictions from the belief's posterior:
+    // ours 30/30, ours-noprobe 30/30, idm 30/30 (29/30 and 28/30 for ours and ours-noprobe
+    // when the predictions used the modes' priors). The test holds ours to the 90% it must not
+    // fall below, and the README reports the comparison.
     assert!(
         10 * so >= 9 * TRIALS as usize,
         "ours succeeded in {so} of {TRIALS}, idm in {si}"

@@ -21,7 +21,10 @@
 //!    gradient's blocks are the QP's move blocks, `RiskParams::entropy_block`). After the SCP,
 //!    each mode's final QP is solved once more without the probing term, and the trace records
 //!    what the term changed in the applied control (`probe_du0_s`, `probe_du0_d`: the mixed
-//!    weighted mean of the modes' `u_0` with the term less `u_0` without it).
+//!    weighted mean of the modes' `u_0` with the term less `u_0` without it). Not yet here, a
+//!    departure from the design: `E[H]` re-evaluated at each mode's plan inside the SCP and in
+//!    its acceptance merit, and discrete probe manoeuvres (creep, hold, brake to yield) scored
+//!    as warm starts.
 //! 5. **Mix**: `u_total = sum omega_ik nu_ik / sum omega_ik` over the modes whose plans came from
 //!    successful solves; apply its first control. If no mode's solve succeeded the planner falls
 //!    back to braking while keeping its lane, and says so.
