@@ -172,3 +172,57 @@ fn probing_cvar_and_success_on_30_paired_seeds() {
         mags.len()
     );
 }
+
+/// The opt-in discrete probe manoeuvres (`probe_manoeuvres = true`): the trace names the probe
+/// each step's SCP started from (-1 when the warm start scored best), never a value outside
+/// the four probes, and NaN with the option off. On the tuning seed's intersection trials 16 and
+/// 21, where `ours` waits out the time limit, starting from a probe crosses (measured: in
+/// 3.5 s and 3.7 s).
+#[test]
+fn probe_manoeuvres_are_recorded_and_break_two_stand_offs() {
+    use beliefsteer::planner::{OursParams, PlannerConfig};
+    let sc = Scenario::builtin(ScenarioKind::INTERSECTION);
+    let on = PlannerConfig {
+        ours: OursParams {
+            probe_manoeuvres: true,
+            ..OursParams::default()
+        },
+        ..PlannerConfig::default()
+    };
+    for trial in [16, 21] {
+        let mut choices = Vec::new();
+        for (config, expect) in [
+            (PlannerConfig::default(), Outcome::TimeLimit),
+            (on.clone(), Outcome::Success),
+        ] {
+            let mut p = PlannerKind::Ours.build_with(&config);
+            let mut rec = TraceRecorder::default();
+            let s = run_episode(&sc, p.as_mut(), 0, trial, &mut [&mut rec]);
+            assert_eq!(s.metrics.outcome, expect, "trial {trial}");
+            let col = rec
+                .trace
+                .diagnostic_names
+                .iter()
+                .position(|n| n == "probe_choice")
+                .expect("a probe_choice column");
+            choices = rec
+                .trace
+                .rows
+                .iter()
+                .filter_map(|r| r.action.as_ref().map(|a| a.diagnostics[col]))
+                .collect();
+            if !config.ours.probe_manoeuvres {
+                assert!(choices.iter().all(|c| c.is_nan()));
+            }
+        }
+        assert!(
+            choices
+                .iter()
+                .all(|c| [-1.0, 0.0, 1.0, 2.0, 3.0].contains(c))
+        );
+        assert!(
+            choices.iter().any(|&c| c >= 0.0),
+            "trial {trial}: no probe chosen"
+        );
+    }
+}

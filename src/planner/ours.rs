@@ -21,10 +21,11 @@
 //!    gradient's blocks are the QP's move blocks, `RiskParams::entropy_block`). After the SCP,
 //!    each mode's final QP is solved once more without the probing term, and the trace records
 //!    what the term changed in the applied control (`probe_du0_s`, `probe_du0_d`: the mixed
-//!    weighted mean of the modes' `u_0` with the term less `u_0` without it). Not yet here, a
-//!    departure from the design: `E[H]` re-evaluated at each mode's plan inside the SCP and in
-//!    its acceptance merit, and discrete probe manoeuvres (creep, hold, brake to yield) scored
-//!    as warm starts.
+//!    weighted mean of the modes' `u_0` with the term less `u_0` without it). With the option
+//!    `probe_manoeuvres` (off by default), discrete probes (hold, creep, press, brake) are
+//!    scored against the warm start and the best one starts every mode's SCP
+//!    ([`OursParams::probe_manoeuvres`]). Not yet here, a departure from the design: `E[H]`
+//!    re-evaluated at each mode's plan inside the SCP and in its acceptance merit.
 //! 5. **Mix**: `u_total = sum omega_ik nu_ik / sum omega_ik` over the modes whose plans came from
 //!    successful solves; apply its first control. If no mode's solve succeeded the planner falls
 //!    back to braking while keeping its lane, and says so.
@@ -115,6 +116,12 @@ pub struct OursParams {
     pub commit: bool,
     /// Default 0.15.
     pub commit_margin: f64,
+    /// Score the discrete probe manoeuvres (hold, creep +0.5, press +2, brake -2 m/s^2 for
+    /// 1 s, then hold; the lateral plan of the warm start) against the warm-start mixed plan at
+    /// each step, by `lambda_H E[H] + sum_m omega_m (J_influence_m + beta max(0, CVaR_m -
+    /// J_bar)) / sum_m omega_m`, and start every active mode's SCP from the best probe when it
+    /// scores better. Default false (opt-in: measured on the tuning seeds only, the README).
+    pub probe_manoeuvres: bool,
     /// Close the ego's loop with the affine feedback of the covariance-steering SDP
     /// ([`crate::steering::covsteer`]): the rollouts' deviations from the plan then follow
     /// `e_{t+1} = (A + B K_t) e_t + w_t`, steered so that the terminal covariance is at most
@@ -152,6 +159,7 @@ impl Default for OursParams {
             flat: false,
             commit: false,
             commit_margin: 0.15,
+            probe_manoeuvres: false,
             feedback: false,
             feedback_terminal_sd: [0.3, 0.3, 0.1, 0.1],
             process_noise: r.process_noise,
@@ -583,6 +591,7 @@ struct Slots {
     feedback_active: usize,
     probe_du0_s: usize,
     probe_du0_d: usize,
+    probe_choice: usize,
     len: usize,
 }
 
@@ -610,7 +619,8 @@ impl Slots {
             feedback_active: after + 8,
             probe_du0_s: after + 9,
             probe_du0_d: after + 10,
-            len: after + 11,
+            probe_choice: after + 11,
+            len: after + 12,
         }
     }
 
@@ -642,6 +652,7 @@ impl Slots {
             (self.feedback_active, "feedback_active"),
             (self.probe_du0_s, "probe_du0_s"),
             (self.probe_du0_d, "probe_du0_d"),
+            (self.probe_choice, "probe_choice"),
         ] {
             names[slot] = name.to_string();
         }
@@ -675,6 +686,9 @@ struct Diagnostics {
     /// weighted mean of each mode's final QP solved with and without it (NaN without probing).
     probe_du0_s: f64,
     probe_du0_d: f64,
+    /// With `probe_manoeuvres`: the probe the SCP started from (0 hold, 1 creep, 2 press,
+    /// 3 brake), -1 when the warm start scored best; NaN otherwise.
+    probe_choice: f64,
 }
 
 impl Diagnostics {
@@ -697,6 +711,7 @@ impl Diagnostics {
         out[s.feedback_active] = self.feedback_active;
         out[s.probe_du0_s] = self.probe_du0_s;
         out[s.probe_du0_d] = self.probe_du0_d;
+        out[s.probe_choice] = self.probe_choice;
     }
 }
 
@@ -723,6 +738,10 @@ struct Solved {
     /// plan, CVaR linearisation and trust region (`None` without probing or where a solve failed).
     probe_du0: Vec<Option<PathControl>>,
 }
+
+/// The discrete probe manoeuvres' longitudinal accelerations (m/s^2), held for 1 s: hold,
+/// creep, press, brake to yield (planner option `probe_manoeuvres`).
+const PROBES: [f64; 4] = [0.0, 0.5, 2.0, -2.0];
 
 /// What every steering-QP solve of a step shares.
 struct StepQp {
@@ -791,6 +810,12 @@ impl OursPlanner {
         let probe =
             self.probing_gradient(ev, &weighted, key(weighted.omega.len() as u32), &mut clock);
         let (targets, changed) = self.mode_targets(&xi, h, &weighted);
+        let probe_choice = match &probe {
+            Some((h_warm, _)) if self.params.probe_manoeuvres => {
+                self.offer_probes(ev, &weighted, &targets, *h_warm, &key, &mut clock)
+            }
+            _ => None,
+        };
         let solved = self.evaluate_and_solve(
             obs,
             ev,
@@ -806,6 +831,9 @@ impl OursPlanner {
         if let Some(du) = probe_du0 {
             d.probe_du0_s = du.a_s;
             d.probe_du0_d = du.a_d;
+        }
+        if self.params.probe_manoeuvres && probe.is_some() {
+            d.probe_choice = probe_choice.map_or(-1.0, |c| c as f64);
         }
         if total <= 0.0 {
             d.eval_ms = 1e3 * clock.eval;
@@ -963,6 +991,103 @@ impl OursPlanner {
             self.places[m] = Some(targets[m].2);
         }
         (targets, changed)
+    }
+
+    /// The discrete probe manoeuvres (planner option `probe_manoeuvres`): hold, creep, press and
+    /// brake (`PROBES`, held for 1 s, then hold; the warm start's lateral plan), scored with the
+    /// warm-start mixed plan by `lambda_H E[H] + sum_m omega_m (J_influence_m + beta
+    /// max(0, CVaR_m - J_bar)) / sum_m omega_m` over the active modes, with every CVaR and `E[H]`
+    /// in one batch (`h_warm` is the warm start's `E[H]`, already evaluated). When a probe scores
+    /// better than the warm start, every active mode's SCP starts from it. Returns the chosen
+    /// probe's index in `PROBES` (`None` when the warm start scored best).
+    fn offer_probes(
+        &mut self,
+        ev: &dyn Evaluator,
+        weighted: &Weighted,
+        targets: &[([f64; 4], [f64; 4], Place)],
+        h_warm: f64,
+        key: &dyn Fn(u32) -> RequestKey,
+        clock: &mut Clock,
+    ) -> Option<usize> {
+        let p = self.params;
+        let (lo, hi) = (self.limits.accel_min, self.limits.accel_max);
+        let steps = (1.0 / self.setting.as_ref().map_or(0.1, |s| s.dt)).round() as usize;
+        let mut plans: Vec<Vec<PathControl>> = vec![self.mixed.clone()];
+        plans.extend(PROBES.iter().map(|&a| {
+            self.mixed
+                .iter()
+                .enumerate()
+                .map(|(t, u)| PathControl {
+                    a_s: if t < steps { a.clamp(lo, hi) } else { 0.0 },
+                    a_d: u.a_d,
+                })
+                .collect()
+        }));
+        let active = &weighted.active;
+        let nm = weighted.omega.len() as u32;
+        // Request ids past the step's own (modes 0..nm, the probing request nm).
+        let id = |c: usize, m: u32| nm + 1 + (c as u32) * (nm + 1) + m;
+        let mut reqs: Vec<Request<'_>> = Vec::new();
+        for (c, u) in plans.iter().enumerate() {
+            for &m in active {
+                reqs.push(Request {
+                    snapshot: &weighted.snapshot,
+                    mode: m,
+                    controls: u,
+                    key: key(id(c, m as u32)),
+                    cvar: p.use_cvar,
+                    entropy: false,
+                });
+            }
+            if c > 0 {
+                reqs.push(Request {
+                    snapshot: &weighted.snapshot,
+                    mode: 0,
+                    controls: u,
+                    key: key(id(c, nm)),
+                    cvar: false,
+                    entropy: true,
+                });
+            }
+        }
+        let t0 = std::time::Instant::now();
+        let mut out = Vec::with_capacity(reqs.len());
+        ev.evaluate(&reqs, &mut out);
+        clock.eval += t0.elapsed().as_secs_f64();
+        let xi = weighted.snapshot.ego;
+        let weight: f64 = active.iter().map(|&m| weighted.omega[m]).sum();
+        let mut k = 0;
+        let mut scores = Vec::with_capacity(plans.len());
+        for (c, u) in plans.iter().enumerate() {
+            let mut s = 0.0;
+            for &m in active {
+                let excess = if p.use_cvar {
+                    p.beta * (out[k].cvar - p.cvar_limit).max(0.0)
+                } else {
+                    0.0
+                };
+                let infl = self.qps[m].influence_cost(&xi, &targets[m].0, &self.last_control, u);
+                s += weighted.omega[m] * (infl + excess);
+                k += 1;
+            }
+            let h = if c == 0 {
+                h_warm
+            } else {
+                k += 1;
+                out[k - 1].expected_entropy
+            };
+            scores.push(p.lambda_h * h + s / weight.max(f64::MIN_POSITIVE));
+        }
+        let best = (1..plans.len())
+            .filter(|&c| scores[c].is_finite())
+            .min_by(|&a, &b| scores[a].total_cmp(&scores[b]))?;
+        if scores[0].is_nan() || scores[best] >= scores[0] {
+            return None;
+        }
+        for &m in active {
+            self.plans[m] = plans[best].clone();
+        }
+        Some(best - 1)
     }
 
     /// Step 4: sequential convex programming over every active mode's steering QP. Each
@@ -1248,6 +1373,7 @@ impl OursPlanner {
             feedback_active: f64::from(u8::from(model.feedback.is_some())),
             probe_du0_s: f64::NAN,
             probe_du0_d: f64::NAN,
+            probe_choice: f64::NAN,
         }
     }
 }
