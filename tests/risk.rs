@@ -113,6 +113,13 @@ fn entropy_difference(
     (at(h) - at(-h)) / (2.0 * h)
 }
 
+/// The largest absolute component of a gradient.
+fn largest_component(g: &[PathControl]) -> f64 {
+    g.iter()
+        .map(|g| g.a_s.abs().max(g.a_d.abs()))
+        .fold(0.0, f64::max)
+}
+
 /// The gradient's `a_d` (lateral) or `a_s` component at step t.
 fn component(g: &[PathControl], t: usize, lateral: bool) -> f64 {
     if lateral { g[t].a_d } else { g[t].a_s }
@@ -264,11 +271,7 @@ fn expected_entropy_and_its_gradient() {
                 .iter()
                 .all(|g| g.a_s == 0.0 && g.a_d == 0.0)
         );
-        let scale = got
-            .entropy_grad
-            .iter()
-            .map(|g| g.a_s.abs().max(g.a_d.abs()))
-            .fold(0.0, f64::max);
+        let scale = largest_component(&got.entropy_grad);
         assert!(scale > 0.0);
         for t in 0..5 {
             for lateral in [false, true] {
@@ -519,11 +522,7 @@ fn the_blocked_entropy_gradient_is_exact_along_each_block() {
                 .iter()
                 .all(|g| *g == PathControl::default())
         );
-        let scale = got
-            .entropy_grad
-            .iter()
-            .map(|g| g.a_s.abs().max(g.a_d.abs()))
-            .fold(0.0, f64::max);
+        let scale = largest_component(&got.entropy_grad);
         assert!(scale > 0.0);
         // Blocks [0, 3), [3, 6), ..., [21, 23) (the last one shorter).
         for b in 0..8 {

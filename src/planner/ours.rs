@@ -743,16 +743,28 @@ struct Solved {
 /// creep, press, brake to yield (planner option `probe_manoeuvres`).
 const PROBES: [f64; 4] = [0.0, 0.5, 2.0, -2.0];
 
-/// What every steering-QP solve of a step shares.
+/// What every steering-QP solve and merit of a step shares.
 struct StepQp {
     xi: PathState,
     u_prev: PathControl,
     bounds: (f64, f64, f64),
     use_cvar: bool,
     cvar_limit: f64,
+    beta: f64,
 }
 
 impl StepQp {
+    /// A mode's merit of plan `u` whose CVaR is `cvar`: `J_influence + beta max(0, CVaR -
+    /// J_bar)` (the CVaR term only with the constraint in use).
+    fn merit(&self, qp: &SteeringQp, target: &[f64; 4], u: &[PathControl], cvar: f64) -> f64 {
+        let c = if self.use_cvar {
+            self.beta * (cvar - self.cvar_limit).max(0.0)
+        } else {
+            0.0
+        };
+        qp.influence_cost(&self.xi, target, &self.u_prev, u) + c
+    }
+
     /// A mode's QP data at its plan `nominal`, with that plan's CVaR evaluation `e`.
     fn data<'a>(
         &self,
@@ -993,6 +1005,23 @@ impl OursPlanner {
         (targets, changed)
     }
 
+    /// What the step's solves and merits share, at the ego's state `xi`.
+    fn step_qp(&self, xi: PathState) -> StepQp {
+        let p = self.params;
+        StepQp {
+            xi,
+            u_prev: self.last_control,
+            bounds: (
+                self.limits.accel_min,
+                self.limits.accel_max,
+                p.lateral_accel_max,
+            ),
+            use_cvar: p.use_cvar,
+            cvar_limit: p.cvar_limit,
+            beta: p.beta,
+        }
+    }
+
     /// The discrete probe manoeuvres (planner option `probe_manoeuvres`): hold, creep, press and
     /// brake (`PROBES`, held for 1 s, then hold; the warm start's lateral plan), scored with the
     /// warm-start mixed plan by `lambda_H E[H] + sum_m omega_m (J_influence_m + beta
@@ -1054,20 +1083,14 @@ impl OursPlanner {
         let mut out = Vec::with_capacity(reqs.len());
         ev.evaluate(&reqs, &mut out);
         clock.eval += t0.elapsed().as_secs_f64();
-        let xi = weighted.snapshot.ego;
+        let shared = self.step_qp(weighted.snapshot.ego);
         let weight: f64 = active.iter().map(|&m| weighted.omega[m]).sum();
         let mut k = 0;
         let mut scores = Vec::with_capacity(plans.len());
         for (c, u) in plans.iter().enumerate() {
             let mut s = 0.0;
             for &m in active {
-                let excess = if p.use_cvar {
-                    p.beta * (out[k].cvar - p.cvar_limit).max(0.0)
-                } else {
-                    0.0
-                };
-                let infl = self.qps[m].influence_cost(&xi, &targets[m].0, &self.last_control, u);
-                s += weighted.omega[m] * (infl + excess);
+                s += weighted.omega[m] * shared.merit(&self.qps[m], &targets[m].0, u, out[k].cvar);
                 k += 1;
             }
             let h = if c == 0 {
@@ -1123,25 +1146,9 @@ impl OursPlanner {
                 .collect();
             ev.evaluate(&reqs, out);
         };
-        let last_control = self.last_control;
+        let shared = self.step_qp(xi);
         let merit = |qp: &SteeringQp, m: usize, u: &[PathControl], cvar: f64| {
-            let c = if p.use_cvar {
-                p.beta * (cvar - p.cvar_limit).max(0.0)
-            } else {
-                0.0
-            };
-            qp.influence_cost(&xi, &targets[m].0, &last_control, u) + c
-        };
-        let shared = StepQp {
-            xi,
-            u_prev: self.last_control,
-            bounds: (
-                self.limits.accel_min,
-                self.limits.accel_max,
-                p.lateral_accel_max,
-            ),
-            use_cvar: p.use_cvar,
-            cvar_limit: p.cvar_limit,
+            shared.merit(qp, &targets[m].0, u, cvar)
         };
         let n = weighted.omega.len();
         let mut evals: Vec<Evaluation> = Vec::new();
