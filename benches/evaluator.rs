@@ -8,7 +8,9 @@
 //! `cargo bench --bench evaluator`. For the headline figures use `beliefsteer bench planner`.
 
 use beliefsteer::belief::modes::ModeLibrary;
-use beliefsteer::risk::{CpuEvaluator, Evaluator, Request, RequestKey, RiskParams, Snapshot};
+use beliefsteer::risk::{
+    CpuEvaluator, Entropy, Evaluator, Request, RequestKey, RiskParams, Snapshot,
+};
 use beliefsteer::scenario::{Interaction, Scenario, ScenarioKind};
 use beliefsteer::vehicle::{PathControl, PathState};
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -78,7 +80,7 @@ fn requests<'a>(
                 request: m as u32,
             },
             cvar: true,
-            entropy: false,
+            entropy: Entropy::Off,
         })
         .collect()
 }
@@ -114,7 +116,7 @@ fn evaluator(c: &mut Criterion) {
                 request: ev.library.num_modes() as u32,
             },
             cvar: false,
-            entropy: true,
+            entropy: Entropy::Gradient,
         };
         c.bench_function(&format!("expected_entropy/{kind}"), |b| {
             b.iter(|| pool.install(|| black_box(ev.evaluate_one(black_box(&probe)))))

@@ -65,6 +65,8 @@ pub enum Stream {
     SensorNoise = 2,
     /// The exciting ego's probe sequence (identification data).
     Excitation = 3,
+    /// The noise draws of the confusion matrices' oracle.
+    Oracle = 4,
 }
 
 /// A sequential reader over one counter-based stream `(trial, stream, step, 0..)`.

@@ -8,7 +8,7 @@
 
 use beliefsteer::autodiff::{Dual, Real};
 use beliefsteer::belief::HierarchicalBelief;
-use beliefsteer::risk::entropy::{entropy_log, update_log};
+use beliefsteer::risk::entropy::{entropy_lin, entropy_log, update_lin, update_log};
 use proptest::prelude::*;
 
 /// A belief shape (1 to 4 intents of 1 to 4 modes), its intent probabilities and mode weights
@@ -90,6 +90,26 @@ proptest! {
                 let hg = entropy_log(&lp, &lw);
                 prop_assert!((h - hg).abs() <= 1e-12 * (1.0 + h), "entropy {h} vs {hg}");
                 prop_assert!((h - entropy_log(&dp, &dw).val()).abs() <= 1e-12 * (1.0 + h));
+                // The lookahead's form on probabilities says the same, in f64 and on duals.
+                let mut pp: Vec<f64> = prior.log_pi().iter().map(|x| x.exp()).collect();
+                let mut pw: Vec<f64> = prior.log_w_flat().iter().map(|x| x.exp()).collect();
+                update_lin(&mut pp, &mut pw, &shape, &logl, gamma);
+                let mut qp: Vec<Dual<2>> = pp_of(&prior).iter().map(|&x| Dual::cst(x)).collect();
+                let mut qw: Vec<Dual<2>> =
+                    prior.log_w_flat().iter().map(|&x| Dual::cst(x.exp())).collect();
+                update_lin(&mut qp, &mut qw, &shape, &dl, gamma);
+                for (i, a) in belief.log_pi().iter().enumerate() {
+                    let (b, c) = (pp[i], qp[i].val());
+                    prop_assert!((a.exp() - b).abs() <= 1e-12, "pi[{i}]: belief {}, lin {b}", a.exp());
+                    prop_assert!((b - c).abs() <= 1e-14, "pi[{i}] on duals: {b} vs {c}");
+                }
+                for (j, a) in belief.log_w_flat().iter().enumerate() {
+                    let (b, c) = (pw[j], qw[j].val());
+                    prop_assert!((a.exp() - b).abs() <= 1e-12, "w[{j}]: belief {}, lin {b}", a.exp());
+                    prop_assert!((b - c).abs() <= 1e-14, "w[{j}] on duals: {b} vs {c}");
+                }
+                let hl = entropy_lin(&pp, &pw);
+                prop_assert!((h - hl).abs() <= 1e-11 * (1.0 + h), "entropy {h} vs lin {hl}");
                 // The allocation-free shortcut of the E[H] loop says the same.
                 let after = prior.posterior_entropy_after(&logl, gamma).unwrap();
                 prop_assert!((h - after).abs() <= 1e-12 * (1.0 + h), "shortcut {after} vs {h}");
@@ -104,6 +124,10 @@ proptest! {
             }
         }
     }
+}
+
+fn pp_of(b: &HierarchicalBelief) -> Vec<f64> {
+    b.log_pi().iter().map(|x| x.exp()).collect()
 }
 
 fn lp_of(b: &HierarchicalBelief) -> Vec<f64> {

@@ -19,7 +19,7 @@ use beliefsteer::belief::modes::ModeLibrary;
 use beliefsteer::gpu::{GpuContext, GpuEvaluator};
 use beliefsteer::risk::rollout::sample_costs;
 use beliefsteer::risk::{
-    CpuEvaluator, Evaluation, Evaluator, Request, RequestKey, RiskParams, Snapshot,
+    CpuEvaluator, Entropy, Evaluation, Evaluator, Request, RequestKey, RiskParams, Snapshot,
 };
 use beliefsteer::rng::{CounterRng, Stream, box_muller, philox4x32_10, u01};
 use beliefsteer::scenario::{Interaction, Scenario, ScenarioKind};
@@ -175,7 +175,7 @@ struct Case {
     controls: Vec<PathControl>,
     key: RequestKey,
     cvar: bool,
-    entropy: bool,
+    entropy: Entropy,
 }
 
 fn requests(cases: &[Case]) -> Vec<Request<'_>> {
@@ -262,10 +262,18 @@ fn compare(
         } else {
             assert!(g.cvar.is_nan() && g.cvar_grad.is_empty(), "{}", at());
         }
-        if r.entropy {
+        if r.entropy.is_on() {
             let (a, b) = (g.expected_entropy, w.expected_entropy);
             assert!((a - b).abs() <= 1e-4, "{}: E[H] {a} vs {b}", at());
             worst[2] = worst[2].max((a - b).abs());
+        }
+        if r.entropy == Entropy::Value {
+            assert!(
+                g.entropy_grad.is_empty() && w.entropy_grad.is_empty(),
+                "{}: the value alone comes without a gradient",
+                at()
+            );
+        } else if r.entropy == Entropy::Gradient {
             let (d, n) = grad_error(&g.entropy_grad, &w.entropy_grad);
             assert!(
                 d <= 1e-3 * n + 1e-6,
@@ -314,7 +322,14 @@ fn random_cases(
                 request: i as u32 % 10,
             },
             cvar: true,
-            entropy: entropy_every > 0 && i % entropy_every == 0,
+            // Every `entropy_every`-th request asks for E[H], alternately with and without its
+            // gradient.
+            entropy: match entropy_every {
+                0 => Entropy::Off,
+                e if i % e != 0 => Entropy::Off,
+                e if (i / e) % 2 == 0 => Entropy::Gradient,
+                _ => Entropy::Value,
+            },
         })
         .collect()
 }
@@ -516,7 +531,9 @@ fn results_do_not_depend_on_how_a_batch_is_split() {
     let mut cases = random_cases(ScenarioKind::MERGE, 61, 30, 1000, 3);
     for (i, c) in cases.iter_mut().enumerate() {
         c.cvar = i % 5 != 1;
-        c.entropy = c.entropy || !c.cvar;
+        if !c.cvar && c.entropy == Entropy::Off {
+            c.entropy = Entropy::Gradient;
+        }
     }
     let reqs = requests(&cases);
     let whole = GpuEvaluator::new(ctx.clone(), cpu.clone()).unwrap();
@@ -582,7 +599,7 @@ fn a_hundred_thousand_requests_in_one_batch() {
                 request: (i % 9) as u32,
             },
             cvar: true,
-            entropy: false,
+            entropy: Entropy::Off,
         })
         .collect();
     let gpu = GpuEvaluator::new(ctx.clone(), cpu.clone()).unwrap();

@@ -3,11 +3,11 @@
 //! held-out seed 12 (`beliefsteer confusion`).
 //!
 //! Measured when the library was identified (recall, aggressive / neutral / cooperative): merge
-//! 56 / 40 / 93%, intersection 83 / 44 / 31%; the hand-written library on the same episodes:
+//! 52 / 21 / 98%, intersection 95 / 22 / 35%; the hand-written library on the same episodes:
 //! merge 51 / 65 / 38%, intersection 78 / 24 / 79%. The identified library reads the merge's
-//! cooperative driver and the intersection's neutral one better and the merge's neutral and the
-//! intersection's cooperative driver worse; both fall short of the 80% in every row. The
-//! test holds the identified library's recalls to within 5 points below what was measured.
+//! cooperative driver and the intersection's aggressive one better and the merge's neutral and
+//! the intersection's cooperative driver worse; both fall short of the 80% in every row.
+//! The test holds the identified library's recalls to within 5 points below what was measured.
 
 use beliefsteer::belief::ModeLibrary;
 use beliefsteer::experiment::confusion::confusion_matrix;
@@ -17,8 +17,8 @@ use beliefsteer::scenario::ScenarioKind;
 fn the_identified_library_reads_the_types_as_measured() {
     let lib = ModeLibrary::builtin();
     let measured = [
-        (ScenarioKind::MERGE, [0.56, 0.40, 0.93]),
-        (ScenarioKind::INTERSECTION, [0.83, 0.44, 0.31]),
+        (ScenarioKind::MERGE, [0.52, 0.21, 0.98]),
+        (ScenarioKind::INTERSECTION, [0.95, 0.22, 0.35]),
     ];
     for (kind, want) in measured {
         let m = confusion_matrix(kind, &lib, 100, 3.0, 12, 0.95);

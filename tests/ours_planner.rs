@@ -175,13 +175,12 @@ fn probing_cvar_and_success_on_30_paired_seeds() {
 
 /// The opt-in discrete probe manoeuvres (`probe_manoeuvres = true`): the trace names the probe
 /// each step's SCP started from (-1 when the warm start scored best), never a value outside
-/// the four probes, and NaN with the option off. On the tuning seed's intersection trials 16 and
-/// 21, where `ours` waits out the time limit, starting from a probe crosses (measured: in
-/// 3.5 s and 3.7 s).
+/// the four probes, and NaN with the option off. On the tuning seed's intersection trial 14 and
+/// merge trial 37, where `ours` waits out the time limit, starting from a probe completes
+/// (measured: in 8.4 s and 4.2 s).
 #[test]
 fn probe_manoeuvres_are_recorded_and_break_two_stand_offs() {
     use beliefsteer::planner::{OursParams, PlannerConfig};
-    let sc = Scenario::builtin(ScenarioKind::INTERSECTION);
     let on = PlannerConfig {
         ours: OursParams {
             probe_manoeuvres: true,
@@ -189,7 +188,8 @@ fn probe_manoeuvres_are_recorded_and_break_two_stand_offs() {
         },
         ..PlannerConfig::default()
     };
-    for trial in [16, 21] {
+    for (kind, trial) in [(ScenarioKind::INTERSECTION, 14), (ScenarioKind::MERGE, 37)] {
+        let sc = Scenario::builtin(kind);
         let mut choices = Vec::new();
         for (config, expect) in [
             (PlannerConfig::default(), Outcome::TimeLimit),

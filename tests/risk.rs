@@ -4,7 +4,8 @@
 use beliefsteer::belief::modes::ModeLibrary;
 use beliefsteer::risk::rollout::worst_indices;
 use beliefsteer::risk::{
-    CpuEvaluator, Evaluation, Evaluator, Request, RequestKey, RiskParams, Snapshot, tail_size,
+    CpuEvaluator, Entropy, Evaluation, Evaluator, Request, RequestKey, RiskParams, Snapshot,
+    tail_size,
 };
 use beliefsteer::scenario::{Interaction, Scenario, ScenarioKind};
 use beliefsteer::vehicle::{PathControl, PathState};
@@ -86,7 +87,11 @@ fn eval(
         controls: u,
         key: key(mode as u32),
         cvar: true,
-        entropy,
+        entropy: if entropy {
+            Entropy::Gradient
+        } else {
+            Entropy::Off
+        },
     })
 }
 
@@ -169,7 +174,7 @@ fn cvar_var_and_mean_against_brute_force() {
                         controls: &u,
                         key: key(mode as u32),
                         cvar: true,
-                        entropy: false,
+                        entropy: Entropy::Off,
                     },
                 );
                 let mut sorted = costs.clone();
@@ -245,6 +250,20 @@ fn expected_entropy_and_its_gradient() {
         let snap = snapshot(kind);
         let u = plan(30, 0.8, 0.5);
         let got = eval(&ev, &snap, 0, &u, true);
+        // The value alone is the same number, bit for bit, with no gradient.
+        let value = ev.evaluate_one(&Request {
+            snapshot: &snap,
+            mode: 0,
+            controls: &u,
+            key: key(0),
+            cvar: false,
+            entropy: Entropy::Value,
+        });
+        assert_eq!(
+            value.expected_entropy.to_bits(),
+            got.expected_entropy.to_bits()
+        );
+        assert!(value.entropy_grad.is_empty() && value.cvar.is_nan());
         let prior_h = {
             let h = |p: &[f64]| {
                 -p.iter()
@@ -309,7 +328,11 @@ fn results_do_not_depend_on_batching_or_threads() {
                 request: (i % 9) as u32,
             },
             cvar: i % 5 != 1,
-            entropy: i % 4 == 0,
+            entropy: match i % 8 {
+                0 => Entropy::Gradient,
+                4 => Entropy::Value,
+                _ => Entropy::Off,
+            },
         })
         .collect();
     let mut whole = Vec::new();

@@ -13,7 +13,9 @@ use beliefsteer::backend::{Backend, BackendError};
 use beliefsteer::belief::modes::ModeLibrary;
 use beliefsteer::episode::run_episode;
 use beliefsteer::planner::PlannerKind;
-use beliefsteer::risk::{CpuEvaluator, Evaluator, Request, RequestKey, RiskParams, Snapshot};
+use beliefsteer::risk::{
+    CpuEvaluator, Entropy, Evaluator, Request, RequestKey, RiskParams, Snapshot,
+};
 use beliefsteer::scenario::{Scenario, ScenarioKind};
 use beliefsteer::vehicle::{PathControl, PathState};
 use serde::Serialize;
@@ -273,7 +275,7 @@ fn mode_requests<'a>(
                 request: m as u32,
             },
             cvar: true,
-            entropy: false,
+            entropy: Entropy::Off,
         })
         .collect()
 }
@@ -460,7 +462,7 @@ impl Workload {
                     request: j as u32,
                 },
                 cvar: true,
-                entropy: false,
+                entropy: Entropy::Off,
             })
             .collect()
     }

@@ -12,7 +12,7 @@
 //! ([`crate::experiment::runner`]) drives it.
 
 use super::{Backend, BackendError};
-use crate::risk::{CpuEvaluator, Evaluation, Evaluator, Request, RequestKey, Snapshot};
+use crate::risk::{CpuEvaluator, Entropy, Evaluation, Evaluator, Request, RequestKey, Snapshot};
 use crate::vehicle::PathControl;
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 
@@ -23,7 +23,7 @@ struct Owned {
     controls: Vec<PathControl>,
     key: RequestKey,
     cvar: bool,
-    entropy: bool,
+    entropy: Entropy,
 }
 
 /// One evaluator call waiting in the current round.

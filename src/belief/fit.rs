@@ -19,8 +19,12 @@
 //!    `(mu, ln Sigma, ln kv, kp, ln sa)` by Nelder-Mead on `sum_e r_ek log prod_t l_ikt`
 //!    (started from the current ones);
 //! 2. the pressure feature's shape (the library's `[features]`, shared by every mode and both
-//!    scenarios), by Nelder-Mead on the logarithms of its parameters, on the total mixture
-//!    log-likelihood with the modes fixed.
+//!    scenarios), by Nelder-Mead on the logarithms of its parameters (the signed crossing scale
+//!    as it is), on the total mixture log-likelihood with the modes fixed.
+//!
+//! The likelihood has (at least) two local optima in the crossing scale's sign, and a local
+//! search stays on the side it starts from; `beliefsteer fit-modes` therefore fits from both
+//! signs and chooses between them ([`crate::experiment::probe_response::fit_both_signs`]).
 //!
 //! It starts from a given library (the expert one) and ends with each mode's ego target set by
 //! what its episodes did: a mode whose episodes mostly saw the human go first has the ego go
@@ -227,8 +231,9 @@ fn mode_from_x(x: &[f64], template: &Mode) -> Option<Mode> {
     })
 }
 
-/// The logarithms of the features (all positive; `lateral_lookahead` and `near_time` may be 0,
-/// and are floored at 1e-3 for the logarithm).
+/// The logarithms of the features (`lateral_lookahead` and `near_time` may be 0, and are
+/// floored at 1e-3 for the logarithm), except the crossing scale, which is signed and kept as it
+/// is (its size within [0.01, 5]).
 fn features_to_x(f: &super::modes::FeatureParams) -> [f64; 8] {
     [
         f.lateral_lookahead.max(1e-3).ln(),
@@ -238,12 +243,13 @@ fn features_to_x(f: &super::modes::FeatureParams) -> [f64; 8] {
         f.near_time.max(1e-3).ln(),
         f.near_scale.ln(),
         f.speed_floor.ln(),
-        f.crossing_scale.ln(),
+        f.crossing_scale,
     ]
 }
 
 fn features_from_x(x: &[f64]) -> Option<super::modes::FeatureParams> {
-    let e: Vec<f64> = x.iter().map(|v| v.exp()).collect();
+    let mut e: Vec<f64> = x.iter().map(|v| v.exp()).collect();
+    e[7] = x[7];
     let f = super::modes::FeatureParams {
         lateral_lookahead: e[0],
         lateral_scale: e[1],
@@ -261,7 +267,7 @@ fn features_from_x(x: &[f64]) -> Option<super::modes::FeatureParams> {
         && (1e-3..=20.0).contains(&f.near_time)
         && (0.02..=10.0).contains(&f.near_scale)
         && (0.1..=10.0).contains(&f.speed_floor)
-        && (0.01..=5.0).contains(&f.crossing_scale);
+        && (0.01..=5.0).contains(&f.crossing_scale.abs());
     within.then_some(f)
 }
 

@@ -9,7 +9,7 @@
 //! ```
 //!
 //! where `N(mu_ik, Sigma_ik)` is the mode's target velocity Gaussian of the paper (Sec. III-A,
-//! relative to the speed `v_ref` at which the ego first saw the human) and `phi` in [0, 1] is the
+//! relative to the speed `v_ref` at which the ego first saw the human) and `phi` is the
 //! ego's *pressure* on the conflict, the channel through which the ego's motion influences the
 //! human (and through which probing is informative):
 //!
@@ -19,7 +19,11 @@
 //!   sigma((h_1 - s_h) / 1 m)`, with arrival times at the zone entries
 //!   `t = (entry - s) / sqrt(v^2 + c^2)`: the ego's time advantage while it is near the zone and
 //!   neither car has left it, scaled by `crossing_scale` c_x so that one set of gains fits both
-//!   scenarios.
+//!   scenarios. The scale is signed: the merge's pressure lies in [0, 1] and the crossing's
+//!   between 0 and c_x. A negative c_x says that the drivers answer the ego's time advantage at
+//!   a crossing the opposite way from its lead in a merge, as the CEI driver does: pressed in a
+//!   merge it yields, while at a crossing an ego that hurries clears the zone sooner and the
+//!   driver behind it speeds up.
 //!
 //! Every function of the state is written over [`Real`], so the evaluator gets exact pathwise
 //! derivatives from dual numbers.
@@ -115,14 +119,16 @@ impl Mode {
 }
 
 /// A mode's Kalman filter over the human's speed `v` and the mode's target speed `v*`: the mean
-/// and the covariance `[[p00, p01], [p01, p11]]` (module docs).
+/// and the covariance `[[p00, p01], [p01, p11]]` (module docs). The covariance of a linear
+/// Gaussian filter does not depend on the observations or on the pressure, so only the mean
+/// carries derivatives through a lookahead: the covariance is plain `f64` in every number type.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ModeFilter<T> {
     pub v: T,
     pub vt: T,
-    pub p00: T,
-    pub p01: T,
-    pub p11: T,
+    pub p00: f64,
+    pub p01: f64,
+    pub p11: f64,
 }
 
 impl ModeFilter<f64> {
@@ -131,9 +137,9 @@ impl ModeFilter<f64> {
         ModeFilter {
             v: T::cst(self.v),
             vt: T::cst(self.vt),
-            p00: T::cst(self.p00),
-            p01: T::cst(self.p01),
-            p11: T::cst(self.p11),
+            p00: self.p00,
+            p01: self.p01,
+            p11: self.p11,
         }
     }
 }
@@ -155,26 +161,72 @@ impl Mode {
     /// returns the log predictive density of `z`.
     #[inline]
     pub fn filter_step<T: Real>(&self, f: &mut ModeFilter<T>, phi: T, z: T, dt: f64, r: f64) -> T {
+        let gain = self.filter_gain(f, dt, r);
+        self.filter_mean_step(f, &gain, phi, z, dt)
+    }
+
+    /// The part of a filter step that does not depend on the observations: the predicted
+    /// covariance, the gain and the predictive density's normalisation (the same for every
+    /// sample of a lookahead, so computed once per step there).
+    #[inline]
+    pub fn filter_gain<T>(&self, f: &ModeFilter<T>, dt: f64, r: f64) -> FilterGain {
         let f00 = 1.0 - self.speed_gain * dt;
         let f01 = self.speed_gain * dt;
         let q = (self.accel_sd * dt).powi(2);
-        let v = f.v * f00 + f.vt * f01 + phi * (self.pressure_gain * dt);
         let p00 = f.p00 * (f00 * f00) + f.p01 * (2.0 * f00 * f01) + f.p11 * (f01 * f01) + q;
         let p01 = f.p01 * f00 + f.p11 * f01;
         let p11 = f.p11 + 1e-10;
         let s = p00 + r;
-        let y = z - v;
-        let ll = -(y * y) / (s * 2.0) - (s * std::f64::consts::TAU).ln() * 0.5;
         let (k0, k1) = (p00 / s, p01 / s);
-        *f = ModeFilter {
-            v: v + k0 * y,
-            vt: f.vt + k1 * y,
+        FilterGain {
+            s2: s * 2.0,
+            log_norm: (s * std::f64::consts::TAU).ln() * 0.5,
+            k0,
+            k1,
             p00: p00 - k0 * p00,
             p01: p01 - k0 * p01,
             p11: p11 - k1 * p01,
+        }
+    }
+
+    /// The rest of the step, on the mean, with the step's `gain`; returns the log predictive
+    /// density of `z` (with the covariance set to the gain's).
+    #[inline]
+    pub fn filter_mean_step<T: Real>(
+        &self,
+        f: &mut ModeFilter<T>,
+        gain: &FilterGain,
+        phi: T,
+        z: T,
+        dt: f64,
+    ) -> T {
+        let f00 = 1.0 - self.speed_gain * dt;
+        let f01 = self.speed_gain * dt;
+        let v = f.v * f00 + f.vt * f01 + phi * (self.pressure_gain * dt);
+        let y = z - v;
+        let ll = -(y * y) / gain.s2 - gain.log_norm;
+        *f = ModeFilter {
+            v: v + y * gain.k0,
+            vt: f.vt + y * gain.k1,
+            p00: gain.p00,
+            p01: gain.p01,
+            p11: gain.p11,
         };
         ll
     }
+}
+
+/// What a filter step computes from the covariance alone ([`Mode::filter_gain`]): twice the
+/// predictive variance, the log normalisation, the gains and the updated covariance.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FilterGain {
+    pub s2: f64,
+    pub log_norm: f64,
+    pub k0: f64,
+    pub k1: f64,
+    pub p00: f64,
+    pub p01: f64,
+    pub p11: f64,
 }
 
 /// An intent and its modes.
@@ -244,6 +296,25 @@ pub struct Provenance {
     /// scenario and type (the last row is the total).
     pub held_out: Vec<Score>,
     pub held_out_start: Vec<Score>,
+    /// The fits from each start (the crossing scale's two signs) and which was kept.
+    #[serde(default)]
+    pub candidates: Vec<Candidate>,
+}
+
+/// One start of the fit and how it scored on the training seed (`beliefsteer fit-modes` runs one
+/// per sign of the crossing scale and keeps the one whose responses to the probes agree best).
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Candidate {
+    /// The crossing scale the fit started from.
+    pub start_crossing_scale: f64,
+    /// The one it ended at.
+    pub crossing_scale: f64,
+    /// The training log-likelihood at the end (nats per step).
+    pub train_per_step: f64,
+    /// Sign agreement of its probe responses with the driver's on the training seed.
+    pub train_sign_agreement: f64,
+    pub selected: bool,
 }
 
 /// The validated library.
@@ -407,11 +478,17 @@ impl ModeLibrary {
             ("time_scale", f.time_scale),
             ("near_scale", f.near_scale),
             ("speed_floor", f.speed_floor),
-            ("crossing_scale", f.crossing_scale),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return bad(format!("features.{k}"), v, "must be a finite number > 0");
             }
+        }
+        if !(f.crossing_scale.is_finite() && f.crossing_scale != 0.0) {
+            return bad(
+                "features.crossing_scale".into(),
+                f.crossing_scale,
+                "must be a finite number other than 0 (its sign is the crossing response's)",
+            );
         }
         for (k, v) in [
             ("lateral_lookahead", f.lateral_lookahead),
@@ -612,6 +689,32 @@ impl ModeLibrary {
         let r = sensor_velocity_sd * sensor_velocity_sd;
         for ((m, f), o) in self.modes().zip(filters.iter_mut()).zip(out.iter_mut()) {
             *o = m.filter_step(f, phi, z, dt, r);
+        }
+    }
+
+    /// [`Self::filter_log_likelihoods`] with each filter's step gain computed beforehand
+    /// (`gains[k]` for `filters[k]`; [`Mode::filter_gain`]): the same numbers.
+    #[allow(clippy::too_many_arguments)]
+    pub fn filter_log_likelihoods_with<T: Real>(
+        &self,
+        g: &Interaction,
+        filters: &mut [ModeFilter<T>],
+        gains: &[FilterGain],
+        ego: &[T; 4],
+        sh: T,
+        vh: T,
+        z: T,
+        dt: f64,
+        out: &mut [T],
+    ) {
+        let phi = self.features.pressure(g, ego, sh, vh);
+        for (((m, f), o), gain) in self
+            .modes()
+            .zip(filters.iter_mut())
+            .zip(out.iter_mut())
+            .zip(gains)
+        {
+            *o = m.filter_mean_step(f, gain, phi, z, dt);
         }
     }
 }

@@ -8,13 +8,34 @@
 //! exactly as `ours` does, and after `after` seconds (or at the episode's end if it is shorter)
 //! its most likely intent is counted against the true type. Intent i of the library is matched
 //! with type i (aggressive, neutral, cooperative).
+//!
+//! **The oracle's recall** ([`ConfusionMatrix::oracle`]) says how far any belief could get on
+//! the same episodes. The episodes of the three types start alike (the trial's draws do not
+//! depend on the type), so for each trial the human's true positions and speeds under each type
+//! are three known sequences. An oracle that knows them, and sees them through the sensor's
+//! independent Gaussian noise on position and speed at every step up to the time, decides by
+//! maximum likelihood; its expected recall per type is computed by Monte Carlo (`ORACLE_DRAWS`
+//! noise draws per trial and type, Philox stream [`Stream::Oracle`]; exact ties, between types
+//! that drove identically, are split evenly). With equal priors maximum likelihood maximises the
+//! sum of the recalls, so no belief that reads the observed human has a larger *mean* recall,
+//! and none has every row above that mean. That holds where the ego's own motion does not
+//! depend on the human (the probing ego of the probe-response diagnostic); behind a reactive ego
+//! (`idm`) the ego's path is further evidence that the oracle leaves out. The sensor's clip of
+//! speeds at zero only removes information, so the bound holds for the clipped observations.
 
 use crate::belief::BeliefTracker;
 use crate::belief::modes::{Interaction, ModeLibrary};
 use crate::episode::{Recorder, StepRecord, run_episode};
 use crate::human::HumanType;
 use crate::planner::{Planner, PlannerKind};
+use crate::rng::{CounterRng, Stream};
 use crate::scenario::{Scenario, ScenarioKind};
+
+/// The interacting human's true `(t, s, v)` at one observation.
+type Truth = (f64, f64, f64);
+
+/// Noise draws per trial and type of the oracle's recall (module docs).
+pub const ORACLE_DRAWS: u32 = 400;
 
 /// Counts of (true type, most likely intent).
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -24,6 +45,8 @@ pub struct ConfusionMatrix {
     pub counts: [[u32; 3]; 3],
     pub episodes_per_type: u32,
     pub after_seconds: f64,
+    /// The oracle's expected recall per true type (module docs).
+    pub oracle: [f64; 3],
 }
 
 impl ConfusionMatrix {
@@ -34,21 +57,31 @@ impl ConfusionMatrix {
         })
     }
 
+    /// The oracle's mean recall over the types: an upper bound on any belief's mean recall, and
+    /// so on its smallest (module docs).
+    pub fn oracle_mean(&self) -> f64 {
+        self.oracle.iter().sum::<f64>() / 3.0
+    }
+
     /// A Markdown table.
     pub fn to_markdown(&self) -> String {
         let mut s = format!(
-            "{} · most likely intent after {:.1} s (rows: true type, {} episodes each; columns: belief)\n\n| true \\ belief | aggressive | neutral | cooperative | recall |\n|---|---:|---:|---:|---:|\n",
-            self.scenario, self.after_seconds, self.episodes_per_type
+            "{} · most likely intent after {:.1} s (rows: true type, {} episodes each; columns: belief; oracle: the recall of a maximum-likelihood classifier that knows each type's true trajectory from each start, mean {:.0}%)\n\n| true \\ belief | aggressive | neutral | cooperative | recall | oracle |\n|---|---:|---:|---:|---:|---:|\n",
+            self.scenario,
+            self.after_seconds,
+            self.episodes_per_type,
+            100.0 * self.oracle_mean()
         );
         for (i, t) in HumanType::ALL.iter().enumerate() {
             let c = self.counts[i];
             s.push_str(&format!(
-                "| {} | {} | {} | {} | {:.0}% |\n",
+                "| {} | {} | {} | {} | {:.0}% | {:.0}% |\n",
                 t.name(),
                 c[0],
                 c[1],
                 c[2],
-                100.0 * self.recall()[i]
+                100.0 * self.recall()[i],
+                100.0 * self.oracle[i]
             ));
         }
         s
@@ -100,6 +133,8 @@ struct Watcher<'a> {
     follower: Follower<'a>,
     after: &'a [f64],
     verdicts: Vec<usize>,
+    /// The interacting human's true `(t, s, v)` at each observation the belief took.
+    truth: Vec<(f64, f64, f64)>,
 }
 
 impl Recorder for Watcher<'_> {
@@ -108,6 +143,8 @@ impl Recorder for Watcher<'_> {
             return;
         }
         self.follower.observe(s);
+        let h = s.humans[0];
+        self.truth.push((s.t, h.s, h.v));
         let tracker = &self.follower.tracker;
         while self.verdicts.len() < self.after.len()
             && s.t + 1e-9 >= self.after[self.verdicts.len()]
@@ -156,7 +193,7 @@ pub fn confusion_matrices(
         .iter()
         .flat_map(|&ty| (0..episodes).map(move |t| (ty, t)))
         .collect();
-    let verdicts: Vec<(HumanType, Vec<usize>)> = jobs
+    let runs: Vec<(HumanType, Vec<usize>, Vec<Truth>)> = jobs
         .par_iter()
         .map(|&(ty, trial)| {
             let sc = &typed[ty.index()];
@@ -165,29 +202,148 @@ pub fn confusion_matrices(
                 follower: Follower::new(sc, library, gamma),
                 after,
                 verdicts: Vec::new(),
+                truth: Vec::new(),
             };
             run_episode(sc, planner.as_mut(), seed, trial, &mut [&mut w]);
             while w.verdicts.len() < after.len() {
                 w.verdicts
                     .push(w.follower.tracker.belief.most_likely_intent());
             }
-            (ty, w.verdicts)
+            (ty, w.verdicts, w.truth)
         })
         .collect();
+    let sensor = &base.common.sensor;
+    let sd = (sensor.position_std, sensor.velocity_std);
     after
         .iter()
         .enumerate()
         .map(|(j, &a)| {
             let mut counts = [[0u32; 3]; 3];
-            for (ty, v) in &verdicts {
+            for (ty, v, _) in &runs {
                 counts[ty.index()][v[j].min(2)] += 1;
+            }
+            // Jobs are type-major: trial t of type i is job i * episodes + t.
+            let mut oracle = [0.0; 3];
+            for trial in 0..episodes as usize {
+                let truths: [&[(f64, f64, f64)]; 3] =
+                    std::array::from_fn(|i| runs[i * episodes as usize + trial].2.as_slice());
+                let r = oracle_recall(&truths, a, sd, seed, trial as u32, j as u32);
+                for (o, x) in oracle.iter_mut().zip(r) {
+                    *o += x / f64::from(episodes.max(1));
+                }
             }
             ConfusionMatrix {
                 scenario: kind.name().into(),
                 counts,
                 episodes_per_type: episodes,
                 after_seconds: a,
+                oracle,
             }
         })
         .collect()
+}
+
+/// The oracle's expected recall per true type on one trial (module docs): the three types'
+/// true `(t, s, v)` sequences, the steps up to `after` that all three reached, the sensor's
+/// position and speed noise `sd`.
+fn oracle_recall(
+    truths: &[&[(f64, f64, f64)]; 3],
+    after: f64,
+    sd: (f64, f64),
+    seed: u64,
+    trial: u32,
+    which: u32,
+) -> [f64; 3] {
+    let n = truths
+        .iter()
+        .map(|q| q.iter().take_while(|x| x.0 <= after + 1e-9).count())
+        .min()
+        .unwrap_or(0);
+    // Standardised differences: with z = m_i + noise, the log-likelihood of type k is
+    // -|z - m_k|^2 / 2 in units of the noise.
+    let (ss, sv) = (sd.0.max(1e-9), sd.1.max(1e-9));
+    let std_of = |q: &[(f64, f64, f64)]| -> Vec<f64> {
+        q[..n]
+            .iter()
+            .flat_map(|&(_, s, v)| [s / ss, v / sv])
+            .collect()
+    };
+    let m: [Vec<f64>; 3] = std::array::from_fn(|i| std_of(truths[i]));
+    let mut recall = [0.0; 3];
+    for (i, ri) in recall.iter_mut().enumerate() {
+        // Types whose sequence is exactly the true one tie with it in every draw.
+        let same: Vec<bool> = (0..3).map(|k| m[k] == m[i]).collect();
+        let ties = same.iter().filter(|&&b| b).count() as f64;
+        let others: Vec<usize> = (0..3).filter(|&k| !same[k]).collect();
+        if others.is_empty() {
+            *ri = 1.0 / ties;
+            continue;
+        }
+        // Type k beats the truth when |z - m_k|^2 < |z - m_i|^2, i.e. with z = m_i + e when
+        // e . (m_k - m_i) > |m_k - m_i|^2 / 2.
+        let diffs: Vec<Vec<f64>> = others
+            .iter()
+            .map(|&k| m[k].iter().zip(&m[i]).map(|(a, b)| a - b).collect())
+            .collect();
+        let half: Vec<f64> = diffs
+            .iter()
+            .map(|d| 0.5 * d.iter().map(|x| x * x).sum::<f64>())
+            .collect();
+        let mut rng = CounterRng::new(seed, trial, Stream::Oracle, which * 3 + i as u32);
+        let mut wins = 0.0;
+        let mut e = vec![0.0; m[i].len()];
+        for _ in 0..ORACLE_DRAWS {
+            for x in e.iter_mut() {
+                *x = rng.normal();
+            }
+            let beaten = diffs
+                .iter()
+                .zip(&half)
+                .any(|(d, h)| d.iter().zip(&e).map(|(a, b)| a * b).sum::<f64>() > *h);
+            if !beaten {
+                wins += 1.0 / ties;
+            }
+        }
+        *ri = wins / f64::from(ORACLE_DRAWS);
+    }
+    recall
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Per step `(t, s, v)`: a speed sequence at positions 0.
+    fn speeds(v: &[f64]) -> Vec<(f64, f64, f64)> {
+        v.iter()
+            .enumerate()
+            .map(|(i, &v)| (0.1 * i as f64, 0.0, v))
+            .collect()
+    }
+
+    #[test]
+    fn the_oracle_splits_ties_and_matches_the_two_point_error_rate() {
+        // Types 0 and 1 drove identically; type 2 far from both.
+        let a = speeds(&[10.0; 20]);
+        let far = speeds(&[20.0; 20]);
+        let r = oracle_recall(&[&a, &a, &far], 5.0, (1.0, 0.1), 1, 0, 0);
+        assert_eq!(r, [0.5, 0.5, 1.0]);
+        let r = oracle_recall(&[&a, &a, &a], 5.0, (1.0, 0.1), 1, 0, 0);
+        assert_eq!(r, [1.0 / 3.0; 3]);
+        // Two sequences at a standardised distance of 2 (four steps 0.1 m/s apart, noise
+        // 0.1 m/s): each is recognised with probability Phi(1) = 0.8413.
+        let mut b = a.clone();
+        for x in b.iter_mut().take(4) {
+            x.2 += 0.1;
+        }
+        let r = oracle_recall(&[&a, &b, &far], 5.0, (1.0, 0.1), 1, 0, 0);
+        // 400 draws: standard error 0.018.
+        for x in &r[..2] {
+            assert!((x - 0.8413).abs() < 0.06, "{r:?}");
+        }
+        assert_eq!(r[2], 1.0);
+        // Only the steps up to `after` count: the difference at steps 0..4 is inside 0.25 s.
+        let r = oracle_recall(&[&a, &b, &far], 0.25, (1.0, 0.1), 1, 0, 0);
+        assert!(r[0] < 0.9 && r[0] > 0.6, "{r:?}");
+    }
 }

@@ -29,6 +29,8 @@
 
 use super::confusion::{ConfusionMatrix, Follower, confusion_matrices};
 use super::identify::{ExcitingEgo, ProbeKind, ScriptedProbe, with_type};
+use crate::belief::fit::{FitError, FitOptions, FitTrace, Sequence, fit};
+use crate::belief::modes::Candidate;
 use crate::belief::{BeliefTracker, ModeLibrary};
 use crate::episode::{Recorder, StepRecord, run_episode};
 use crate::human::HumanType;
@@ -172,17 +174,18 @@ impl ProbeResponse {
 
     /// The confusion matrices as CSV.
     pub fn confusion_csv(&self) -> String {
-        let mut s = String::from("scenario,ego,after_s,true_type,belief,count\n");
+        let mut s = String::from("scenario,ego,after_s,true_type,belief,count,oracle_recall\n");
         for (scenario, ego, ms) in &self.confusion {
             for m in ms {
                 for (i, t) in HumanType::ALL.iter().enumerate() {
                     for (j, b) in HumanType::ALL.iter().enumerate() {
                         s.push_str(&format!(
-                            "{scenario},{ego},{},{},{},{}\n",
+                            "{scenario},{ego},{},{},{},{},{}\n",
                             m.after_seconds,
                             t.name(),
                             b.name(),
-                            m.counts[i][j]
+                            m.counts[i][j],
+                            m.oracle[i]
                         ));
                     }
                 }
@@ -385,6 +388,72 @@ pub fn response_cells(
         }
     }
     cells
+}
+
+/// The fit from `start` and from `start` with its crossing scale's sign flipped, each scored on
+/// the training seed by the sign agreement of its probe responses with the driver's
+/// ([`response_cells`], `episodes` starts of `train_seed` per scenario
+/// and type); the one that agrees best is kept, ties going to the higher training likelihood.
+///
+/// Why: the one-step likelihood has a local optimum on each side of the crossing scale's sign.
+/// On the positive side the crossing pressure becomes a step on who arrives first (its time
+/// scale at the range's floor), which predicts the speeds a step ahead slightly better but
+/// answers no probe; on the negative side it is smooth and answers the probes with the
+/// driver's sign. The likelihood weighs the few steps that follow a probe no more than any
+/// other step, while the planner uses the library for exactly those: predicting the answer to
+/// its own actions. The choice reads only the training seed, so the held-out checks stay held
+/// out.
+pub fn fit_both_signs(
+    start: &ModeLibrary,
+    train: &[Sequence],
+    opts: &FitOptions,
+    train_seed: u64,
+    episodes: u32,
+    mut progress: impl FnMut(&str),
+) -> Result<(ModeLibrary, FitTrace, Vec<Candidate>), FitError> {
+    let mut fits = Vec::new();
+    for sign in [1.0, -1.0] {
+        let mut s = start.clone();
+        s.features.crossing_scale *= sign;
+        let c0 = s.features.crossing_scale;
+        let (lib, trace) = fit(&s, train, opts, |m| {
+            progress(&format!("crossing scale from {c0:+.2}: {m}"))
+        })?;
+        progress(&format!(
+            "crossing scale from {c0:+.2}: probe responses on the training seed"
+        ));
+        let o = ProbeResponseOptions {
+            episodes,
+            seed: train_seed,
+            ..ProbeResponseOptions::default()
+        };
+        let cells: Vec<_> = crate::scenario::ScenarioKind::PAPER
+            .iter()
+            .flat_map(|&k| response_cells(k, &lib, &o))
+            .collect();
+        let agreement =
+            cells.iter().filter(|c| c.agrees).count() as f64 / cells.len().max(1) as f64;
+        let candidate = Candidate {
+            start_crossing_scale: c0,
+            crossing_scale: lib.features.crossing_scale,
+            train_per_step: trace.train_per_step.last().copied().unwrap_or(f64::NAN),
+            train_sign_agreement: agreement,
+            selected: false,
+        };
+        fits.push((lib, trace, candidate));
+    }
+    let best = (0..fits.len())
+        .max_by(|&a, &b| {
+            let (x, y) = (&fits[a].2, &fits[b].2);
+            x.train_sign_agreement
+                .total_cmp(&y.train_sign_agreement)
+                .then(x.train_per_step.total_cmp(&y.train_per_step))
+        })
+        .expect("two fits");
+    fits[best].2.selected = true;
+    let candidates = fits.iter().map(|f| f.2.clone()).collect();
+    let (lib, trace, _) = fits.swap_remove(best);
+    Ok((lib, trace, candidates))
 }
 
 /// The whole diagnostic over the paper's scenarios.

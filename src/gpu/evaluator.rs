@@ -26,7 +26,7 @@ use super::context::GpuContext;
 use super::layout::{
     GpuChunk, GpuDrawParams, GpuMode, GpuParams, GpuRequest, MAX_HORIZON, MAX_INTENTS, MAX_MODES,
 };
-use crate::risk::{CpuEvaluator, Evaluation, Evaluator, Request};
+use crate::risk::{CpuEvaluator, Entropy, Evaluation, Evaluator, Request};
 use crate::vehicle::PathControl;
 use std::num::NonZeroU64;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -334,7 +334,7 @@ impl GpuEvaluator {
             let (oe, oh) = self.model.interaction.gpu_origins(s.human_s);
             let mut belief = 0u32;
             let has_filters = u32::from(s.filters.len() >= nm);
-            if r.entropy {
+            if r.entropy.is_on() {
                 let ptr = s as *const _;
                 belief = match belief_of.iter().find(|(p, _)| *p == ptr) {
                     Some((_, off)) => *off,
@@ -546,8 +546,11 @@ impl GpuEvaluator {
                     o.cvar = f64::from(v[2]);
                     o.cvar_grad = grad(4);
                 }
-                if r.entropy {
+                if r.entropy.is_on() {
                     o.expected_entropy = f64::from(v[3]);
+                }
+                // The shader always differentiates; a request of the value alone gets none.
+                if r.entropy == Entropy::Gradient {
                     o.entropy_grad = grad(4 + 2 * horizon);
                 }
             }
@@ -570,14 +573,14 @@ impl Evaluator for GpuEvaluator {
         out.resize(requests.len(), Evaluation::default());
         let horizon = requests
             .iter()
-            .find(|r| r.cvar || r.entropy)
+            .find(|r| r.cvar || r.entropy.is_on())
             .map_or(0, |r| r.controls.len());
         let (gpu, cpu): (Vec<usize>, Vec<usize>) = (0..requests.len()).partition(|&i| {
             let r = &requests[i];
             horizon > 0
                 && r.controls.len() == horizon
                 && r.mode < self.model.library.num_modes()
-                && (r.cvar || r.entropy)
+                && (r.cvar || r.entropy.is_on())
         });
         let on_gpu: Vec<&Request<'_>> = gpu.iter().map(|&i| &requests[i]).collect();
         let mut results = vec![Evaluation::default(); on_gpu.len()];

@@ -102,11 +102,11 @@ impl Default for ApIhParams {
         Self {
             confidence: 0.8,
             probe_window: 10,
-            probe_accel: 2.5,
+            probe_accel: 1.5,
             probe_nudge: 1.2,
             probe_time_max: 4.0,
             task_weight: 0.01,
-            margin: 1.5,
+            margin: 1.0,
             gamma: 0.95,
             horizon: 30,
             block: 3,

@@ -49,7 +49,7 @@ use super::{Observation, Plan, PlanStatus, Planner, PlannerContext};
 use crate::backend::Backend;
 use crate::belief::BeliefTracker;
 use crate::belief::modes::{Interaction, ModeLibrary};
-use crate::risk::{CpuEvaluator, Evaluator, Request, RequestKey, RiskParams, Snapshot};
+use crate::risk::{CpuEvaluator, Entropy, Evaluator, Request, RequestKey, RiskParams, Snapshot};
 use crate::steering::qp::{LinearRow, SteeringQp};
 use crate::vehicle::{PathControl, PathState};
 use serde::{Deserialize, Serialize};
@@ -100,7 +100,7 @@ impl Default for ApMpParams {
             lookahead: r.entropy_lookahead,
             entropy_samples: r.entropy_samples,
             risk_limit: 0.3,
-            risk_scale: 1.0,
+            risk_scale: 1.25,
             gamma: 0.95,
             horizon: r.horizon,
             block: 3,
@@ -610,7 +610,7 @@ impl Planner for ApMpPlanner {
                         request: self.library.num_modes() as u32,
                     },
                     cvar: false,
-                    entropy: true,
+                    entropy: Entropy::Gradient,
                 };
                 let mut out = Vec::with_capacity(1);
                 ev.evaluate(&[r], &mut out);

@@ -13,19 +13,30 @@
 //!    plan shifted by one step, and improved by `sqp_iterations` sequential-convex iterations of
 //!    its steering QP ([`crate::steering::qp`], Eqs. 7-12). Each iteration evaluates, in one batch
 //!    for all modes, CVaR and its gradient at every mode's current plan (Eq. 6, S = 100,
-//!    alpha = 0.05), solves every mode's QP, and accepts a mode's new plan when its merit
-//!    `J_influence + beta max(0, CVaR - J_bar)` does not increase (otherwise it halves that mode's
-//!    trust region). The probing term uses `grad E[H]` at the warm-start mixed plan, estimated
-//!    once per step over an L = 12-step lookahead (1.2 s: the simulated driver answers a probe
-//!    after about a second, `beliefsteer probe-response`), exact in the QP's own variables (the
-//!    gradient's blocks are the QP's move blocks, `RiskParams::entropy_block`). After the SCP,
-//!    each mode's final QP is solved once more without the probing term, and the trace records
-//!    what the term changed in the applied control (`probe_du0_s`, `probe_du0_d`: the mixed
-//!    weighted mean of the modes' `u_0` with the term less `u_0` without it). With the option
-//!    `probe_manoeuvres` (off by default), discrete probes (hold, creep, press, brake) are
-//!    scored against the warm start and the best one starts every mode's SCP
-//!    ([`OursParams::probe_manoeuvres`]). Not yet here, a departure from the design: `E[H]`
-//!    re-evaluated at each mode's plan inside the SCP and in its acceptance merit.
+//!    alpha = 0.05) and, with probing, `E[H]` at the same plan; solves every mode's QP with the
+//!    probing term `lambda_H grad E[H]`; and accepts a mode's new plan when its merit
+//!    `J_influence + beta max(0, CVaR - J_bar) + lambda_H E[H]` does not increase (otherwise it
+//!    halves that mode's trust region), so a step that trades influence for information can be
+//!    accepted. `E[H]` runs over an L = 12-step lookahead (1.2 s: the simulated driver answers a
+//!    probe after about a second, `beliefsteer probe-response`), its gradient exact in the QP's
+//!    own variables (the gradient's blocks are the QP's move blocks,
+//!    `RiskParams::entropy_block`). Each mode's CVaR and `E[H]` share the request's key, so the
+//!    merit compares a candidate with the current plan on common random numbers.
+//!
+//!    *A departure, for time:* `E[H]`'s gradient is evaluated once per step, at each mode's own
+//!    warm start, and used by every SCP iteration of that mode; its value is re-evaluated at
+//!    every candidate. The value alone costs a fraction of value and gradient (the lookahead
+//!    without derivative slots), and a gradient at every iteration's plan put the step at about
+//!    20.5 ms at the intersection against about 17.5 ms (dev build, one core), over the 20 ms
+//!    budget; the plans move by at most the trust region between iterations.
+//!
+//!    The last QP of each mode is solved once more without the probing term, from the same
+//!    data, and the trace records what the term changed in the applied control (`probe_du0_s`,
+//!    `probe_du0_d`: the mixed weighted mean of the modes' `u_0` with the term less `u_0`
+//!    without it) and the same mean of `E[H]` at the final plans (`expected_entropy`). With the
+//!    option `probe_manoeuvres` (off by default), discrete probes (hold, creep, press, brake)
+//!    are scored against the warm start and the best one starts every mode's SCP
+//!    ([`OursParams::probe_manoeuvres`]).
 //! 5. **Mix**: `u_total = sum omega_ik nu_ik / sum omega_ik` over the modes whose plans came from
 //!    successful solves; apply its first control. If no mode's solve succeeded the planner falls
 //!    back to braking while keeping its lane, and says so.
@@ -62,7 +73,8 @@ use crate::belief::modes::{ModeLibrary, Place};
 use crate::belief::{BeliefTracker, HierarchicalBelief};
 use crate::config::FieldError;
 use crate::risk::{
-    CostParams, CpuEvaluator, Evaluation, Evaluator, Request, RequestKey, RiskParams, Snapshot,
+    CostParams, CpuEvaluator, Entropy, Evaluation, Evaluator, Request, RequestKey, RiskParams,
+    Snapshot,
 };
 use crate::steering::qp::{QpData, SteeringQp};
 use crate::vehicle::{PathControl, PathState};
@@ -666,7 +678,7 @@ struct Diagnostics {
     pi: Vec<f64>,
     w: Vec<f64>,
     entropy: f64,
-    /// `E[H]` at the warm-start mixed plan (NaN without probing).
+    /// `E[H]` at the mixed modes' final plans, their weighted mean (NaN without probing).
     expected_entropy: f64,
     /// `(mode, CVaR)` of every active mode's final plan.
     cvar: Vec<(usize, f64)>,
@@ -733,9 +745,9 @@ struct Solved {
     ok: Vec<bool>,
     failures: u32,
     slack_max: f64,
-    /// Per mode, what the probing term did to the first control of its final QP: the solution's
-    /// `u_0` with the term less the solution's `u_0` without it, both solved from the same final
-    /// plan, CVaR linearisation and trust region (`None` without probing or where a solve failed).
+    /// Per mode, what the probing term did to the first control of its last QP: the solution's
+    /// `u_0` with the term less the solution's `u_0` without it, both solved from the same plan,
+    /// CVaR linearisation and trust region (`None` without probing or where a solve failed).
     probe_du0: Vec<Option<PathControl>>,
 }
 
@@ -819,32 +831,23 @@ impl OursPlanner {
             request,
         };
         self.warm_start(&weighted.active);
-        let probe =
-            self.probing_gradient(ev, &weighted, key(weighted.omega.len() as u32), &mut clock);
+        let probing = self.params.lambda_h > 0.0;
         let (targets, changed) = self.mode_targets(&xi, h, &weighted);
-        let probe_choice = match &probe {
-            Some((h_warm, _)) if self.params.probe_manoeuvres => {
-                self.offer_probes(ev, &weighted, &targets, *h_warm, &key, &mut clock)
-            }
-            _ => None,
+        let probe_choice = if probing && self.params.probe_manoeuvres {
+            self.offer_probes(ev, &weighted, &targets, &key, &mut clock)
+        } else {
+            None
         };
-        let solved = self.evaluate_and_solve(
-            obs,
-            ev,
-            &weighted,
-            &targets,
-            &changed,
-            probe.as_ref().map(|(_, g)| g.as_slice()),
-            &key,
-            &mut clock,
-        );
-        let (mixed, total, probe_du0) = self.mix(&weighted, &targets, &solved);
-        let mut d = self.diagnostics(&weighted, &solved, probe.as_ref(), model);
-        if let Some(du) = probe_du0 {
+        let solved =
+            self.evaluate_and_solve(obs, ev, &weighted, &targets, &changed, &key, &mut clock);
+        let (mixed, total, mixed_probe) = self.mix(&weighted, &targets, &solved);
+        let mut d = self.diagnostics(&weighted, &solved, model);
+        if let Some((du, h)) = mixed_probe {
             d.probe_du0_s = du.a_s;
             d.probe_du0_d = du.a_d;
+            d.expected_entropy = h;
         }
-        if self.params.probe_manoeuvres && probe.is_some() {
+        if probing && self.params.probe_manoeuvres {
             d.probe_choice = probe_choice.map_or(-1.0, |c| c as f64);
         }
         if total <= 0.0 {
@@ -936,44 +939,6 @@ impl OursPlanner {
         self.mixed = mpc::shift(&self.mixed);
     }
 
-    /// The probing term: `E[H]` and `lambda_H grad E[H]` at the warm-start mixed plan, once per
-    /// step (`None` without probing).
-    fn probing_gradient(
-        &self,
-        ev: &dyn Evaluator,
-        weighted: &Weighted,
-        key: RequestKey,
-        clock: &mut Clock,
-    ) -> Option<(f64, Vec<PathControl>)> {
-        let p = self.params;
-        if p.lambda_h <= 0.0 {
-            return None;
-        }
-        let t0 = std::time::Instant::now();
-        let r = Request {
-            snapshot: &weighted.snapshot,
-            mode: 0,
-            controls: &self.mixed,
-            key,
-            cvar: false,
-            entropy: true,
-        };
-        let mut out = Vec::with_capacity(1);
-        ev.evaluate(&[r], &mut out);
-        let e = out.pop().unwrap_or_default();
-        clock.eval += t0.elapsed().as_secs_f64();
-        Some((
-            e.expected_entropy,
-            e.entropy_grad
-                .iter()
-                .map(|g| PathControl {
-                    a_s: p.lambda_h * g.a_s,
-                    a_d: p.lambda_h * g.a_d,
-                })
-                .collect(),
-        ))
-    }
-
     /// Every active mode's target (J_influence); a mode whose target changed sides since the
     /// last step starts again from the warm-start mixed plan (its own plan went the other way).
     #[allow(clippy::type_complexity)]
@@ -1026,7 +991,7 @@ impl OursPlanner {
     /// brake (`PROBES`, held for 1 s, then hold; the warm start's lateral plan), scored with the
     /// warm-start mixed plan by `lambda_H E[H] + sum_m omega_m (J_influence_m + beta
     /// max(0, CVaR_m - J_bar)) / sum_m omega_m` over the active modes, with every CVaR and `E[H]`
-    /// in one batch (`h_warm` is the warm start's `E[H]`, already evaluated). When a probe scores
+    /// in one batch. When a probe scores
     /// better than the warm start, every active mode's SCP starts from it. Returns the chosen
     /// probe's index in `PROBES` (`None` when the warm start scored best).
     fn offer_probes(
@@ -1034,7 +999,6 @@ impl OursPlanner {
         ev: &dyn Evaluator,
         weighted: &Weighted,
         targets: &[([f64; 4], [f64; 4], Place)],
-        h_warm: f64,
         key: &dyn Fn(u32) -> RequestKey,
         clock: &mut Clock,
     ) -> Option<usize> {
@@ -1065,19 +1029,17 @@ impl OursPlanner {
                     controls: u,
                     key: key(id(c, m as u32)),
                     cvar: p.use_cvar,
-                    entropy: false,
+                    entropy: Entropy::Off,
                 });
             }
-            if c > 0 {
-                reqs.push(Request {
-                    snapshot: &weighted.snapshot,
-                    mode: 0,
-                    controls: u,
-                    key: key(id(c, nm)),
-                    cvar: false,
-                    entropy: true,
-                });
-            }
+            reqs.push(Request {
+                snapshot: &weighted.snapshot,
+                mode: 0,
+                controls: u,
+                key: key(id(c, nm)),
+                cvar: false,
+                entropy: Entropy::Value,
+            });
         }
         let t0 = std::time::Instant::now();
         let mut out = Vec::with_capacity(reqs.len());
@@ -1087,18 +1049,14 @@ impl OursPlanner {
         let weight: f64 = active.iter().map(|&m| weighted.omega[m]).sum();
         let mut k = 0;
         let mut scores = Vec::with_capacity(plans.len());
-        for (c, u) in plans.iter().enumerate() {
+        for u in &plans {
             let mut s = 0.0;
             for &m in active {
                 s += weighted.omega[m] * shared.merit(&self.qps[m], &targets[m].0, u, out[k].cvar);
                 k += 1;
             }
-            let h = if c == 0 {
-                h_warm
-            } else {
-                k += 1;
-                out[k - 1].expected_entropy
-            };
+            let h = out[k].expected_entropy;
+            k += 1;
             scores.push(p.lambda_h * h + s / weight.max(f64::MIN_POSITIVE));
         }
         let best = (1..plans.len())
@@ -1114,9 +1072,11 @@ impl OursPlanner {
     }
 
     /// Step 4: sequential convex programming over every active mode's steering QP. Each
-    /// iteration evaluates CVaR and its gradient at every mode's plan in one batch, solves every
-    /// QP, and accepts a mode's candidate when its merit does not increase (otherwise halves its
-    /// trust region).
+    /// iteration evaluates CVaR and its gradient (and with probing `E[H]`) at every mode's plan
+    /// in one batch, solves every QP, and accepts a mode's candidate when its merit does not
+    /// increase (otherwise halves its trust region). `E[H]`'s gradient is evaluated once per
+    /// step, at each mode's warm start; its value at every candidate, for the merit. The last QP
+    /// of each mode is also solved without the probing term, from the same data, for the trace.
     #[allow(clippy::too_many_arguments)]
     fn evaluate_and_solve(
         &mut self,
@@ -1125,14 +1085,18 @@ impl OursPlanner {
         weighted: &Weighted,
         targets: &[([f64; 4], [f64; 4], Place)],
         changed: &[bool],
-        probe_grad: Option<&[PathControl]>,
         key: &dyn Fn(u32) -> RequestKey,
         clock: &mut Clock,
     ) -> Solved {
         let p = self.params;
         let xi = obs.ego_path;
         let active = &weighted.active;
-        let evaluate = |plans: &[Vec<PathControl>], out: &mut Vec<Evaluation>| {
+        let probing = p.lambda_h > 0.0;
+        let evaluate = |plans: &[Vec<PathControl>],
+                        cvar: bool,
+                        entropy: Entropy,
+                        out: &mut Vec<Evaluation>| {
+            let entropy = if probing { entropy } else { Entropy::Off };
             let reqs: Vec<Request<'_>> = active
                 .iter()
                 .map(|&m| Request {
@@ -1140,42 +1104,77 @@ impl OursPlanner {
                     mode: m,
                     controls: &plans[m],
                     key: key(m as u32),
-                    cvar: true,
-                    entropy: false,
+                    cvar,
+                    entropy,
                 })
                 .collect();
             ev.evaluate(&reqs, out);
         };
+        // The probing term `lambda_H grad E[H]` at the plan an evaluation was made at.
+        let probe_grad = |e: &Evaluation| -> Option<Vec<PathControl>> {
+            probing.then(|| {
+                e.entropy_grad
+                    .iter()
+                    .map(|g| PathControl {
+                        a_s: p.lambda_h * g.a_s,
+                        a_d: p.lambda_h * g.a_d,
+                    })
+                    .collect()
+            })
+        };
         let shared = self.step_qp(xi);
-        let merit = |qp: &SteeringQp, m: usize, u: &[PathControl], cvar: f64| {
-            shared.merit(qp, &targets[m].0, u, cvar)
+        // The acceptance merit: the mode's merit plus `lambda_H E[H]` with probing.
+        let merit = |qp: &SteeringQp, m: usize, u: &[PathControl], e: &Evaluation| {
+            let h = if probing {
+                p.lambda_h * e.expected_entropy
+            } else {
+                0.0
+            };
+            shared.merit(qp, &targets[m].0, u, e.cvar) + h
         };
         let n = weighted.omega.len();
         let mut evals: Vec<Evaluation> = Vec::new();
         let t0 = std::time::Instant::now();
-        evaluate(&self.plans, &mut evals);
+        evaluate(&self.plans, true, Entropy::Gradient, &mut evals);
+        // Each mode's probing term, at its warm start.
+        let grads: Vec<Option<Vec<PathControl>>> = evals.iter().map(probe_grad).collect();
         clock.eval += t0.elapsed().as_secs_f64();
         let mut ok = vec![false; n];
         let mut failures = 0u32;
         let mut slack_max: f64 = 0.0;
+        let mut probe_du0 = vec![None; n];
         let iterations = if p.use_cvar {
             p.sqp_iterations.max(1)
         } else {
             1
         };
-        for _ in 0..iterations {
+        for it in 0..iterations {
+            let last = it + 1 == iterations;
             let t1 = std::time::Instant::now();
             let mut candidates: Vec<Option<(Vec<PathControl>, f64)>> =
                 Vec::with_capacity(active.len());
             for (j, &m) in active.iter().enumerate() {
-                let sol = self.qps[m].solve(&shared.data(
-                    targets[m].0,
-                    &self.plans[m],
-                    &evals[j],
-                    probe_grad,
-                    self.trust[m],
-                ));
+                let solve = |qp: &mut SteeringQp, probe: Option<&[PathControl]>| {
+                    qp.solve(&shared.data(
+                        targets[m].0,
+                        &self.plans[m],
+                        &evals[j],
+                        probe,
+                        self.trust[m],
+                    ))
+                };
+                let sol = solve(&mut self.qps[m], grads[j].as_deref());
                 if sol.status.is_ok() {
+                    if last && grads[j].is_some() {
+                        // What the probing term did to this QP's first control.
+                        let without = solve(&mut self.qps[m], None);
+                        if without.status.is_ok() {
+                            probe_du0[m] = Some(PathControl {
+                                a_s: sol.u[0].a_s - without.u[0].a_s,
+                                a_d: sol.u[0].a_d - without.u[0].a_d,
+                            });
+                        }
+                    }
                     candidates.push(Some((sol.u, sol.slack)));
                 } else {
                     failures += 1;
@@ -1183,6 +1182,18 @@ impl OursPlanner {
                 }
             }
             clock.qp += t1.elapsed().as_secs_f64();
+            if !p.use_cvar {
+                // Without the CVaR constraint the single iteration's solutions are taken as they
+                // are (CVaR and E[H] are recorded below).
+                for (j, &m) in active.iter().enumerate() {
+                    if let Some((u, slack)) = &candidates[j] {
+                        self.plans[m] = u.clone();
+                        ok[m] = true;
+                        slack_max = slack_max.max(*slack);
+                    }
+                }
+                break;
+            }
             // Evaluate the candidates in one batch and accept those that do not worsen the merit.
             let mut trial_plans = self.plans.clone();
             for (j, &m) in active.iter().enumerate() {
@@ -1192,26 +1203,18 @@ impl OursPlanner {
             }
             let t2 = std::time::Instant::now();
             let mut cand_evals = Vec::new();
-            if p.use_cvar {
-                evaluate(&trial_plans, &mut cand_evals);
-            }
+            evaluate(&trial_plans, true, Entropy::Value, &mut cand_evals);
             clock.eval += t2.elapsed().as_secs_f64();
             for (j, &m) in active.iter().enumerate() {
                 let Some((u, slack)) = &candidates[j] else {
                     continue;
                 };
-                let (new_cvar, old_cvar) = if p.use_cvar {
-                    (cand_evals[j].cvar, evals[j].cvar)
-                } else {
-                    (0.0, 0.0)
-                };
-                let better = merit(&self.qps[m], m, u, new_cvar)
-                    <= merit(&self.qps[m], m, &self.plans[m], old_cvar) + 1e-9;
-                if better || !ok[m] && !p.use_cvar {
+                let better = merit(&self.qps[m], m, u, &cand_evals[j])
+                    <= merit(&self.qps[m], m, &self.plans[m], &evals[j]) + 1e-9;
+                if better {
                     self.plans[m] = u.clone();
-                    if p.use_cvar {
-                        evals[j] = cand_evals[j].clone();
-                    }
+                    evals[j] = cand_evals[j].clone();
+
                     ok[m] = true;
                     slack_max = slack_max.max(*slack);
                 } else {
@@ -1222,37 +1225,10 @@ impl OursPlanner {
             }
         }
         if !p.use_cvar {
-            // CVaR is not used, but it is recorded.
+            // CVaR is not used, but it is recorded (and E[H] at the final plans).
             let t3 = std::time::Instant::now();
-            evaluate(&self.plans, &mut evals);
+            evaluate(&self.plans, true, Entropy::Value, &mut evals);
             clock.eval += t3.elapsed().as_secs_f64();
-        }
-        // What the probing term changed: each mode's final QP solved with and without it.
-        let mut probe_du0 = vec![None; n];
-        if let Some(pg) = probe_grad {
-            let t4 = std::time::Instant::now();
-            for (j, &m) in active.iter().enumerate() {
-                if !ok[m] {
-                    continue;
-                }
-                let mut solve = |probe: Option<&[PathControl]>| {
-                    let sol = self.qps[m].solve(&shared.data(
-                        targets[m].0,
-                        &self.plans[m],
-                        &evals[j],
-                        probe,
-                        self.trust[m],
-                    ));
-                    sol.status.is_ok().then(|| sol.u[0])
-                };
-                if let (Some(with), Some(without)) = (solve(Some(pg)), solve(None)) {
-                    probe_du0[m] = Some(PathControl {
-                        a_s: with.a_s - without.a_s,
-                        a_d: with.a_d - without.a_d,
-                    });
-                }
-            }
-            clock.qp += t4.elapsed().as_secs_f64();
         }
         for m in active {
             self.trust[*m] = (self.trust[*m] * 1.5).min(p.trust_region);
@@ -1268,14 +1244,16 @@ impl OursPlanner {
 
     /// Step 5: `u_total = sum omega_ik nu_ik` over the modes whose plans came from successful
     /// solves (over the committed side's modes only with `commit = true`), the weight it
-    /// was summed over (not yet divided by it), and the same weighted mean of the probing term's
-    /// change of `u_0` ([`Solved::probe_du0`]; `None` where no mixed mode has one).
+    /// was summed over (not yet divided by it), and the same weighted means of the probing term's
+    /// change of `u_0` ([`Solved::probe_du0`]) and of `E[H]` at the modes' final plans (`None`
+    /// where no mixed mode has them).
+    #[allow(clippy::type_complexity)]
     fn mix(
         &mut self,
         weighted: &Weighted,
         targets: &[([f64; 4], [f64; 4], Place)],
         solved: &Solved,
-    ) -> (Vec<PathControl>, f64, Option<PathControl>) {
+    ) -> (Vec<PathControl>, f64, Option<(PathControl, f64)>) {
         let p = self.params;
         let (active, omega, ok) = (&weighted.active, &weighted.omega, &solved.ok);
         if p.commit {
@@ -1301,8 +1279,8 @@ impl OursPlanner {
         }
         let mut total = 0.0;
         let mut mixed = vec![PathControl::default(); p.horizon];
-        let (mut du0, mut du0_weight) = (PathControl::default(), 0.0);
-        for &m in active {
+        let (mut du0, mut h, mut du0_weight) = (PathControl::default(), 0.0, 0.0);
+        for (j, &m) in active.iter().enumerate() {
             if !ok[m] || (p.commit && Some(targets[m].2) != self.side) {
                 continue;
             }
@@ -1314,14 +1292,20 @@ impl OursPlanner {
             if let Some(d) = solved.probe_du0[m] {
                 du0.a_s += omega[m] * d.a_s;
                 du0.a_d += omega[m] * d.a_d;
+                h += omega[m] * solved.evals[j].expected_entropy;
                 du0_weight += omega[m];
             }
         }
-        let probe_du0 = (du0_weight > 0.0).then(|| PathControl {
-            a_s: du0.a_s / du0_weight,
-            a_d: du0.a_d / du0_weight,
+        let probe = (du0_weight > 0.0).then(|| {
+            (
+                PathControl {
+                    a_s: du0.a_s / du0_weight,
+                    a_d: du0.a_d / du0_weight,
+                },
+                h / du0_weight,
+            )
         });
-        (mixed, total, probe_du0)
+        (mixed, total, probe)
     }
 
     /// Normalises the mixed plan, keeps it as the next warm start, and returns its first
@@ -1342,7 +1326,6 @@ impl OursPlanner {
         &self,
         weighted: &Weighted,
         solved: &Solved,
-        probe: Option<&(f64, Vec<PathControl>)>,
         model: &CpuEvaluator,
     ) -> Diagnostics {
         let p = self.params;
@@ -1367,7 +1350,7 @@ impl OursPlanner {
             pi: weighted.pi.clone(),
             w: weighted.w.clone(),
             entropy: self.tracker.belief.entropy(),
-            expected_entropy: probe.map_or(f64::NAN, |p| p.0),
+            expected_entropy: f64::NAN,
             cvar,
             cvar_mixed_max: cvar_max,
             slack_max: solved.slack_max,

@@ -233,8 +233,25 @@ pub struct Request<'a> {
     pub key: RequestKey,
     /// Estimate CVaR, VaR, the mean and the CVaR gradient (NaN and empty otherwise).
     pub cvar: bool,
-    /// Estimate `E[H]` and its gradient (NaN and empty otherwise).
-    pub entropy: bool,
+    /// Estimate `E[H]`, with or without its gradient (NaN and empty when off or not asked for).
+    pub entropy: Entropy,
+}
+
+/// What of `E[H]` a request asks for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Entropy {
+    Off,
+    /// The value alone (the gradient comes back empty).
+    Value,
+    /// The value and its gradient.
+    Gradient,
+}
+
+impl Entropy {
+    /// Whether `E[H]` is estimated at all.
+    pub fn is_on(self) -> bool {
+        self != Self::Off
+    }
 }
 
 /// What the evaluator returns for a request.
@@ -308,7 +325,7 @@ impl CpuEvaluator {
                 ..Evaluation::default()
             }
         };
-        if r.entropy {
+        if r.entropy.is_on() {
             let (h, g) = entropy::expected_entropy(self, r);
             ev.expected_entropy = h;
             ev.entropy_grad = g;

@@ -8,9 +8,10 @@
 use crate::UsageError;
 use crate::common::{err, out};
 use beliefsteer::belief::ModeLibrary;
-use beliefsteer::belief::fit::{FitOptions, Score, fit, score};
-use beliefsteer::belief::modes::Provenance;
+use beliefsteer::belief::fit::{FitOptions, Score, score};
+use beliefsteer::belief::modes::{Candidate, Provenance};
 use beliefsteer::experiment::identify::record_exciting;
+use beliefsteer::experiment::probe_response::fit_both_signs;
 use beliefsteer::output;
 use beliefsteer::scenario::{Scenario, ScenarioKind};
 use clap::Args;
@@ -59,6 +60,24 @@ fn table(fitted: &[Score], start: &[Score]) -> String {
             f.per_step(),
             b.per_step(),
             f.per_step() - b.per_step()
+        ));
+    }
+    s
+}
+
+/// The two fits (one per sign of the crossing scale) and which was kept.
+fn candidates_table(candidates: &[Candidate]) -> String {
+    let mut s = String::from(
+        "fits from each sign of the crossing scale (scored on the training seed)\n\n| start | crossing scale | train nats/step | sign agreement | kept |\n|---:|---:|---:|---:|---|\n",
+    );
+    for c in candidates {
+        s.push_str(&format!(
+            "| {:+.3} | {:+.3} | {:.4} | {:.0}% | {} |\n",
+            c.start_crossing_scale,
+            c.crossing_scale,
+            c.train_per_step,
+            100.0 * c.train_sign_agreement,
+            if c.selected { "yes" } else { "" }
         ));
     }
     s
@@ -129,9 +148,13 @@ pub fn run(args: FitModesArgs) -> anyhow::Result<()> {
         em_iterations: args.em_iterations,
         ..FitOptions::default()
     };
-    let (mut fitted, trace) = fit(&start, &train, &opts, |m| bar.set_message(m.to_string()))
+    let (mut fitted, trace, candidates) =
+        fit_both_signs(&start, &train, &opts, args.train_seed, args.episodes, |m| {
+            bar.set_message(m.to_string())
+        })
         .map_err(|e| UsageError(e.to_string()))?;
     bar.finish_and_clear();
+    out!("{}", candidates_table(&candidates));
     let scores = score(&fitted, &held_out);
     let start_scores = score(&start, &held_out);
     out!("{}", table(&scores, &start_scores));
@@ -161,6 +184,7 @@ pub fn run(args: FitModesArgs) -> anyhow::Result<()> {
         train_per_step: trace.train_per_step,
         held_out: scores,
         held_out_start: start_scores,
+        candidates,
     });
     let text = fitted.to_toml(HEADER);
     // What is written must read back as the library that was fitted.
