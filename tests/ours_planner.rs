@@ -226,3 +226,67 @@ fn probe_manoeuvres_are_recorded_and_break_two_stand_offs() {
         );
     }
 }
+
+/// `E[H]` inside the SCP: the trace's `expected_entropy` (the mixed modes' `E[H]` at their final
+/// plans) is NaN without probing and recorded with it at every step that mixed a plan; and a heavy probing weight keeps plans
+/// of lower `E[H]`. Over the first second of the tuning seed's trials 0..8 in both scenarios,
+/// `lambda_h = 20` against `lambda_h = 1e-6` (the same merit otherwise), the mean recorded
+/// `E[H]` is lower with the heavy weight (measured: 2.9039 against 2.9040 nats in the merge,
+/// 2.7227 against 2.7554 at the intersection; the merge's margin is small, as the README says).
+#[test]
+fn a_heavy_probing_weight_keeps_plans_of_lower_expected_entropy() {
+    use beliefsteer::planner::{OursParams, PlannerConfig};
+    let config = |lambda_h: f64| PlannerConfig {
+        ours: OursParams {
+            lambda_h,
+            ..OursParams::default()
+        },
+        ..PlannerConfig::default()
+    };
+    let mean_h = |config: &PlannerConfig, kind: ScenarioKind| -> (f64, usize) {
+        let sc = Scenario::builtin(kind);
+        let (mut sum, mut n) = (0.0, 0);
+        for trial in 0..8 {
+            let mut p = PlannerKind::Ours.build_with(config);
+            let mut rec = TraceRecorder::default();
+            run_episode(&sc, p.as_mut(), 0, trial, &mut [&mut rec]);
+            let col = rec
+                .trace
+                .diagnostic_names
+                .iter()
+                .position(|n| n == "expected_entropy")
+                .expect("an expected_entropy column");
+            for r in rec.trace.rows.iter().take(10) {
+                // A fallback step (no mode's plan accepted) has no mixed plan and no E[H].
+                if let Some(a) = r.action.as_ref().filter(|a| a.fallback.is_none()) {
+                    let h = a.diagnostics[col];
+                    if config.ours.lambda_h > 0.0 {
+                        assert!(
+                            h.is_finite() && h >= 0.0,
+                            "E[H] {h} at step {} of trial {trial}",
+                            r.step
+                        );
+                    }
+                    if h.is_finite() {
+                        sum += h;
+                        n += 1;
+                    }
+                }
+            }
+        }
+        (sum / n.max(1) as f64, n)
+    };
+    let none = PlannerConfig {
+        ours: OursParams::default().no_probe(),
+        ..PlannerConfig::default()
+    };
+    for kind in ScenarioKind::PAPER {
+        assert_eq!(mean_h(&none, kind).1, 0, "{kind}: no E[H] without probing");
+        let (heavy, n) = mean_h(&config(20.0), kind);
+        let (light, _) = mean_h(&config(1e-6), kind);
+        println!(
+            "{kind}: mean E[H] over the first second, lambda_h 20: {heavy:.4}, 1e-6: {light:.4} ({n} steps)"
+        );
+        assert!(heavy < light, "{kind}: {heavy} vs {light}");
+    }
+}

@@ -840,13 +840,13 @@ impl OursPlanner {
         };
         let solved =
             self.evaluate_and_solve(obs, ev, &weighted, &targets, &changed, &key, &mut clock);
-        let (mixed, total, mixed_probe) = self.mix(&weighted, &targets, &solved);
+        let (mixed, total, probe_du0, expected_entropy) = self.mix(&weighted, &targets, &solved);
         let mut d = self.diagnostics(&weighted, &solved, model);
-        if let Some((du, h)) = mixed_probe {
+        if let Some(du) = probe_du0 {
             d.probe_du0_s = du.a_s;
             d.probe_du0_d = du.a_d;
-            d.expected_entropy = h;
         }
+        d.expected_entropy = expected_entropy;
         if probing && self.params.probe_manoeuvres {
             d.probe_choice = probe_choice.map_or(-1.0, |c| c as f64);
         }
@@ -1245,15 +1245,14 @@ impl OursPlanner {
     /// Step 5: `u_total = sum omega_ik nu_ik` over the modes whose plans came from successful
     /// solves (over the committed side's modes only with `commit = true`), the weight it
     /// was summed over (not yet divided by it), and the same weighted means of the probing term's
-    /// change of `u_0` ([`Solved::probe_du0`]) and of `E[H]` at the modes' final plans (`None`
-    /// where no mixed mode has them).
-    #[allow(clippy::type_complexity)]
+    /// change of `u_0` ([`Solved::probe_du0`]; `None` where no mixed mode has one) and of `E[H]`
+    /// at the modes' final plans (NaN where none has one).
     fn mix(
         &mut self,
         weighted: &Weighted,
         targets: &[([f64; 4], [f64; 4], Place)],
         solved: &Solved,
-    ) -> (Vec<PathControl>, f64, Option<(PathControl, f64)>) {
+    ) -> (Vec<PathControl>, f64, Option<PathControl>, f64) {
         let p = self.params;
         let (active, omega, ok) = (&weighted.active, &weighted.omega, &solved.ok);
         if p.commit {
@@ -1279,7 +1278,8 @@ impl OursPlanner {
         }
         let mut total = 0.0;
         let mut mixed = vec![PathControl::default(); p.horizon];
-        let (mut du0, mut h, mut du0_weight) = (PathControl::default(), 0.0, 0.0);
+        let (mut du0, mut du0_weight) = (PathControl::default(), 0.0);
+        let (mut h, mut h_weight) = (0.0, 0.0);
         for (j, &m) in active.iter().enumerate() {
             if !ok[m] || (p.commit && Some(targets[m].2) != self.side) {
                 continue;
@@ -1292,20 +1292,24 @@ impl OursPlanner {
             if let Some(d) = solved.probe_du0[m] {
                 du0.a_s += omega[m] * d.a_s;
                 du0.a_d += omega[m] * d.a_d;
-                h += omega[m] * solved.evals[j].expected_entropy;
                 du0_weight += omega[m];
             }
+            let e = solved.evals[j].expected_entropy;
+            if e.is_finite() {
+                h += omega[m] * e;
+                h_weight += omega[m];
+            }
         }
-        let probe = (du0_weight > 0.0).then(|| {
-            (
-                PathControl {
-                    a_s: du0.a_s / du0_weight,
-                    a_d: du0.a_d / du0_weight,
-                },
-                h / du0_weight,
-            )
+        let probe_du0 = (du0_weight > 0.0).then(|| PathControl {
+            a_s: du0.a_s / du0_weight,
+            a_d: du0.a_d / du0_weight,
         });
-        (mixed, total, probe)
+        let h = if h_weight > 0.0 {
+            h / h_weight
+        } else {
+            f64::NAN
+        };
+        (mixed, total, probe_du0, h)
     }
 
     /// Normalises the mixed plan, keeps it as the next warm start, and returns its first

@@ -11,7 +11,9 @@
 //!   `(1/m) sum_{s in worst m} dJ^(s)/du`, by the adjoint (reverse) recursion through each of the
 //!   worst rollouts (ties in cost are broken by sample index);
 //! * on request, the **expected posterior entropy** `E[H(pi(t+L), w(t+L))]` after an `L`-step
-//!   lookahead under the plan (Eqs. 4-5) and its gradient with respect to `u_0..u_{L-1}`.
+//!   lookahead under the plan (Eqs. 4-5), with or without its gradient with respect to
+//!   `u_0..u_{L-1}` ([`Entropy`]; the value alone runs the same lookahead without derivative
+//!   slots, bit for bit the same number).
 //!
 //! **Rollout of sample s.** The ego follows the linear path-frame model with process noise,
 //! `xi_{t+1} = A xi_t + B u_t + w_t`, one standard normal disturbance per axis and step scaled
@@ -49,7 +51,10 @@
 //! (as in the rollouts), the ego observes its speed with sensor noise and
 //! updates the belief by Algorithm 1 (with gamma) at each of the L steps; `E[H]` is the mean of
 //! the final entropies. Derivatives are exact (dual numbers through the whole lookahead,
-//! including the belief updates).
+//! including the belief updates). The CPU lookahead updates the belief on probabilities
+//! ([`entropy::update_lin`], the same numbers as the log-space form to rounding), and computes
+//! the filters' covariances and gains once per step for all samples (they depend on neither the
+//! sample nor the plan); the shaders run the log-space form in f32.
 //!
 //! **Random numbers** are Philox4x32-10 keyed by the experiment seed with counter
 //! `(trial, step, request, stream | sample | t | block)`, so the same request gives the same
