@@ -444,8 +444,10 @@ pub fn paired_table(rows: &[PairedPoint]) -> (String, String) {
 }
 
 /// The plots of `beliefsteer report`: for each scenario and planner, heatmaps over the first two
-/// keys that vary (one set per combination of the others' values) or, with one varying key,
-/// lines against it. Returns the stems written.
+/// keys that vary (one set per combination of the others' values) with, beside each, the
+/// dose-response lines (the metric against the second key, one line per value of the first,
+/// where the second key's values are numbers) or, with one varying key, lines against it.
+/// Returns the stems written.
 pub fn plots(rows: &[PointRow], keys: &[String], dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
     let mut written = Vec::new();
     // Keys that take more than one value.
@@ -467,6 +469,21 @@ pub fn plots(rows: &[PointRow], keys: &[String], dir: &Path) -> anyhow::Result<V
             _ => Some(r.metrics[1].mean).filter(|v| v.is_finite()),
         }
     };
+    // A row's point on a line against key k: (x, the metric, its 95% interval).
+    let line_point = |r: &PointRow, k: usize, m: &str| -> Option<(f64, f64, Option<(f64, f64)>)> {
+        let x = r.numbers[k]?;
+        let y = value(r, m)?;
+        let ci = if m == "success" {
+            Some(r.success_ci)
+        } else {
+            let s = &r.metrics[if m == "time" { 0 } else { 1 }];
+            (s.n > 1).then(|| {
+                let h = 1.96 * s.std / (s.n as f64).sqrt();
+                (s.mean - h, s.mean + h)
+            })
+        };
+        Some((x, y, ci))
+    };
     let mut groups: BTreeMap<(String, String), Vec<&PointRow>> = BTreeMap::new();
     for r in rows {
         groups
@@ -483,23 +500,7 @@ pub fn plots(rows: &[PointRow], keys: &[String], dir: &Path) -> anyhow::Result<V
                     .iter()
                     .map(|((s, p), rs)| Line {
                         name: format!("{s} · {p}"),
-                        points: rs
-                            .iter()
-                            .filter_map(|r| {
-                                let x = r.numbers[k]?;
-                                let y = value(r, m)?;
-                                let ci = if m == "success" {
-                                    Some(r.success_ci)
-                                } else {
-                                    let s = &r.metrics[if m == "time" { 0 } else { 1 }];
-                                    (s.n > 1).then(|| {
-                                        let h = 1.96 * s.std / (s.n as f64).sqrt();
-                                        (s.mean - h, s.mean + h)
-                                    })
-                                };
-                                Some((x, y, ci))
-                            })
-                            .collect(),
+                        points: rs.iter().filter_map(|r| line_point(r, k, m)).collect(),
                     })
                     .collect();
                 if lines.iter().all(|l| l.points.is_empty()) {
@@ -563,6 +564,37 @@ pub fn plots(rows: &[PointRow], keys: &[String], dir: &Path) -> anyhow::Result<V
                                     .collect()
                             })
                             .collect();
+                        // The dose-response lines: the metric against the fastest-varying
+                        // key (where its values are numbers), one line per value of the other.
+                        let lines: Vec<Line> = ys
+                            .iter()
+                            .map(|y| Line {
+                                name: format!("{} = {y}", keys[ky]),
+                                points: rs
+                                    .iter()
+                                    .filter(|r| &r.values[ky] == y)
+                                    .filter_map(|r| line_point(r, kx, m))
+                                    .collect(),
+                            })
+                            .collect();
+                        if lines.iter().all(|l| l.points.len() > 1) {
+                            let stem =
+                                dir.join(format!("{m}_{s}_{p}_vs_{}{suffix}", file_key(&keys[kx])));
+                            render_lines(
+                                &LinePlot {
+                                    title: format!(
+                                        "{s} · {p} · {label} against {} (95% intervals){fixed}",
+                                        keys[kx]
+                                    ),
+                                    x_key: keys[kx].clone(),
+                                    y_label: label.to_string(),
+                                    lines,
+                                    percent,
+                                },
+                                &stem,
+                            )?;
+                            written.push(stem);
+                        }
                         let stem = dir.join(format!("{m}_{s}_{p}{suffix}"));
                         render_heatmap(
                             &Heatmap {

@@ -117,10 +117,13 @@ fn reference() -> &'static (tempfile::TempDir, DataFrame, String) {
             let want = if p.unwrap() < 2 { 0.05 } else { 0.2 };
             assert_eq!(a, Some(want));
         }
-        // Heatmaps over the two keys (success, time, gap), PNG and SVG.
+        // Heatmaps over the two keys (success, time, gap), PNG and SVG, and lines.
         for m in ["success", "time", "gap"] {
             for ext in ["png", "svg"] {
                 let f = out.join(format!("report/{m}_merge_ours.{ext}"));
+                assert!(f.is_file(), "{}", f.display());
+                // The dose-response lines against the fastest-varying key beside them.
+                let f = out.join(format!("report/{m}_merge_ours_vs_ours.lambda_h.{ext}"));
                 assert!(f.is_file(), "{}", f.display());
             }
         }
