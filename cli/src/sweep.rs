@@ -446,8 +446,9 @@ pub fn paired_table(rows: &[PairedPoint]) -> (String, String) {
 /// The plots of `beliefsteer report`: for each scenario and planner, heatmaps over the first two
 /// keys that vary (one set per combination of the others' values) with, beside each, the
 /// dose-response lines (the metric against the second key, one line per value of the first,
-/// where the second key's values are numbers) or, with one varying key, lines against it.
-/// Returns the stems written.
+/// where the second key's values are numbers) or, with one varying key, lines against it; and,
+/// with several planners, each metric by point with a line per planner. Returns the stems
+/// written.
 pub fn plots(rows: &[PointRow], keys: &[String], dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
     let mut written = Vec::new();
     // Keys that take more than one value.
@@ -470,8 +471,13 @@ pub fn plots(rows: &[PointRow], keys: &[String], dir: &Path) -> anyhow::Result<V
         }
     };
     // A row's point on a line against key k: (x, the metric, its 95% interval).
+    // (`k = usize::MAX`: against no key, x is the point's number.)
     let line_point = |r: &PointRow, k: usize, m: &str| -> Option<(f64, f64, Option<(f64, f64)>)> {
-        let x = r.numbers[k]?;
+        let x = if k == usize::MAX {
+            f64::from(r.point)
+        } else {
+            r.numbers[k]?
+        };
         let y = value(r, m)?;
         let ci = if m == "success" {
             Some(r.success_ci)
@@ -544,7 +550,7 @@ pub fn plots(rows: &[PointRow], keys: &[String], dir: &Path) -> anyhow::Result<V
                     let suffix: String = rest
                         .iter()
                         .zip(&combo)
-                        .map(|(&k, v)| format!("_{}-{}", file_key(&keys[k]), v))
+                        .map(|(&k, v)| format!("_{}-{}", file_key(&keys[k]), file_part(v)))
                         .collect();
                     let fixed: String = rest
                         .iter()
@@ -615,6 +621,43 @@ pub fn plots(rows: &[PointRow], keys: &[String], dir: &Path) -> anyhow::Result<V
             }
         }
     }
+    // With several planners, every scenario's metrics by point, a line per planner: the
+    // planners side by side on the same trials, whatever the sweep's shape (a grid or a list).
+    let planners: BTreeSet<&str> = rows.iter().map(|r| r.planner.as_str()).collect();
+    let points: BTreeSet<u32> = rows.iter().map(|r| r.point).collect();
+    if planners.len() > 1 && points.len() > 1 {
+        let scenarios: BTreeSet<&str> = rows.iter().map(|r| r.scenario.as_str()).collect();
+        for s in scenarios {
+            for (m, label, percent, _) in metrics {
+                let lines: Vec<Line> = planners
+                    .iter()
+                    .map(|&p| Line {
+                        name: p.to_string(),
+                        points: rows
+                            .iter()
+                            .filter(|r| r.scenario == s && r.planner == p)
+                            .filter_map(|r| line_point(r, usize::MAX, m))
+                            .collect(),
+                    })
+                    .collect();
+                if lines.iter().all(|l| l.points.is_empty()) {
+                    continue;
+                }
+                let stem = dir.join(format!("{m}_{s}_by_point"));
+                render_lines(
+                    &LinePlot {
+                        title: format!("{s} · {label} by point (95% intervals)"),
+                        x_key: "point".into(),
+                        y_label: label.to_string(),
+                        lines,
+                        percent,
+                    },
+                    &stem,
+                )?;
+                written.push(stem);
+            }
+        }
+    }
     Ok(written)
 }
 
@@ -655,9 +698,13 @@ impl OrderedValue {
 
 /// A key as a file-name part: `planner.ours.alpha` -> `ours.alpha`.
 fn file_key(key: &str) -> String {
-    key.strip_prefix("planner.")
-        .unwrap_or(key)
-        .chars()
+    file_part(key.strip_prefix("planner.").unwrap_or(key))
+}
+
+/// Text as a file-name part: letters, digits, `.`, `_` and `-` kept, anything else (spaces,
+/// brackets, commas of an array value) `_`: `[8.0, 12.0]` -> `_8.0__12.0_`.
+fn file_part(text: &str) -> String {
+    text.chars()
         .map(|c| {
             if c.is_ascii_alphanumeric() || c == '.' || c == '_' || c == '-' {
                 c
@@ -694,4 +741,20 @@ pub fn report(dir: &Path) -> anyhow::Result<(String, Vec<PathBuf>, usize)> {
         "{md}\nEvery point against the first (p000), or the lowest point recorded, of its scenario and planner, paired on the same trials:\n\n{paired_md}"
     );
     Ok((md, figs, episodes))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{file_key, file_part};
+
+    #[test]
+    fn keys_and_values_become_plain_file_name_parts() {
+        assert_eq!(file_key("planner.ours.alpha"), "ours.alpha");
+        assert_eq!(
+            file_key("scenario.merge.traffic.speed"),
+            "scenario.merge.traffic.speed"
+        );
+        assert_eq!(file_part("[8.0, 12.0]"), "_8.0__12.0_");
+        assert_eq!(file_part("0.05"), "0.05");
+    }
 }

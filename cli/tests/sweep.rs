@@ -443,6 +443,44 @@ fn one_varying_key_gives_line_plots() {
     }
 }
 
+/// With several planners the report draws each metric by point, a line per planner; an array
+/// value in a slice's file name becomes plain characters.
+#[test]
+fn several_planners_give_plots_by_point() {
+    let d = tempfile::tempdir().unwrap();
+    let f = d.path().join("points.toml");
+    std::fs::write(
+        &f,
+        "trials = 1\nscenarios = [\"merge\"]\nplanners = [\"idm\", \"ap-ih\"]\n\
+         [[points]]\n\"scenario.merge.road.ramp_end\" = 90.0\n\
+         \"scenario.merge.traffic.headway\" = [20.0, 35.0]\n\
+         \"scenario.merge.traffic.speed\" = [8.0, 12.0]\n\
+         [[points]]\n\"scenario.merge.road.ramp_end\" = 45.0\n\
+         \"scenario.merge.traffic.headway\" = [8.0, 14.0]\n\
+         \"scenario.merge.traffic.speed\" = [12.0, 16.0]\n",
+    )
+    .unwrap();
+    let out = d.path().join("out");
+    ok(&beliefsteer(&sweep_args(
+        f.to_str().unwrap(),
+        out.to_str().unwrap(),
+    )));
+    ok(&beliefsteer(&["report", out.to_str().unwrap()]));
+    for m in ["success", "time", "gap"] {
+        for ext in ["png", "svg"] {
+            let p = out.join(format!("report/{m}_merge_by_point.{ext}"));
+            assert!(p.is_file(), "{}", p.display());
+        }
+    }
+    // Heatmaps over the first two keys, one set per value of the third.
+    for v in ["_8.0__12.0_", "_12.0__16.0_"] {
+        let p = out.join(format!(
+            "report/success_merge_idm_scenario.merge.traffic.speed-{v}.png"
+        ));
+        assert!(p.is_file(), "{}", p.display());
+    }
+}
+
 /// A scenario key changes that scenario at that point: each record equals `beliefsteer run` on
 /// the built-in scenario file with the same value set.
 #[test]
