@@ -28,7 +28,7 @@ use beliefsteer::backend::Backend;
 use beliefsteer::experiment::runner::{EpisodeRecord, Job, RunOptions, run_jobs};
 use beliefsteer::experiment::sweep::Sweep;
 use beliefsteer_analysis::sweeps::{self, PairedPoint, PointRow};
-use beliefsteer_figures::{Heatmap, Line, LinePlot, render_heatmap, render_lines};
+use beliefsteer_figures::{Heatmap, Line, LinePlot, LinePoint, render_heatmap, render_lines};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write as _;
@@ -472,7 +472,7 @@ pub fn plots(rows: &[PointRow], keys: &[String], dir: &Path) -> anyhow::Result<V
     };
     // A row's point on a line against key k: (x, the metric, its 95% interval).
     // (`k = usize::MAX`: against no key, x is the point's number.)
-    let line_point = |r: &PointRow, k: usize, m: &str| -> Option<(f64, f64, Option<(f64, f64)>)> {
+    let line_point = |r: &PointRow, k: usize, m: &str| -> Option<LinePoint> {
         let x = if k == usize::MAX {
             f64::from(r.point)
         } else {

@@ -38,7 +38,9 @@ pub use episode::{FIGURE_SIZE, render_episode};
 pub use fig1::{FIG1_SIZE, render_fig1};
 pub use histogram::{HISTOGRAM_SIZE, render_histograms};
 pub use snapshot::{render_snapshot, snapshot_size};
-pub use sweep::{Heatmap, Line, LinePlot, SWEEP_FIGURE_SIZE, render_heatmap, render_lines};
+pub use sweep::{
+    Heatmap, Line, LinePlot, LinePoint, SWEEP_FIGURE_SIZE, render_heatmap, render_lines,
+};
 
 /// Why a figure could not be drawn.
 #[derive(Debug, thiserror::Error)]
