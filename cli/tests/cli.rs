@@ -284,6 +284,66 @@ fn an_unknown_planner() {
     assert_usage_error(&out, &["magic", "idm"]);
 }
 
+/// `bench planner` times several planners on several scenarios in one run, one row each, with
+/// each median as a ratio to the first planner's on the same scenario; an unknown planner in
+/// the list is a usage error naming it.
+#[test]
+fn bench_planner_times_planners_side_by_side() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = beliefsteer(
+        &[
+            "bench",
+            "planner",
+            "--planner",
+            "ap-ih,idm",
+            "--scenario",
+            "merge,intersection",
+            "--episodes",
+            "1",
+            "--repeats",
+            "1",
+            "--backend",
+            "cpu",
+        ],
+        dir.path(),
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}");
+    let rows: Vec<Vec<&str>> = text
+        .lines()
+        .filter(|l| l.starts_with("| merge |") || l.starts_with("| intersection |"))
+        .map(|l| l.trim_matches('|').split('|').map(str::trim).collect())
+        .collect();
+    let order: Vec<(&str, &str)> = rows.iter().map(|r| (r[0], r[1])).collect();
+    assert_eq!(
+        order,
+        [
+            ("merge", "ap-ih"),
+            ("merge", "idm"),
+            ("intersection", "ap-ih"),
+            ("intersection", "idm"),
+        ],
+        "{text}"
+    );
+    for r in &rows {
+        let median: f64 = r[4].parse().unwrap();
+        let ratio: f64 = r[10].parse().unwrap();
+        let base: f64 = rows.iter().find(|b| b[0] == r[0]).unwrap()[4]
+            .parse()
+            .unwrap();
+        // The table rounds to 0.01: the ratio is that of the unrounded medians.
+        assert!((ratio - median / base).abs() < 0.05 + 0.01 / base, "{r:?}");
+        if r[1] == "ap-ih" {
+            assert_eq!(r[10], "1.00", "{r:?}");
+        } else {
+            // idm has no evaluator and no QP.
+            assert_eq!((r[7], r[8]), ("-", "-"), "{r:?}");
+        }
+    }
+    let bad = beliefsteer(&["bench", "planner", "--planner", "ours,magic"], dir.path());
+    assert_usage_error(&bad, &["magic"]);
+}
+
 #[test]
 fn an_output_directory_that_cannot_be_written() {
     let dir = tempfile::tempdir().unwrap();

@@ -61,12 +61,13 @@ pub struct BenchPlannerArgs {
     /// Episodes to time.
     #[arg(long, default_value_t = 5)]
     episodes: u32,
-    /// Scenario.
-    #[arg(long, value_parser = choice::<ScenarioKind>(), default_value_t = ScenarioKind::MERGE)]
-    scenario: ScenarioKind,
-    /// Planner.
-    #[arg(long, value_parser = choice::<PlannerKind>(), default_value_t = PlannerKind::Ours)]
-    planner: PlannerKind,
+    /// Scenarios, comma-separated.
+    #[arg(long, value_parser = choice::<ScenarioKind>(), value_delimiter = ',', default_value = "merge")]
+    scenario: Vec<ScenarioKind>,
+    /// Planners, comma-separated: each is timed on each scenario in turn, in one run, and its
+    /// median step time is also given as a ratio to the first planner's on the same scenario.
+    #[arg(long, value_parser = choice::<PlannerKind>(), value_delimiter = ',', default_value = "ours")]
+    planner: Vec<PlannerKind>,
     /// A planner parameter file (see `run --help`).
     #[arg(long, value_name = "FILE")]
     planner_config: Option<PathBuf>,
@@ -160,51 +161,67 @@ fn planner(args: BenchPlannerArgs) -> anyhow::Result<()> {
         .num_threads(1)
         .build()
         .context("making a one-thread pool")?;
-    let backend = planner_backend(args.planner, args.backend, &config, Some(&one))?;
-    let b = bench::planner_on(
-        args.scenario,
-        args.planner,
-        &config,
-        &backend,
-        args.episodes,
-        args.seed,
-    );
-    out!(
-        "| scenario | planner | episodes | steps | median ms | p95 ms | max ms | median eval ms | median QP ms | success |"
-    );
-    out!("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|");
-    out!(
-        "| {} | {} | {} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.0}% |",
-        b.scenario,
-        b.planner,
-        b.episodes,
-        b.steps,
-        b.median_ms,
-        b.p95_ms,
-        b.max_ms,
-        b.median_eval_ms,
-        b.median_qp_ms,
-        100.0 * b.success_rate
-    );
-    for threads in [1, 0] {
-        let (rate, secs) = bench::evaluator(args.scenario, threads, args.repeats);
-        let label = if threads == 1 {
-            "1 thread".to_string()
-        } else {
-            format!("{} threads", rayon::current_num_threads())
-        };
-        out!(
-            "CPU evaluator ({label}): {rate:.3e} sample-steps/s (median batch of 9 modes x 100 samples x 30 steps: {:.2} ms)",
-            1e3 * secs
-        );
+    // Every backend is resolved (and a bad one refused) before anything is timed.
+    let mut backends = Vec::with_capacity(args.planner.len());
+    for &p in &args.planner {
+        backends.push(planner_backend(p, args.backend, &config, Some(&one))?);
     }
-    if let Backend::Wgpu(ctx) = &backend {
-        let (rate, secs) = bench::evaluator_on(args.scenario, &backend, args.repeats)?;
-        out!(
-            "wgpu evaluator ({}): {rate:.3e} sample-steps/s (median batch of 9 modes x 100 samples x 30 steps: {:.2} ms)",
-            ctx.describe(),
-            1e3 * secs
-        );
+    out!(
+        "| scenario | planner | episodes | steps | median ms | p95 ms | max ms | median eval ms | median QP ms | success | median / {}'s |",
+        args.planner[0]
+    );
+    out!("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    for &scenario in &args.scenario {
+        let mut first = None;
+        for (&kind, backend) in args.planner.iter().zip(&backends) {
+            let b = bench::planner_on(scenario, kind, &config, backend, args.episodes, args.seed);
+            let base = *first.get_or_insert(b.median_ms);
+            // Times a planner does not have (no evaluator, no QP) print as "-".
+            let ms = |v: f64| {
+                if v.is_finite() {
+                    format!("{v:.2}")
+                } else {
+                    "-".into()
+                }
+            };
+            out!(
+                "| {} | {} | {} | {} | {:.2} | {:.2} | {:.2} | {} | {} | {:.0}% | {} |",
+                b.scenario,
+                b.planner,
+                b.episodes,
+                b.steps,
+                b.median_ms,
+                b.p95_ms,
+                b.max_ms,
+                ms(b.median_eval_ms),
+                ms(b.median_qp_ms),
+                100.0 * b.success_rate,
+                ms(b.median_ms / base)
+            );
+        }
+    }
+    for &scenario in &args.scenario {
+        // One thread, and all of them where there are more.
+        let all = rayon::current_num_threads();
+        for threads in if all > 1 { vec![1, 0] } else { vec![1] } {
+            let (rate, secs) = bench::evaluator(scenario, threads, args.repeats);
+            let n = if threads == 1 { 1 } else { all };
+            let label = format!("{n} thread{}", if n == 1 { "" } else { "s" });
+            out!(
+                "CPU evaluator ({scenario}, {label}): {rate:.3e} sample-steps/s (median batch of 9 modes x 100 samples x 30 steps: {:.2} ms)",
+                1e3 * secs
+            );
+        }
+        if let Some(backend @ Backend::Wgpu(ctx)) =
+            backends.iter().find(|b| matches!(b, Backend::Wgpu(_)))
+        {
+            let (rate, secs) = bench::evaluator_on(scenario, backend, args.repeats)?;
+            out!(
+                "wgpu evaluator ({scenario}, {}): {rate:.3e} sample-steps/s (median batch of 9 modes x 100 samples x 30 steps: {:.2} ms)",
+                ctx.describe(),
+                1e3 * secs
+            );
+        }
     }
     Ok(())
 }
