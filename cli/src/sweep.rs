@@ -470,14 +470,10 @@ pub fn plots(rows: &[PointRow], keys: &[String], dir: &Path) -> anyhow::Result<V
             _ => Some(r.metrics[1].mean).filter(|v| v.is_finite()),
         }
     };
-    // A row's point on a line against key k: (x, the metric, its 95% interval).
-    // (`k = usize::MAX`: against no key, x is the point's number.)
-    let line_point = |r: &PointRow, k: usize, m: &str| -> Option<LinePoint> {
-        let x = if k == usize::MAX {
-            f64::from(r.point)
-        } else {
-            r.numbers[k]?
-        };
+    // A row's point on a line at x (its key's value, or its point's number; none: no point):
+    // (x, the metric, its 95% interval).
+    let line_point = |r: &PointRow, x: Option<f64>, m: &str| -> Option<LinePoint> {
+        let x = x?;
         let y = value(r, m)?;
         let ci = if m == "success" {
             Some(r.success_ci)
@@ -506,7 +502,10 @@ pub fn plots(rows: &[PointRow], keys: &[String], dir: &Path) -> anyhow::Result<V
                     .iter()
                     .map(|((s, p), rs)| Line {
                         name: format!("{s} · {p}"),
-                        points: rs.iter().filter_map(|r| line_point(r, k, m)).collect(),
+                        points: rs
+                            .iter()
+                            .filter_map(|r| line_point(r, r.numbers[k], m))
+                            .collect(),
                     })
                     .collect();
                 if lines.iter().all(|l| l.points.is_empty()) {
@@ -579,7 +578,7 @@ pub fn plots(rows: &[PointRow], keys: &[String], dir: &Path) -> anyhow::Result<V
                                 points: rs
                                     .iter()
                                     .filter(|r| &r.values[ky] == y)
-                                    .filter_map(|r| line_point(r, kx, m))
+                                    .filter_map(|r| line_point(r, r.numbers[kx], m))
                                     .collect(),
                             })
                             .collect();
@@ -636,7 +635,7 @@ pub fn plots(rows: &[PointRow], keys: &[String], dir: &Path) -> anyhow::Result<V
                         points: rows
                             .iter()
                             .filter(|r| r.scenario == s && r.planner == p)
-                            .filter_map(|r| line_point(r, usize::MAX, m))
+                            .filter_map(|r| line_point(r, Some(f64::from(r.point)), m))
                             .collect(),
                     })
                     .collect();

@@ -1018,7 +1018,8 @@ impl OursPlanner {
         }));
         let active = &weighted.active;
         let nm = weighted.omega.len() as u32;
-        // Request ids past the step's own (modes 0..nm, the probing request nm).
+        // Request ids past the step's own (modes 0..nm; nm, which the warm start's probing
+        // request once had, stays unused so that the probes keep their draws).
         let id = |c: usize, m: u32| nm + 1 + (c as u32) * (nm + 1) + m;
         let mut reqs: Vec<Request<'_>> = Vec::new();
         for (c, u) in plans.iter().enumerate() {
@@ -1092,10 +1093,8 @@ impl OursPlanner {
         let xi = obs.ego_path;
         let active = &weighted.active;
         let probing = p.lambda_h > 0.0;
-        let evaluate = |plans: &[Vec<PathControl>],
-                        cvar: bool,
-                        entropy: Entropy,
-                        out: &mut Vec<Evaluation>| {
+        // CVaR (with its gradient) at every active mode's plan, and `E[H]` as asked with probing.
+        let evaluate = |plans: &[Vec<PathControl>], entropy: Entropy, out: &mut Vec<Evaluation>| {
             let entropy = if probing { entropy } else { Entropy::Off };
             let reqs: Vec<Request<'_>> = active
                 .iter()
@@ -1104,7 +1103,7 @@ impl OursPlanner {
                     mode: m,
                     controls: &plans[m],
                     key: key(m as u32),
-                    cvar,
+                    cvar: true,
                     entropy,
                 })
                 .collect();
@@ -1135,7 +1134,7 @@ impl OursPlanner {
         let n = weighted.omega.len();
         let mut evals: Vec<Evaluation> = Vec::new();
         let t0 = std::time::Instant::now();
-        evaluate(&self.plans, true, Entropy::Gradient, &mut evals);
+        evaluate(&self.plans, Entropy::Gradient, &mut evals);
         // Each mode's probing term, at its warm start.
         let grads: Vec<Option<Vec<PathControl>>> = evals.iter().map(probe_grad).collect();
         clock.eval += t0.elapsed().as_secs_f64();
@@ -1203,7 +1202,7 @@ impl OursPlanner {
             }
             let t2 = std::time::Instant::now();
             let mut cand_evals = Vec::new();
-            evaluate(&trial_plans, true, Entropy::Value, &mut cand_evals);
+            evaluate(&trial_plans, Entropy::Value, &mut cand_evals);
             clock.eval += t2.elapsed().as_secs_f64();
             for (j, &m) in active.iter().enumerate() {
                 let Some((u, slack)) = &candidates[j] else {
@@ -1227,7 +1226,7 @@ impl OursPlanner {
         if !p.use_cvar {
             // CVaR is not used, but it is recorded (and E[H] at the final plans).
             let t3 = std::time::Instant::now();
-            evaluate(&self.plans, true, Entropy::Value, &mut evals);
+            evaluate(&self.plans, Entropy::Value, &mut evals);
             clock.eval += t3.elapsed().as_secs_f64();
         }
         for m in active {

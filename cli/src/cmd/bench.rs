@@ -161,11 +161,23 @@ fn planner(args: BenchPlannerArgs) -> anyhow::Result<()> {
         .num_threads(1)
         .build()
         .context("making a one-thread pool")?;
-    // Every backend is resolved (and a bad one refused) before anything is timed.
-    let mut backends = Vec::with_capacity(args.planner.len());
-    for &p in &args.planner {
-        backends.push(planner_backend(p, args.backend, &config, Some(&one))?);
-    }
+    // The evaluating planners share one backend, resolved (and a bad one refused, announced
+    // once) before anything is timed; the others need none.
+    let shared = match args.planner.iter().find(|p| p.evaluates()) {
+        Some(&p) => planner_backend(p, args.backend, &config, Some(&one))?,
+        None => Backend::Cpu,
+    };
+    let backends: Vec<Backend> = args
+        .planner
+        .iter()
+        .map(|p| {
+            if p.evaluates() {
+                shared.clone()
+            } else {
+                Backend::Cpu
+            }
+        })
+        .collect();
     out!(
         "| scenario | planner | episodes | steps | median ms | p95 ms | max ms | median eval ms | median QP ms | success | median / {}'s |",
         args.planner[0]
@@ -212,10 +224,8 @@ fn planner(args: BenchPlannerArgs) -> anyhow::Result<()> {
                 1e3 * secs
             );
         }
-        if let Some(backend @ Backend::Wgpu(ctx)) =
-            backends.iter().find(|b| matches!(b, Backend::Wgpu(_)))
-        {
-            let (rate, secs) = bench::evaluator_on(scenario, backend, args.repeats)?;
+        if let Backend::Wgpu(ctx) = &shared {
+            let (rate, secs) = bench::evaluator_on(scenario, &shared, args.repeats)?;
             out!(
                 "wgpu evaluator ({scenario}, {}): {rate:.3e} sample-steps/s (median batch of 9 modes x 100 samples x 30 steps: {:.2} ms)",
                 ctx.describe(),
