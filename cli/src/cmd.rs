@@ -7,9 +7,15 @@ pub mod bench;
 pub mod confusion;
 pub mod covsteer;
 pub mod fit_modes;
+pub mod gpu_check;
 pub mod gpu_info;
+#[cfg(feature = "records")]
 pub mod probe_response;
+#[cfg(feature = "records")]
 pub mod report;
+#[cfg(feature = "records")]
 pub mod reproduce;
+#[cfg(feature = "records")]
 pub mod run;
+#[cfg(feature = "records")]
 pub mod sweep;

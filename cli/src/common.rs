@@ -72,6 +72,7 @@ pub fn planner_backend(
 /// The backend of a many-episode run (that of its first evaluating planner, announced; the CPU
 /// when none evaluates) and B, its episodes in lockstep: `--jobs`, else 256 on wgpu and the
 /// threads on the CPU (where the runner runs at most that many at once anyway).
+#[cfg(feature = "records")]
 pub fn experiment_backend(
     planners: &[PlannerKind],
     flag: Option<BackendChoice>,

@@ -12,9 +12,13 @@ mod bench;
 mod choice;
 mod cmd;
 mod common;
+#[cfg(feature = "records")]
 mod figures;
+#[cfg(feature = "records")]
 mod reproduce;
+#[cfg(feature = "records")]
 mod resume;
+#[cfg(feature = "records")]
 mod sweep;
 
 /// Risk-aware interactive driving: multimodal belief-space covariance steering with active
@@ -28,18 +32,22 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    #[cfg(feature = "records")]
     /// Run one episode and write its trace (CSV), metrics (JSON) and figure (PNG).
     Run(cmd::run::RunArgs),
+    #[cfg(feature = "records")]
     /// Reproduce the paper's comparison: every planner on the same trials of both scenarios,
     /// per-episode records (Parquet), Tables I and II (Markdown, CSV, LaTeX) with the paper's
     /// numbers beside ours. Interrupted and started again with the same arguments, it resumes
     /// from the episodes already recorded.
     Reproduce(cmd::reproduce::ReproduceArgs),
+    #[cfg(feature = "records")]
     /// Run a parameter sweep (a TOML file: a base experiment and a grid over dotted planner
     /// keys, e.g. `planner.ours.alpha = [0.05, 0.1]`); per-episode records with the point's
     /// parameters as columns (Parquet). Killed and started again, it resumes; `--shard i/n`
     /// runs a deterministic share, so machines or Slurm array tasks can split a sweep.
     Sweep(cmd::sweep::SweepArgs),
+    #[cfg(feature = "records")]
     /// Aggregate a sweep directory (every shard and partial result under it): print the
     /// per-point table (Markdown), write its CSV and the heatmaps or line plots to DIR/report/.
     Report(cmd::report::ReportArgs),
@@ -55,6 +63,7 @@ enum Command {
     /// held-out one-step predictive log-likelihood of the fitted and the starting library side
     /// by side, and the fitted library written with its provenance.
     FitModes(cmd::fit_modes::FitModesArgs),
+    #[cfg(feature = "records")]
     /// Check the mode library's response to the ego's probes against the simulated drivers':
     /// each type's measured speed response to creep, brake and press (against hold) beside the
     /// library's predicted one, their sign agreement, and the belief's confusion matrices at
@@ -67,6 +76,11 @@ enum Command {
     /// WGPU_ADAPTER_NAME (a case-insensitive substring of an adapter's name) the adapters;
     /// both are honoured here as everywhere. No adapter at all is not an error here.
     GpuInfo(cmd::gpu_info::GpuInfoArgs),
+    /// Run the GPU parity checks (the test suite's: Philox draws bit for bit; costs, CVaR,
+    /// E[H] and their gradients against the CPU reference within f32 tolerance over random
+    /// and edge-case requests; batch-split invariance; 100,000 requests in one batch; `ours`
+    /// on both backends) on every adapter that computes. Exit status 1 if any check fails.
+    GpuCheck(cmd::gpu_check::GpuCheckArgs),
     /// Solve a feedback covariance-steering problem (a lossless SDP); print the policy as JSON.
     ///
     /// The problem is x_{k+1} = A x_k + B u_k + D w_k, w_k ~ N(0, I), x_0 ~ N(mu0, sigma0), with
@@ -117,16 +131,31 @@ fn is_usage_error(e: &anyhow::Error) -> bool {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        #[cfg(feature = "records")]
         None => cmd::run::run(cmd::run::RunArgs::default()),
+        #[cfg(not(feature = "records"))]
+        None => Err(UsageError(
+            "this build is engine-only (built without the `records` feature): name a command \
+             (see --help); `run`, `reproduce`, `sweep`, `report` and `probe-response` need the \
+             default build"
+                .into(),
+        )
+        .into()),
+        #[cfg(feature = "records")]
         Some(Command::Run(args)) => cmd::run::run(args),
+        #[cfg(feature = "records")]
         Some(Command::Reproduce(args)) => cmd::reproduce::run(args),
+        #[cfg(feature = "records")]
         Some(Command::Sweep(args)) => cmd::sweep::run(args),
+        #[cfg(feature = "records")]
         Some(Command::Report(args)) => cmd::report::run(args),
         Some(Command::Bench(command)) => cmd::bench::run(command),
         Some(Command::Confusion(args)) => cmd::confusion::run(args),
         Some(Command::FitModes(args)) => cmd::fit_modes::run(args),
+        #[cfg(feature = "records")]
         Some(Command::ProbeResponse(args)) => cmd::probe_response::run(args),
         Some(Command::GpuInfo(args)) => cmd::gpu_info::run(args),
+        Some(Command::GpuCheck(args)) => cmd::gpu_check::run(args),
         Some(Command::Covsteer(args)) => cmd::covsteer::run(args),
     };
     match result {

@@ -746,3 +746,22 @@ fn fit_modes_refuses_seeds_its_file_cannot_hold() {
         "{err}"
     );
 }
+
+/// `gpu-check` without an adapter, or naming one that does not exist, is a usage error that says
+/// what to do; it writes no JSON.
+#[test]
+fn gpu_check_without_an_adapter_is_a_usage_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let none = [("WGPU_ADAPTER_NAME", "no-such-adapter")];
+    let out = beliefsteer_env(&["gpu-check", "--json", "c.json"], dir.path(), &none);
+    assert_usage_error(&out, &["no wgpu adapter that computes", "gpu-info"]);
+    assert_one_line(&out);
+    let out = beliefsteer_env(
+        &["gpu-check", "--adapter", "99", "--json", "c.json"],
+        dir.path(),
+        &[],
+    );
+    assert_usage_error(&out, &["--adapter 99", "no such adapter"]);
+    assert_one_line(&out);
+    assert!(!dir.path().join("c.json").exists());
+}

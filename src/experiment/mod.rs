@@ -3,6 +3,7 @@
 
 pub mod confusion;
 pub mod identify;
+pub mod parity;
 pub mod probe_response;
 pub mod runner;
 pub mod sweep;
