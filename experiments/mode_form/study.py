@@ -55,25 +55,23 @@ def features(q, sc, t):
     return row
 
 
+def design(data, sc, ty):
+    """The regression rows (features, true acceleration) of type `ty`'s first 4 s."""
+    X, y = [], []
+    for (s, t_, _), q in data.items():
+        if s == sc and t_ == ty:
+            for t in range(min(40, len(q["acc"]))):
+                X.append(features(q, sc, t))
+                y.append(q["acc"][t])
+    return np.array(X), np.array(y)
+
+
 def memoryless(train, test, sc):
-    fits, out = {}, []
+    out = []
     for ty in range(3):
-        X, y = [], []
-        for (s, t_, _), q in train.items():
-            if s == sc and t_ == ty:
-                for t in range(min(40, len(q["acc"]))):
-                    X.append(features(q, sc, t))
-                    y.append(q["acc"][t])
-        fits[ty] = np.linalg.lstsq(np.array(X), np.array(y), rcond=None)[0]
-    for ty in range(3):
-        X, y = [], []
-        for (s, t_, _), q in test.items():
-            if s == sc and t_ == ty:
-                for t in range(min(40, len(q["acc"]))):
-                    X.append(features(q, sc, t))
-                    y.append(q["acc"][t])
-        X, y = np.array(X), np.array(y)
-        out.append((y.std(), np.std(y - X @ fits[ty])))
+        b = np.linalg.lstsq(*design(train, sc, ty), rcond=None)[0]
+        X, y = design(test, sc, ty)
+        out.append((y.std(), np.std(y - X @ b)))
     return out
 
 
@@ -97,12 +95,13 @@ def held_acceleration(train, test, sc, T):
             continue
         z = q["hv"]
         n = min(T, len(z) - 1)
+        feats = [np.asarray(features(q, sc, t)) for t in range(n)]
         ll = []
         for b, sq, m0, s0 in pars:
             x, P, total = np.array([z[0], m0]), np.diag([R, s0**2]), 0.0
             A = np.array([[1, DT], [0, b[0]]])
             for t in range(n):
-                x = A @ x + np.array([0.0, np.dot(features(q, sc, t), b[1:])])
+                x = A @ x + np.array([0.0, np.dot(feats[t], b[1:])])
                 P = A @ P @ A.T + np.diag([1e-6, sq**2])
                 S = P[0, 0] + R
                 e = z[t + 1] - x[0]

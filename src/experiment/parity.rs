@@ -288,8 +288,9 @@ fn grad_error(a: &[PathControl], b: &[PathControl]) -> (f64, f64) {
     (d, n)
 }
 
-/// Compares `candidate`'s evaluations of `cases` with `reference`'s (module docs). The
-/// ambiguous tails are counted, not judged: the caller holds their share over a whole suite.
+/// Compares `candidate`'s evaluations of `cases` with `reference`'s (module docs); returns what
+/// it measured and the candidate's evaluations (for further checks without evaluating again).
+/// The ambiguous tails are counted, not judged: the caller holds their share over a whole suite.
 ///
 /// # Errors
 /// The first value out of tolerance, with `label`, the request and both values.
@@ -299,7 +300,7 @@ pub fn compare(
     cases: &[Case],
     label: &str,
     tol: &Tolerances,
-) -> Result<Measured, String> {
+) -> Result<(Measured, Vec<Evaluation>), String> {
     let reqs = requests(cases);
     let (mut want, mut got) = (Vec::new(), Vec::new());
     reference.evaluate(&reqs, &mut want);
@@ -334,7 +335,6 @@ pub fn compare(
                     .worst_value
                     .max((a - b).abs() / (tol.value_abs + b.abs()));
             }
-            let (d, n) = grad_error(&g.cvar_grad, &w.cvar_grad);
             if g.cvar_grad.len() != w.cvar_grad.len() {
                 return Err(format!(
                     "{at}: a CVaR gradient of {} controls, the reference's has {}",
@@ -342,6 +342,7 @@ pub fn compare(
                     w.cvar_grad.len()
                 ));
             }
+            let (d, n) = grad_error(&g.cvar_grad, &w.cvar_grad);
             if d > tol.cvar_grad_rel * n + tol.cvar_grad_abs {
                 // Only a tail that f32 cannot tell apart may differ.
                 let mut costs = sample_costs(reference, r);
@@ -390,7 +391,7 @@ pub fn compare(
             }
         }
     }
-    Ok(out)
+    Ok((out, got))
 }
 
 /// One suite of requests: a reference evaluator, its requests and what else holds of them.
@@ -571,10 +572,8 @@ pub fn run_suites(
     let mut all = Measured::default();
     for s in suites {
         let candidate = make(&s.reference)?;
-        let m = compare(&s.reference, candidate.as_ref(), &s.cases, &s.label, tol)?;
+        let (m, got) = compare(&s.reference, candidate.as_ref(), &s.cases, &s.label, tol)?;
         if s.ties {
-            let mut got = Vec::new();
-            candidate.evaluate(&requests(&s.cases), &mut got);
             for (i, g) in got.iter().enumerate() {
                 if !(close(g.cvar, g.var, 1e-6, 0.0) && close(g.mean, g.var, 1e-6, 0.0)) {
                     return Err(format!(

@@ -62,10 +62,15 @@ pub fn run(args: GpuCheckArgs) -> anyhow::Result<()> {
         let report = reports.iter().find(|r| r.index == i).cloned();
         let name = report.as_ref().map_or(String::new(), |r| r.name.clone());
         out!("adapter {i}: {name}");
-        let print = |c: &Check| match (&c.measured, &c.error) {
-            (Some(m), _) => out!("  {}: ok in {:.1} s: {}", c.name, c.seconds, m.summary()),
-            (None, Some(e)) => out!("  {}: FAILED in {:.1} s: {e}", c.name, c.seconds),
-            (None, None) => {}
+        // A check holds either what it measured or its error (`Check::run`).
+        let print = |c: &Check| match &c.error {
+            None => out!(
+                "  {}: ok in {:.1} s: {}",
+                c.name,
+                c.seconds,
+                c.measured.as_ref().map_or(String::new(), |m| m.summary())
+            ),
+            Some(e) => out!("  {}: FAILED in {:.1} s: {e}", c.name, c.seconds),
         };
         let checks = match GpuContext::with_index(i) {
             Ok(ctx) => all_checks(&ctx, !args.no_episodes, &mut { print }),
