@@ -241,10 +241,9 @@ pub fn recorded_trials(df: &DataFrame) -> PolarsResult<Vec<(u64, u32)>> {
 
 /// The rows of experiment `seed` with trial < `trials`, sorted by planner and trial.
 pub fn keep_trials(df: DataFrame, seed: u64, trials: u32) -> PolarsResult<DataFrame> {
-    df.lazy()
-        .filter(col("seed").eq(lit(seed)).and(col("trial").lt(lit(trials))))
+    let keep = df.column("seed")?.u64()?.equal(seed) & df.column("trial")?.u32()?.lt(trials);
+    df.filter(&keep)?
         .sort(["planner", "trial"], SortMultipleOptions::default())
-        .collect()
 }
 
 /// The columns [`with_belief_verdict`] adds: at the end and at the decision time.

@@ -8,7 +8,7 @@
 //! otherwise. Every file of a sweep has the same columns in the same order (the final and the
 //! decision-time belief columns of every intent of the mode library are always there, null for
 //! planners without a belief), so
-//! that shards and partial results stack with a plain lazy concatenation.
+//! that shards and partial results stack as they are.
 
 use crate::records::{BELIEF_PREFIX, DECISION_PREFIX, RecordsError};
 use crate::{Summary, Z_95, wilson_interval};
@@ -120,7 +120,7 @@ pub fn record_files(dir: &Path) -> Result<Vec<PathBuf>, RecordsError> {
     Ok(files)
 }
 
-/// All of a sweep directory's records, read with lazy scans and stacked; an episode (point,
+/// All of a sweep directory's records, read and stacked; an episode (point,
 /// scenario, planner, seed, trial) recorded twice (a shard re-run with other arguments) counts
 /// once. `None` when there are no records.
 pub fn scan(dir: &Path) -> Result<Option<DataFrame>, RecordsError> {
@@ -132,27 +132,31 @@ pub fn scan(dir: &Path) -> Result<Option<DataFrame>, RecordsError> {
         path: dir.display().to_string(),
         message: e.to_string(),
     };
-    let scans: Vec<LazyFrame> = files
-        .iter()
-        .map(|f| {
-            LazyFrame::scan_parquet(
-                PlRefPath::new(f.to_string_lossy().as_ref()),
-                ScanArgsParquet::default(),
-            )
-        })
-        .collect::<PolarsResult<_>>()
-        .map_err(fmt)?;
-    let df = concat(scans, UnionArgs::default())
-        .and_then(|lf| {
-            lf.unique_stable(
-                Some(cols(["point", "scenario", "planner", "seed", "trial"])),
-                UniqueKeepStrategy::First,
-            )
-            .sort(
+    let mut df: Option<DataFrame> = None;
+    for f in &files {
+        let part = crate::records::read_parquet(f)?;
+        match &mut df {
+            None => df = Some(part),
+            Some(all) => {
+                all.vstack_mut_owned(part)
+                    .map_err(|e| RecordsError::Format {
+                        path: f.display().to_string(),
+                        message: e.to_string(),
+                    })?;
+            }
+        }
+    }
+    let Some(df) = df else { return Ok(None) };
+    let key: Vec<String> = ["point", "scenario", "planner", "seed", "trial"]
+        .map(String::from)
+        .to_vec();
+    let df = df
+        .unique_stable(Some(&key), UniqueKeepStrategy::First, None)
+        .and_then(|df| {
+            df.sort(
                 ["scenario", "planner", "point", "trial"],
                 SortMultipleOptions::default(),
             )
-            .collect()
         })
         .map_err(fmt)?;
     Ok(Some(df))

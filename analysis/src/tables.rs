@@ -141,57 +141,59 @@ fn str_column(df: &DataFrame, name: &str) -> PolarsResult<Vec<String>> {
         .collect())
 }
 
-/// Per-planner statistics of one scenario's records, by a polars group-by (planners in
-/// [`PLANNER_ORDER`], others after in name order).
-pub fn planner_stats(df: &DataFrame) -> PolarsResult<Vec<PlannerStats>> {
-    let mut aggs = vec![
-        len().alias("episodes"),
-        col("success")
-            .cast(DataType::UInt64)
-            .sum()
-            .alias("successes"),
-    ];
-    for (m, ..) in METRICS {
-        // Undefined metrics are null; NaN would poison the means.
-        let x = col(m).fill_nan(lit(NULL));
-        aggs.push(x.clone().count().alias(format!("{m}__n")));
-        aggs.push(x.clone().mean().alias(format!("{m}__mean")));
-        aggs.push(x.std(1).alias(format!("{m}__std")));
-    }
-    let out = df
-        .clone()
-        .lazy()
-        .group_by([col("planner")])
-        .agg(aggs)
-        .sort(["planner"], SortMultipleOptions::default())
-        .collect()?;
-    let planners = out.column("planner")?.str()?.clone();
-    let u = |name: &str| u64_column(&out, name);
-    let f = |name: &str| f64_column(&out, name);
-    let episodes = u("episodes")?;
-    let successes = u("successes")?;
-    let mut per_metric = Vec::new();
-    for (m, ..) in METRICS {
-        per_metric.push((
-            u(&format!("{m}__n"))?,
-            f(&format!("{m}__mean"))?,
-            f(&format!("{m}__std"))?,
-        ));
-    }
-    let mut stats: Vec<PlannerStats> = planners
+/// A column of `df` as optional f64 (nulls as `None`; NaN stays NaN).
+fn opt_f64_column(df: &DataFrame, name: &str) -> PolarsResult<Vec<Option<f64>>> {
+    Ok(df
+        .column(name)?
+        .cast(&DataType::Float64)?
+        .f64()?
         .iter()
-        .enumerate()
-        .map(|(i, p)| PlannerStats {
-            planner: p.unwrap_or("").to_string(),
-            episodes: episodes[i],
-            successes: successes[i],
-            metrics: per_metric
+        .collect())
+}
+
+/// The rows of `df` grouped by the text of the columns `by` (nulls as ""), groups in key order.
+fn groups(df: &DataFrame, by: &[&str]) -> PolarsResult<BTreeMap<Vec<String>, Vec<usize>>> {
+    let keys = by
+        .iter()
+        .map(|c| str_column(df, c))
+        .collect::<PolarsResult<Vec<_>>>()?;
+    let mut out: BTreeMap<Vec<String>, Vec<usize>> = BTreeMap::new();
+    for i in 0..df.height() {
+        out.entry(keys.iter().map(|k| k[i].clone()).collect())
+            .or_default()
+            .push(i);
+    }
+    Ok(out)
+}
+
+/// The mean of the non-null values of `xs` at `rows` (NaN where there are none).
+fn mean_of_present(xs: &[Option<f64>], rows: &[usize]) -> f64 {
+    let present: Vec<f64> = rows.iter().filter_map(|&i| xs[i]).collect();
+    if present.is_empty() {
+        f64::NAN
+    } else {
+        Summary::of(present).mean
+    }
+}
+
+/// Per-planner statistics of one scenario's records (planners in [`PLANNER_ORDER`], others
+/// after in name order). A metric's summary is over its finite values (undefined metrics are
+/// null or NaN in the records).
+pub fn planner_stats(df: &DataFrame) -> PolarsResult<Vec<PlannerStats>> {
+    let success = u64_column(df, "success")?;
+    let metrics = METRICS
+        .iter()
+        .map(|(m, ..)| f64_column(df, m))
+        .collect::<PolarsResult<Vec<_>>>()?;
+    let mut stats: Vec<PlannerStats> = groups(df, &["planner"])?
+        .into_iter()
+        .map(|(key, rows)| PlannerStats {
+            planner: key[0].clone(),
+            episodes: rows.len() as u64,
+            successes: rows.iter().map(|&i| success[i]).sum(),
+            metrics: metrics
                 .iter()
-                .map(|(n, mean, std)| Summary {
-                    n: n[i] as usize,
-                    mean: mean[i],
-                    std: std[i],
-                })
+                .map(|x| Summary::of(rows.iter().map(|&i| x[i])))
                 .collect(),
         })
         .collect();
@@ -654,89 +656,40 @@ pub struct TypeTable {
 
 impl TypeTable {
     pub fn new(scenario: &str, df: &DataFrame) -> PolarsResult<Self> {
-        let count = |o: &str| {
-            col("outcome")
-                .eq(lit(o))
-                .cast(DataType::UInt64)
-                .sum()
-                .alias(o)
+        let outcome = str_column(df, "outcome")?;
+        let time = f64_column(df, "time_to_complete")?;
+        let optional = |name: &str| -> PolarsResult<Option<Vec<Option<f64>>>> {
+            match df.column(name) {
+                Ok(_) => opt_f64_column(df, name).map(Some),
+                Err(_) => Ok(None),
+            }
         };
-        let t = col("time_to_complete").fill_nan(lit(NULL));
-        let verdict = crate::records::TRUE_TYPE_MOST_LIKELY;
-        let has_verdict = df.column(verdict).is_ok();
-        let mut aggs = vec![
-            len().alias("episodes"),
-            count("success"),
-            count("time_limit"),
-            count("collision"),
-            count("ramp_end"),
-            t.clone().count().alias("t_n"),
-            t.clone().mean().alias("t_mean"),
-            t.std(1).alias("t_std"),
-        ];
-        if has_verdict {
-            aggs.push(col(verdict).mean().alias("verdict"));
-        }
-        let at_decision = crate::records::TRUE_TYPE_AT_DECISION;
-        let has_decision = df.column(at_decision).is_ok();
-        if has_decision {
-            aggs.push(col(at_decision).mean().alias("at_decision"));
-        }
-        let has_decision_time = df.column("decision_time").is_ok();
-        if has_decision_time {
-            aggs.push(col("decision_time").count().alias("decided"));
-        }
-        let out = df
-            .clone()
-            .lazy()
-            .group_by([col("planner"), col("human_type")])
-            .agg(aggs)
-            .collect()?;
-        let strs = |name: &str| str_column(&out, name);
-        let u = |name: &str| u64_column(&out, name);
-        let f = |name: &str| f64_column(&out, name);
-        let (planners, types) = (strs("planner")?, strs("human_type")?);
-        let (episodes, success, limit, collision, ramp, t_n) = (
-            u("episodes")?,
-            u("success")?,
-            u("time_limit")?,
-            u("collision")?,
-            u("ramp_end")?,
-            u("t_n")?,
-        );
-        let (t_mean, t_std) = (f("t_mean")?, f("t_std")?);
-        let verdicts = if has_verdict {
-            f("verdict")?
-        } else {
-            vec![f64::NAN; out.height()]
-        };
-        let at_decision = if has_decision {
-            f("at_decision")?
-        } else {
-            vec![f64::NAN; out.height()]
-        };
-        let decided = if has_decision_time {
-            u("decided")?
-        } else {
-            vec![0; out.height()]
-        };
-        let mut rows: Vec<TypeRow> = (0..out.height())
-            .map(|i| TypeRow {
-                planner: planners[i].clone(),
-                human_type: types[i].clone(),
-                episodes: episodes[i],
-                successes: success[i],
-                stand_offs: limit[i],
-                collisions: collision[i],
-                ramp_ends: ramp[i],
-                time: Summary {
-                    n: t_n[i] as usize,
-                    mean: t_mean[i],
-                    std: t_std[i],
-                },
-                belief_names_type: verdicts[i],
-                belief_at_decision: at_decision[i],
-                decided: decided[i],
+        let verdicts = optional(crate::records::TRUE_TYPE_MOST_LIKELY)?;
+        let at_decision = optional(crate::records::TRUE_TYPE_AT_DECISION)?;
+        let decision_time = optional("decision_time")?;
+        let mut rows: Vec<TypeRow> = groups(df, &["planner", "human_type"])?
+            .into_iter()
+            .map(|(key, idx)| {
+                let count = |o: &str| idx.iter().filter(|&&i| outcome[i] == o).count() as u64;
+                TypeRow {
+                    planner: key[0].clone(),
+                    human_type: key[1].clone(),
+                    episodes: idx.len() as u64,
+                    successes: count("success"),
+                    stand_offs: count("time_limit"),
+                    collisions: count("collision"),
+                    ramp_ends: count("ramp_end"),
+                    time: Summary::of(idx.iter().map(|&i| time[i])),
+                    belief_names_type: verdicts
+                        .as_ref()
+                        .map_or(f64::NAN, |v| mean_of_present(v, &idx)),
+                    belief_at_decision: at_decision
+                        .as_ref()
+                        .map_or(f64::NAN, |v| mean_of_present(v, &idx)),
+                    decided: decision_time.as_ref().map_or(0, |d| {
+                        idx.iter().filter(|&&i| d[i].is_some()).count() as u64
+                    }),
+                }
             })
             .collect();
         let rank = |p: &str| {

@@ -91,9 +91,7 @@ pub fn merge_files(files: &[std::path::PathBuf]) -> Result<Option<DataFrame>, Re
         });
     }
     acc.map(|df| {
-        df.lazy()
-            .sort(["seed", "trial", "step"], SortMultipleOptions::default())
-            .collect()
+        df.sort(["seed", "trial", "step"], SortMultipleOptions::default())
             .map_err(|e| RecordsError::Format {
                 path: files
                     .first()

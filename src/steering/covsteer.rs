@@ -96,7 +96,6 @@
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 use nalgebra::{DMatrix, DVector};
-use openblas_src as _;
 use serde::Deserialize;
 use std::fmt::Write as _;
 
