@@ -8,16 +8,22 @@
 //!   [`evaluator`] / [`evaluator_on`]: the throughput of the planner's own batch.
 //! * [`evaluator_table`] (`bench evaluator`): the evaluators side by side (CPU on one thread and
 //!   on all threads, wgpu on every adapter) over sample counts and batch sizes.
+//! * [`episodes`] (`bench episodes`): episodes per second of the default reproduction and of a
+//!   sweep, through their own runner, on their first trials, and the wall time of each at full
+//!   size at that rate.
 
 use beliefsteer::backend::{Backend, BackendError};
 use beliefsteer::belief::modes::ModeLibrary;
 use beliefsteer::episode::run_episode;
+use beliefsteer::experiment::runner::{Job, RunOptions, run_jobs};
+use beliefsteer::experiment::sweep::Sweep;
 use beliefsteer::planner::PlannerKind;
 use beliefsteer::risk::{
     CpuEvaluator, Entropy, Evaluator, Request, RequestKey, RiskParams, Snapshot,
 };
 use beliefsteer::scenario::{Scenario, ScenarioKind};
 use beliefsteer::vehicle::{PathControl, PathState};
+use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 use std::time::Instant;
 
@@ -754,4 +760,147 @@ pub fn planner_on(
     seed: u64,
 ) -> PlannerBench {
     planner_impl(kind, planner, config, backend, episodes, seed)
+}
+
+// ---- bench episodes ----
+
+/// One timed run of [`episodes`]: which experiment, how much of it was timed, and the projection
+/// to its full size.
+#[derive(Debug, Clone, Serialize)]
+pub struct EpisodesBenchRow {
+    /// `reproduce`, or `sweep NAME`.
+    pub run: String,
+    /// What each trial ran (`7 planners x 2 scenarios`, `20 points x 2 scenarios x 1 planner`).
+    pub shape: String,
+    /// Trials timed per cell of that shape (the first ones of the experiment seed).
+    pub trials: u32,
+    pub episodes: usize,
+    pub seconds: f64,
+    pub episodes_per_second: f64,
+    pub success_rate: f64,
+    /// Trials per cell at full size, and the episodes they make.
+    pub full_trials: u32,
+    pub full_episodes: u64,
+    /// `full_episodes / episodes_per_second`.
+    pub projected_seconds: f64,
+}
+
+/// Times `jobs` through [`run_jobs`], the runner of `reproduce` and `sweep` (B = `options.batch`
+/// episodes at a time on `backend`; on the CPU, on the current rayon pool), with a progress bar
+/// on standard error. Returns the wall time and the successes. Nothing is written.
+pub fn episodes(
+    jobs: &[Job],
+    backend: &Backend,
+    options: &RunOptions,
+    label: &str,
+) -> (f64, usize) {
+    let bar = ProgressBar::new(jobs.len() as u64);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{prefix} [{bar:30}] {pos}/{len} episodes, {elapsed} elapsed, ETA {eta}",
+        )
+        .expect("a valid template")
+        .progress_chars("=> "),
+    );
+    bar.set_prefix(label.to_string());
+    let mut ok = 0usize;
+    let started = Instant::now();
+    run_jobs(jobs, backend, options, |_, record, _| {
+        ok += usize::from(record.success);
+        bar.inc(1);
+    });
+    let seconds = started.elapsed().as_secs_f64();
+    bar.finish_and_clear();
+    (seconds, ok)
+}
+
+/// The jobs of a reproduction: every scenario and planner on trials `0..trials` of `seed`,
+/// interleaved as `reproduce` runs them (by scenario, then trial).
+pub fn reproduce_jobs(
+    scenarios: &[ScenarioKind],
+    planners: &[PlannerKind],
+    trials: u32,
+    seed: u64,
+) -> Vec<Job> {
+    let mut jobs = Vec::new();
+    for &scenario in scenarios {
+        for &planner in planners {
+            for trial in 0..trials {
+                jobs.push(Job {
+                    scenario,
+                    planner,
+                    seed,
+                    trial,
+                    point: 0,
+                });
+            }
+        }
+    }
+    jobs.sort_by_key(|j| (j.scenario, j.trial, j.planner.name()));
+    jobs
+}
+
+/// The jobs of `sweep` on its trials `0..trials`, trial-major as `sweep` runs them, and the
+/// run options that give each point its planner file and scenarios.
+pub fn sweep_jobs(sweep: &Sweep, trials: u32, batch: usize) -> (Vec<Job>, RunOptions) {
+    let mut jobs = Vec::new();
+    for p in &sweep.points {
+        for &scenario in &sweep.scenarios {
+            for &planner in &sweep.planners {
+                for trial in 0..trials {
+                    jobs.push(Job {
+                        scenario,
+                        planner,
+                        seed: sweep.seed,
+                        trial,
+                        point: p.index as u32,
+                    });
+                }
+            }
+        }
+    }
+    jobs.sort_by_key(|j| (j.trial, j.point, j.scenario, j.planner.name()));
+    let options = RunOptions {
+        batch,
+        configs: sweep.points.iter().map(|p| p.config.clone()).collect(),
+        scenarios: sweep
+            .points
+            .iter()
+            .flat_map(|p| {
+                p.scenario_files
+                    .iter()
+                    .map(move |(kind, _)| (p.index as u32, p.scenario(*kind)))
+            })
+            .collect(),
+        traces: false,
+    };
+    (jobs, options)
+}
+
+impl EpisodesBenchRow {
+    /// The row of a timed run (`cells` trials-wide cells of the experiment's shape).
+    pub fn new(
+        run: String,
+        shape: String,
+        trials: u32,
+        full_trials: u32,
+        cells: u64,
+        (seconds, ok): (f64, usize),
+    ) -> Self {
+        let episodes = cells as usize * trials as usize;
+        let rate = episodes as f64 / seconds.max(1e-9);
+        let full_episodes = cells * u64::from(full_trials);
+        Self {
+            run,
+            shape,
+            trials,
+            episodes,
+            seconds,
+            episodes_per_second: rate,
+            success_rate: ok as f64 / episodes.max(1) as f64,
+            full_trials,
+            full_episodes,
+            projected_seconds: full_episodes as f64 / rate,
+        }
+    }
 }

@@ -7,6 +7,25 @@ use beliefsteer::backend::{Backend, BackendChoice, BackendError};
 use beliefsteer::planner::{PlannerConfig, PlannerKind};
 use std::path::PathBuf;
 
+/// The evaluation seed of the reproduction. Tuning (of ours and the baselines alike) used
+/// experiment seed 0; evaluation uses a different one, so no planner is scored on the episodes
+/// it was tuned on.
+pub const EVALUATION_SEED: u64 = 2026;
+
+/// Trials per scenario and planner of the default reproduction (the paper's 500).
+pub const REPRODUCE_TRIALS: u32 = 500;
+
+/// The planners of the default reproduction: the baselines, ours, the ablations.
+pub const REPRODUCE_PLANNERS: [PlannerKind; 7] = [
+    PlannerKind::ApIh,
+    PlannerKind::CcMpc,
+    PlannerKind::ApMp,
+    PlannerKind::Ours,
+    PlannerKind::OursNoprobe,
+    PlannerKind::OursNocvar,
+    PlannerKind::OursFlat,
+];
+
 /// `println!` that ignores a closed standard output (e.g. `beliefsteer run | head -1`) instead of
 /// panicking.
 macro_rules! out {
@@ -72,7 +91,6 @@ pub fn planner_backend(
 /// The backend of a many-episode run (that of its first evaluating planner, announced; the CPU
 /// when none evaluates) and B, its episodes in lockstep: `--jobs`, else 256 on wgpu and the
 /// threads on the CPU (where the runner runs at most that many at once anyway).
-#[cfg(feature = "records")]
 pub fn experiment_backend(
     planners: &[PlannerKind],
     flag: Option<BackendChoice>,

@@ -43,10 +43,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
-/// The evaluation seed of the reproduction. Tuning (of ours and the baselines alike) used
-/// experiment seed 0; evaluation uses a different one, so no planner is scored on the episodes
-/// it was tuned on.
-pub const EVALUATION_SEED: u64 = 2026;
+pub use crate::common::EVALUATION_SEED;
 
 /// What to run.
 #[derive(Debug, Clone)]

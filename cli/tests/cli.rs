@@ -344,6 +344,91 @@ fn bench_planner_times_planners_side_by_side() {
     assert_usage_error(&bad, &["magic"]);
 }
 
+/// `bench episodes` times the reproduction's planners and a sweep's points through the runner on
+/// their first trials, and projects each to its full size at the measured rate; a sweep file
+/// that does not exist is refused, naming it, before anything is timed.
+#[test]
+fn bench_episodes_projects_reproduce_and_sweep_to_full_size() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("tiny.toml"),
+        "name = \"tiny\"\nscenarios = [\"merge\"]\nplanners = [\"cc-mpc\"]\ntrials = 30\nseed = 7\n\n[grid]\n\"planner.cc-mpc.eps\" = [0.05, 0.1]\n",
+    )
+    .unwrap();
+    let json = dir.path().join("episodes.json");
+    let out = beliefsteer(
+        &[
+            "bench",
+            "episodes",
+            "--trials",
+            "2",
+            "--planners",
+            "idm,ap-ih",
+            "--sweep",
+            "tiny.toml",
+            "--json",
+            json.to_str().unwrap(),
+        ],
+        dir.path(),
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let rows = doc["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 2, "{doc}");
+    // (run, shape, episodes timed, full episodes): 2 planners x 2 scenarios at 500 trials, and
+    // 2 points x 1 scenario x 1 planner at the sweep's 30.
+    let expected = [
+        ("reproduce", "2 planners x 2 scenarios", 8, 2000),
+        ("sweep tiny", "2 points x 1 scenarios x 1 planners", 4, 60),
+    ];
+    for (r, (run, shape, episodes, full)) in rows.iter().zip(expected) {
+        assert_eq!(r["run"], run, "{r}");
+        assert_eq!(r["shape"], shape, "{r}");
+        assert_eq!(r["episodes"], episodes, "{r}");
+        assert_eq!(r["full_episodes"], full, "{r}");
+        let (secs, rate, projected) = (
+            r["seconds"].as_f64().unwrap(),
+            r["episodes_per_second"].as_f64().unwrap(),
+            r["projected_seconds"].as_f64().unwrap(),
+        );
+        assert!(secs > 0.0, "{r}");
+        assert!(
+            (rate * secs - f64::from(episodes)).abs() < 1e-6 * f64::from(episodes),
+            "{r}"
+        );
+        assert!(
+            (projected * rate - f64::from(full)).abs() < 1e-6 * f64::from(full),
+            "{r}"
+        );
+    }
+    assert_eq!(
+        text.lines()
+            .filter(|l| l.starts_with("| reproduce |") || l.starts_with("| sweep tiny |"))
+            .count(),
+        2,
+        "{text}"
+    );
+    let missing = beliefsteer(
+        &["bench", "episodes", "--sweep", "nowhere.toml"],
+        dir.path(),
+    );
+    let err = String::from_utf8_lossy(&missing.stderr);
+    assert!(
+        !missing.status.success() && err.contains("nowhere.toml"),
+        "{err}"
+    );
+    assert!(
+        !err.contains("panicked") && !err.contains("episodes,"),
+        "{err}"
+    );
+}
+
 #[test]
 fn an_output_directory_that_cannot_be_written() {
     let dir = tempfile::tempdir().unwrap();
@@ -368,6 +453,7 @@ fn every_subcommand_explains_its_options() {
         &["bench", "world", "--help"],
         &["bench", "planner", "--help"],
         &["bench", "evaluator", "--help"],
+        &["bench", "episodes", "--help"],
         &["gpu-info", "--help"],
         &["confusion", "--help"],
         &["covsteer", "--help"],

@@ -5,9 +5,14 @@
 use crate::UsageError;
 use crate::bench;
 use crate::choice::choice;
-use crate::common::{err, load_planner_config, out, planner_backend, resolve_backend};
+use crate::common::{
+    EVALUATION_SEED, REPRODUCE_PLANNERS, REPRODUCE_TRIALS, err, experiment_backend,
+    load_planner_config, out, planner_backend, resolve_backend,
+};
 use anyhow::Context as _;
 use beliefsteer::backend::{Backend, BackendChoice};
+use beliefsteer::experiment::runner::RunOptions;
+use beliefsteer::experiment::sweep::Sweep;
 use beliefsteer::output;
 use beliefsteer::planner::PlannerKind;
 use beliefsteer::scenario::ScenarioKind;
@@ -32,6 +37,12 @@ pub enum BenchCommand {
     /// --budget-s is skipped and reported as over budget. Progress goes to standard error, the
     /// table (Markdown, or JSON with --json) to standard output.
     Evaluator(BenchEvaluatorArgs),
+    /// Episodes per second of the default reproduction (its seven planners in both scenarios)
+    /// and of a sweep (every point, scenario and planner), each on its first --trials trials of
+    /// its experiment seed, through the runner that `reproduce` and `sweep` use (the same backend
+    /// and B as they would choose, on all threads), and the wall time of each at full size at
+    /// the rate measured. Nothing is written; the table goes to standard output.
+    Episodes(BenchEpisodesArgs),
 }
 
 #[derive(Args)]
@@ -107,11 +118,45 @@ pub struct BenchEvaluatorArgs {
     json: bool,
 }
 
+#[derive(Args)]
+pub struct BenchEpisodesArgs {
+    /// Trials timed per scenario and planner of the reproduction, and per point, scenario and
+    /// planner of the sweep.
+    #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    trials: u32,
+    /// The reproduction's planners, comma-separated (default: those of `reproduce`).
+    #[arg(long, value_parser = choice::<PlannerKind>(), value_delimiter = ',', default_values_t = REPRODUCE_PLANNERS)]
+    planners: Vec<PlannerKind>,
+    /// The sweep to time.
+    #[arg(
+        long,
+        value_name = "FILE",
+        default_value = "experiments/sweeps/alpha_lambda.toml"
+    )]
+    sweep: PathBuf,
+    /// Time the reproduction only.
+    #[arg(long)]
+    no_sweep: bool,
+    /// Where the evaluator runs (see `run --help`); overrides the planner files.
+    #[arg(long, value_parser = choice::<BackendChoice>(), value_name = "BACKEND")]
+    backend: Option<BackendChoice>,
+    /// B, episodes in lockstep (default as `reproduce`: 256 on wgpu, the threads on the CPU).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=4096))]
+    jobs: Option<u32>,
+    /// The reproduction's planner file (see `run --help`); the sweep names its own.
+    #[arg(long, value_name = "FILE")]
+    planner_config: Option<PathBuf>,
+    /// Also write the table as JSON to this file.
+    #[arg(long, value_name = "FILE")]
+    json: Option<PathBuf>,
+}
+
 pub fn run(command: BenchCommand) -> anyhow::Result<()> {
     match command {
         BenchCommand::World(args) => world(args),
         BenchCommand::Planner(args) => planner(args),
         BenchCommand::Evaluator(args) => evaluator(args),
+        BenchCommand::Episodes(args) => episodes(args),
     }
 }
 
@@ -318,6 +363,90 @@ fn evaluator(args: BenchEvaluatorArgs) -> anyhow::Result<()> {
         );
         out!("");
         out!("{}", bench.to_markdown().trim_end());
+    }
+    Ok(())
+}
+
+fn episodes(args: BenchEpisodesArgs) -> anyhow::Result<()> {
+    // The sweep is read (and a bad file refused) before anything is timed.
+    let sweep = if args.no_sweep {
+        None
+    } else {
+        Some(Sweep::from_path(&args.sweep)?)
+    };
+    let config = load_planner_config(args.planner_config.as_ref())?;
+    let scenarios = [ScenarioKind::MERGE, ScenarioKind::INTERSECTION];
+    let mut rows = Vec::new();
+    let mut planners = args.planners.clone();
+    planners.dedup();
+    let (backend, batch) = experiment_backend(&planners, args.backend, &config, args.jobs)?;
+    let jobs = bench::reproduce_jobs(&scenarios, &planners, args.trials, EVALUATION_SEED);
+    let options = RunOptions {
+        batch,
+        configs: vec![config],
+        scenarios: Vec::new(),
+        traces: false,
+    };
+    let timed = bench::episodes(&jobs, &backend, &options, "reproduce");
+    rows.push(bench::EpisodesBenchRow::new(
+        "reproduce".into(),
+        format!(
+            "{} planners x {} scenarios",
+            planners.len(),
+            scenarios.len()
+        ),
+        args.trials,
+        REPRODUCE_TRIALS,
+        (planners.len() * scenarios.len()) as u64,
+        timed,
+    ));
+    if let Some(sw) = &sweep {
+        let (backend, batch) =
+            experiment_backend(&sw.planners, args.backend, &sw.points[0].config, args.jobs)?;
+        let trials = args.trials.min(sw.trials);
+        let (jobs, options) = bench::sweep_jobs(sw, trials, batch);
+        let label = format!("sweep {}", sw.name);
+        let timed = bench::episodes(&jobs, &backend, &options, &label);
+        rows.push(bench::EpisodesBenchRow::new(
+            label,
+            format!(
+                "{} points x {} scenarios x {} planners",
+                sw.points.len(),
+                sw.scenarios.len(),
+                sw.planners.len()
+            ),
+            trials,
+            sw.trials,
+            (sw.points.len() * sw.scenarios.len() * sw.planners.len()) as u64,
+            timed,
+        ));
+    }
+    out!(
+        "| run | shape | trials timed | episodes | seconds | episodes/s | success | full trials | full episodes | projected full run |"
+    );
+    out!("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|");
+    for r in &rows {
+        out!(
+            "| {} | {} | {} | {} | {:.1} | {:.2} | {:.0}% | {} | {} | {:.1} min |",
+            r.run,
+            r.shape,
+            r.trials,
+            r.episodes,
+            r.seconds,
+            r.episodes_per_second,
+            100.0 * r.success_rate,
+            r.full_trials,
+            r.full_episodes,
+            r.projected_seconds / 60.0
+        );
+    }
+    out!(
+        "({} rayon threads; the first trials of each experiment seed, so the projection assumes that they cost what the rest do)",
+        rayon::current_num_threads()
+    );
+    if let Some(path) = args.json {
+        let doc = serde_json::json!({ "rows": rows, "threads": rayon::current_num_threads() });
+        output::write_atomic(&path, format!("{doc:#}\n").as_bytes())?;
     }
     Ok(())
 }

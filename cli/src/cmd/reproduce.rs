@@ -3,7 +3,9 @@
 //! against ours) on standard output and a summary line on standard error.
 
 use crate::choice::choice;
-use crate::common::{err, experiment_backend, load_planner_config, out};
+use crate::common::{
+    REPRODUCE_PLANNERS, REPRODUCE_TRIALS, err, experiment_backend, load_planner_config, out,
+};
 use crate::reproduce;
 use beliefsteer::backend::BackendChoice;
 use beliefsteer::output;
@@ -12,22 +14,19 @@ use beliefsteer::scenario::ScenarioKind;
 use clap::Args;
 use std::path::PathBuf;
 
-/// The planners of the default reproduction: the baselines, ours, the ablations.
-const REPRODUCE_PLANNERS: &str = "ap-ih,cc-mpc,ap-mp,ours,ours-noprobe,ours-nocvar,ours-flat";
-
 #[derive(Args)]
 pub struct ReproduceArgs {
     /// Output directory: records/ (one Parquet file per scenario and planner), tables/.
     #[arg(long, value_name = "DIR", default_value = "results")]
     out: PathBuf,
     /// Trials per scenario and planner (the paper: 500).
-    #[arg(long, default_value_t = 500, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    #[arg(long, default_value_t = REPRODUCE_TRIALS, value_parser = clap::value_parser!(u32).range(1..=100_000))]
     trials: u32,
     /// Scenarios (repeat the flag for several; both when omitted).
     #[arg(long, value_parser = choice::<ScenarioKind>())]
     scenario: Vec<ScenarioKind>,
     /// Planners, comma separated.
-    #[arg(value_parser = choice::<PlannerKind>(), long, value_delimiter = ',', default_value = REPRODUCE_PLANNERS)]
+    #[arg(value_parser = choice::<PlannerKind>(), long, value_delimiter = ',', default_values_t = REPRODUCE_PLANNERS)]
     planners: Vec<PlannerKind>,
     /// Where the Monte Carlo evaluator runs (see `run --help`); overrides the planner file.
     #[arg(long, value_parser = choice::<BackendChoice>(), value_name = "BACKEND")]
