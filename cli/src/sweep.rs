@@ -20,7 +20,7 @@
 //! [`crate::resume`]'s, shared with `reproduce`.
 //!
 //! **Report.** `beliefsteer report DIR` scans every record file under `DIR` (consolidated
-//! shards and the parts of unfinished ones, polars lazy scans) and prints the per-point table.
+//! shards and the parts of unfinished ones, read with polars) and prints the per-point table.
 
 use crate::resume::{self, Committer, Group};
 use anyhow::Context as _;
