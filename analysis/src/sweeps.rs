@@ -125,9 +125,6 @@ pub fn record_files(dir: &Path) -> Result<Vec<PathBuf>, RecordsError> {
 /// once. `None` when there are no records.
 pub fn scan(dir: &Path) -> Result<Option<DataFrame>, RecordsError> {
     let files = record_files(dir)?;
-    if files.is_empty() {
-        return Ok(None);
-    }
     let fmt = |e: PolarsError| RecordsError::Format {
         path: dir.display().to_string(),
         message: e.to_string(),

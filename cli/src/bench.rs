@@ -840,41 +840,12 @@ pub fn reproduce_jobs(
     jobs
 }
 
-/// The jobs of `sweep` on its trials `0..trials`, trial-major as `sweep` runs them, and the
-/// run options that give each point its planner file and scenarios.
+/// The jobs of `sweep` on its trials `0..trials`, in the order `sweep` runs them, and its run
+/// options.
 pub fn sweep_jobs(sweep: &Sweep, trials: u32, batch: usize) -> (Vec<Job>, RunOptions) {
-    let mut jobs = Vec::new();
-    for p in &sweep.points {
-        for &scenario in &sweep.scenarios {
-            for &planner in &sweep.planners {
-                for trial in 0..trials {
-                    jobs.push(Job {
-                        scenario,
-                        planner,
-                        seed: sweep.seed,
-                        trial,
-                        point: p.index as u32,
-                    });
-                }
-            }
-        }
-    }
-    jobs.sort_by_key(|j| (j.trial, j.point, j.scenario, j.planner.name()));
-    let options = RunOptions {
-        batch,
-        configs: sweep.points.iter().map(|p| p.config.clone()).collect(),
-        scenarios: sweep
-            .points
-            .iter()
-            .flat_map(|p| {
-                p.scenario_files
-                    .iter()
-                    .map(move |(kind, _)| (p.index as u32, p.scenario(*kind)))
-            })
-            .collect(),
-        traces: false,
-    };
-    (jobs, options)
+    let mut jobs = sweep.jobs(trials);
+    Sweep::trial_major(&mut jobs);
+    (jobs, sweep.run_options(batch))
 }
 
 impl EpisodesBenchRow {

@@ -25,7 +25,7 @@
 use crate::resume::{self, Committer, Group};
 use anyhow::Context as _;
 use beliefsteer::backend::Backend;
-use beliefsteer::experiment::runner::{EpisodeRecord, Job, RunOptions, run_jobs};
+use beliefsteer::experiment::runner::{EpisodeRecord, Job, run_jobs};
 use beliefsteer::experiment::sweep::Sweep;
 use beliefsteer_analysis::sweeps::{self, PairedPoint, PointRow};
 use beliefsteer_figures::{Heatmap, Line, LinePlot, LinePoint, render_heatmap, render_lines};
@@ -169,26 +169,13 @@ pub fn sweep(
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     check_manifest(out, sweep)?;
     let done = recorded(out)?;
-    let mut mine: Vec<Job> = Vec::new();
-    let mut k: u64 = 0;
-    for p in &sweep.points {
-        for &s in &sweep.scenarios {
-            for &pl in &sweep.planners {
-                for trial in 0..sweep.trials {
-                    if k % u64::from(shard.count) == u64::from(shard.index) {
-                        mine.push(Job {
-                            scenario: s,
-                            planner: pl,
-                            seed: sweep.seed,
-                            trial,
-                            point: p.index as u32,
-                        });
-                    }
-                    k += 1;
-                }
-            }
-        }
-    }
+    let mine: Vec<Job> = sweep
+        .jobs(sweep.trials)
+        .into_iter()
+        .enumerate()
+        .filter(|(k, _)| *k as u64 % u64::from(shard.count) == u64::from(shard.index))
+        .map(|(_, j)| j)
+        .collect();
     let in_shard = mine.len();
     let key = |j: &Job| -> Key {
         (
@@ -204,8 +191,7 @@ pub fn sweep(
         .filter(|j| !done.contains(&key(j)))
         .copied()
         .collect();
-    // All points advance together: trial-major.
-    jobs.sort_by_key(|j| (j.trial, j.point, j.scenario, j.planner.name()));
+    Sweep::trial_major(&mut jobs);
     // Points of this shard and how many of their episodes are still to run.
     let mut left: BTreeMap<u32, usize> = BTreeMap::new();
     for j in &mine {
@@ -242,41 +228,22 @@ pub fn sweep(
         left,
         ran: 0,
     });
-    let configs: Vec<_> = sweep.points.iter().map(|p| p.config.clone()).collect();
-    run_jobs(
-        &jobs,
-        backend,
-        &RunOptions {
-            batch,
-            configs,
-            scenarios: sweep
-                .points
-                .iter()
-                .flat_map(|p| {
-                    p.scenario_files
-                        .iter()
-                        .map(move |(kind, _)| (p.index as u32, p.scenario(*kind)))
-                })
-                .collect(),
-            traces: false,
-        },
-        |i, record, _| {
-            let job = jobs[i];
-            let mut s = state.lock().unwrap_or_else(|e| e.into_inner());
-            s.parts.pending.records.push((job.point, record));
-            s.ran += 1;
-            if let Some(n) = s.left.get_mut(&job.point) {
-                *n -= 1;
-            }
-            let points_done = s.left.values().filter(|&&n| n == 0).count();
-            let rate = s.ran as f64 / started.elapsed().as_secs_f64().max(1e-9);
-            bar.inc(1);
-            bar.set_message(format!(
-                "points {points_done}/{points_total}, {rate:.1} episodes/s"
-            ));
-            s.parts.tick();
-        },
-    );
+    run_jobs(&jobs, backend, &sweep.run_options(batch), |i, record, _| {
+        let job = jobs[i];
+        let mut s = state.lock().unwrap_or_else(|e| e.into_inner());
+        s.parts.pending.records.push((job.point, record));
+        s.ran += 1;
+        if let Some(n) = s.left.get_mut(&job.point) {
+            *n -= 1;
+        }
+        let points_done = s.left.values().filter(|&&n| n == 0).count();
+        let rate = s.ran as f64 / started.elapsed().as_secs_f64().max(1e-9);
+        bar.inc(1);
+        bar.set_message(format!(
+            "points {points_done}/{points_total}, {rate:.1} episodes/s"
+        ));
+        s.parts.tick();
+    });
     let s = state.into_inner().unwrap_or_else(|e| e.into_inner());
     s.parts.finish()?;
     bar.finish();

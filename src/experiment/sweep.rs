@@ -25,6 +25,7 @@
 //! the last key varying fastest. Every point runs the same trials of the same seed (paired).
 
 use crate::config::Choice;
+use crate::experiment::runner::{Job, RunOptions};
 use crate::planner::{PLANNER_TOML, PlannerConfig, PlannerKind};
 use crate::scenario::{Scenario, ScenarioKind};
 use serde::Deserialize;
@@ -362,6 +363,52 @@ impl Sweep {
             * self.scenarios.len() as u64
             * self.planners.len() as u64
             * u64::from(self.trials)
+    }
+
+    /// Every episode of the sweep on its trials `0..trials`, in the sweep's own order (point,
+    /// scenario, planner, trial): the order its shards are dealt from.
+    pub fn jobs(&self, trials: u32) -> Vec<Job> {
+        let mut jobs = Vec::new();
+        for p in &self.points {
+            for &scenario in &self.scenarios {
+                for &planner in &self.planners {
+                    for trial in 0..trials {
+                        jobs.push(Job {
+                            scenario,
+                            planner,
+                            seed: self.seed,
+                            trial,
+                            point: p.index as u32,
+                        });
+                    }
+                }
+            }
+        }
+        jobs
+    }
+
+    /// Puts `jobs` in the order they run: trial-major, so that all points advance together.
+    pub fn trial_major(jobs: &mut [Job]) {
+        jobs.sort_by_key(|j| (j.trial, j.point, j.scenario, j.planner.name()));
+    }
+
+    /// The runner's options for this sweep: each point's planner file and the scenarios it
+    /// changes, B = `batch`, no traces.
+    pub fn run_options(&self, batch: usize) -> RunOptions {
+        RunOptions {
+            batch,
+            configs: self.points.iter().map(|p| p.config.clone()).collect(),
+            scenarios: self
+                .points
+                .iter()
+                .flat_map(|p| {
+                    p.scenario_files
+                        .iter()
+                        .map(move |(kind, _)| (p.index as u32, p.scenario(*kind)))
+                })
+                .collect(),
+            traces: false,
+        }
     }
 }
 
