@@ -69,8 +69,10 @@
 //! same operations as alone, and every reduction runs in sample order.
 
 pub mod entropy;
+pub mod fast;
 pub mod rollout;
 
+pub use fast::FastEvaluator;
 pub use rollout::{CostParams, Snapshot};
 
 use crate::belief::modes::{Interaction, ModeLibrary};

@@ -1,0 +1,582 @@
+//! The fast evaluator's kernels: eight samples at a time in f32 lanes, the same model as the
+//! reference (`crate::risk::rollout`, `crate::risk::entropy`) operation for operation where it
+//! can be, in f32.
+//!
+//! Every function here is `#[inline(always)]`, so that the entry points of
+//! [`super::dispatch`], compiled once for the target's baseline and once with AVX2 enabled,
+//! each get their own copy of the whole kernel in their instruction set.
+
+use super::lanes::{D8, F8, M8, U8, W};
+
+/// Philox multipliers and Weyl key increments (as [`crate::rng`]).
+const M0: u32 = 0xD251_1F53;
+const M1: u32 = 0xCD9E_8D57;
+const W0: u32 = 0x9E37_79B9;
+const W1: u32 = 0xBB67_AE85;
+
+/// Philox4x32-10 of eight counters that share their first three words.
+#[inline(always)]
+pub(crate) fn philox(c: [u32; 3], c3: U8, key: [u32; 2]) -> [U8; 4] {
+    let mut ctr = [U8::splat(c[0]), U8::splat(c[1]), U8::splat(c[2]), c3];
+    let mut k = key;
+    for round in 0..10 {
+        if round > 0 {
+            k[0] = k[0].wrapping_add(W0);
+            k[1] = k[1].wrapping_add(W1);
+        }
+        let (hi0, lo0) = ctr[0].mul_hi_lo(M0);
+        let (hi1, lo1) = ctr[2].mul_hi_lo(M1);
+        ctr = [
+            hi1.xor(ctr[1]).xor_splat(k[0]),
+            lo1,
+            hi0.xor(ctr[3]).xor_splat(k[1]),
+            lo0,
+        ];
+    }
+    ctr
+}
+
+/// Box-Muller: `(r cos 2 pi u2, r sin 2 pi u2)`, `r = sqrt(-2 ln u1)`.
+#[inline(always)]
+fn box_muller(u1: F8, u2: F8) -> (F8, F8) {
+    let r = (u1.ln() * -2.0).max(F8::zero()).sqrt();
+    let (c, s) = u2.cos_sin_tau();
+    (r * c, r * s)
+}
+
+/// The normals of one Philox block per lane: the first two, the third, and (when `fourth`) the
+/// fourth (else zero). The same normals as the reference's `normals`, in f32.
+#[inline(always)]
+pub(crate) fn normals(c: [u32; 3], c3: U8, key: [u32; 2], fourth: bool) -> [F8; 4] {
+    let x = philox(c, c3, key);
+    let (a, b) = box_muller(x[0].u01(), x[1].u01());
+    let (u1, u2) = (x[2].u01(), x[3].u01());
+    if fourth {
+        let (c, d) = box_muller(u1, u2);
+        [a, b, c, d]
+    } else {
+        let r = (u1.ln() * -2.0).max(F8::zero()).sqrt();
+        [a, b, r * u2.cos_sin_tau().0, F8::zero()]
+    }
+}
+
+/// The last counter word of (stream, lanes' samples, t, block 0), as the reference's `counter`.
+#[inline(always)]
+pub(crate) fn counter3(stream: u32, samples: U8, t: usize) -> U8 {
+    let mut c = U8::splat(0);
+    for i in 0..W {
+        c.0[i] = (stream << 28) | (samples.0[i] << 9) | ((t as u32) << 1);
+    }
+    c
+}
+
+/// The interaction geometry, the pressure feature's and the cost's shapes, in f32.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Geometry {
+    Merge {
+        line_d: f32,
+    },
+    Crossing {
+        ego_zone: (f32, f32),
+        human_zone: (f32, f32),
+    },
+}
+
+/// What the kernels need of the model, in f32 (from [`crate::risk::CpuEvaluator`]).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Model {
+    pub geometry: Geometry,
+    pub dt: f32,
+    // Pressure feature.
+    pub lateral_lookahead: f32,
+    pub inv_lateral_scale: f32,
+    pub inv_longitudinal_scale: f32,
+    pub inv_time_scale: f32,
+    pub near_time: f32,
+    pub inv_near_scale: f32,
+    pub speed_floor2: f32,
+    pub crossing_scale: f32,
+    // Cost.
+    pub safe_gap: f32,
+    pub inv_cost_scale: f32,
+    pub smoothing2: f32,
+    pub inv_cost_lateral_scale: f32,
+    pub length: f32,
+    pub width: f32,
+    pub process_noise: [f32; 4],
+    pub sensor_velocity_sd: f32,
+    pub gamma: f32,
+}
+
+impl Model {
+    /// The ego's pressure on the conflict (as [`crate::belief::modes::FeatureParams::pressure`]).
+    #[inline(always)]
+    pub fn pressure<const N: usize>(&self, x: &[D8<N>; 4], sh: D8<N>, vh: D8<N>) -> D8<N> {
+        match self.geometry {
+            Geometry::Merge { line_d } => {
+                let lat = ((x[2] + x[3] * self.lateral_lookahead - line_d)
+                    * self.inv_lateral_scale)
+                    .sigmoid();
+                let adv = ((x[0] - sh) * self.inv_longitudinal_scale).sigmoid();
+                lat * adv
+            }
+            Geometry::Crossing {
+                ego_zone,
+                human_zone,
+            } => {
+                let te = (-x[0] + ego_zone.0) / (x[1] * x[1] + self.speed_floor2).sqrt();
+                let th = (-sh + human_zone.0) / (vh * vh + self.speed_floor2).sqrt();
+                let adv = ((th - te) * self.inv_time_scale).sigmoid();
+                let near = ((-te + self.near_time) * self.inv_near_scale).sigmoid();
+                let ego_in = (-x[0] + ego_zone.1).sigmoid();
+                let human_in = (-sh + human_zone.1).sigmoid();
+                adv * near * ego_in * human_in * self.crossing_scale
+            }
+        }
+    }
+
+    /// Whether the pressure depends on the human's speed (at a crossing, through its arrival
+    /// time; in the merge it does not).
+    #[inline(always)]
+    pub fn pressure_reads_speed(&self) -> bool {
+        matches!(self.geometry, Geometry::Crossing { .. })
+    }
+
+    /// One step's cost at the state after it (as [`crate::risk::CostParams::step_cost`]).
+    #[inline(always)]
+    pub fn step_cost<const N: usize>(&self, x: &[D8<N>; 4], sh: D8<N>) -> D8<N> {
+        let (gap, weight) = match self.geometry {
+            Geometry::Merge { line_d } => {
+                let ds = x[0] - sh;
+                let gap = (ds * ds + self.smoothing2).sqrt() - self.length;
+                let lane_center = 2.0 * line_d;
+                let w = ((x[2] - (lane_center - self.width)) * self.inv_cost_lateral_scale)
+                    .sigmoid();
+                (gap, w)
+            }
+            Geometry::Crossing {
+                ego_zone,
+                human_zone,
+            } => {
+                let de = x[0] - 0.5 * (ego_zone.0 + ego_zone.1);
+                let dh = sh - 0.5 * (human_zone.0 + human_zone.1);
+                let ks = self.inv_cost_lateral_scale;
+                let w = inside(de, 0.5 * (ego_zone.1 - ego_zone.0), ks)
+                    * inside(dh, 0.5 * (human_zone.1 - human_zone.0), ks);
+                (
+                    (de * de + dh * dh + self.smoothing2).sqrt() - 0.5 * (self.length + self.width),
+                    w,
+                )
+            }
+        };
+        weight * ((-gap + self.safe_gap) * self.inv_cost_scale).exp()
+    }
+}
+
+/// A footprint's overlap with the conflict square: a smooth indicator of its centre within
+/// `half` of the square's centre, at logistic scale `1 / ks`.
+#[inline(always)]
+fn inside<const N: usize>(d: D8<N>, half: f32, ks: f32) -> D8<N> {
+    ((d + half) * ks).sigmoid() * ((-d + half) * ks).sigmoid()
+}
+
+/// The lanes `v` as an input with derivative slot `i`.
+#[inline(always)]
+fn var6(v: F8, i: usize) -> D8<6> {
+    let mut d = D8::<6>::of(v);
+    d.d[i] = F8::splat(1.0);
+    d
+}
+
+/// The values of a state.
+#[inline(always)]
+fn values<const N: usize>(x: &[D8<N>; 4]) -> [F8; 4] {
+    [x[0].v, x[1].v, x[2].v, x[3].v]
+}
+
+/// A request's data in f32: the start, the plan, the mode's response model and the random
+/// numbers' key.
+#[derive(Debug, Clone)]
+pub(crate) struct Prepared {
+    pub x0: [f32; 4],
+    pub sh0: f32,
+    pub vh0: f32,
+    /// `(a_s, a_d)` per step.
+    pub controls: Vec<[f32; 2]>,
+    /// The Philox key and the counter's first three words (trial, step, request).
+    pub key: [u32; 2],
+    pub counter: [u32; 3],
+}
+
+/// The request mode's response model: `kv`, `kp`, `sa`, and the posterior over its target
+/// speed as (mean, sd).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Response {
+    pub kv: f32,
+    pub kp: f32,
+    pub sa: f32,
+    pub target: (f32, f32),
+}
+
+/// Feedback gains per step (`K_t`, rows a_s and a_d) and the noise-free mean path `mu_t`.
+#[derive(Debug, Clone)]
+pub(crate) struct Feedback {
+    pub gains: Vec<[[f32; 4]; 2]>,
+    pub mean: Vec<[f32; 4]>,
+}
+
+/// The rollout stream's id in the counter.
+const ROLLOUT: u32 = 1;
+/// The entropy lookahead's stream id.
+const ENTROPY: u32 = 2;
+
+/// One rollout step of eight lanes from `(x, sh, vh)` with the step's normals `z`, control `u`
+/// and target speeds `vt`: the new state and the lanes whose speed was clipped at zero.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn rollout_step(
+    m: &Model,
+    r: &Response,
+    fb: Option<&Feedback>,
+    t: usize,
+    x: &[D8<0>; 4],
+    sh: D8<0>,
+    vh: D8<0>,
+    u: [f32; 2],
+    z: &[F8; 4],
+    vt: F8,
+) -> ([D8<0>; 4], D8<0>, D8<0>, M8) {
+    let pn = &m.process_noise;
+    let dt = m.dt;
+    let h = 0.5 * dt * dt;
+    let phi = m.pressure(x, sh, vh).v;
+    let mut w = [z[0] * pn[0], z[0] * pn[1], z[1] * pn[2], z[1] * pn[3]];
+    if let Some(fb) = fb {
+        let k = &fb.gains[t.min(fb.gains.len() - 1)];
+        let mu = &fb.mean[t];
+        let e = [x[0].v - mu[0], x[1].v - mu[1], x[2].v - mu[2], x[3].v - mu[3]];
+        let us = e[0] * k[0][0] + e[1] * k[0][1] + e[2] * k[0][2] + e[3] * k[0][3];
+        let ud = e[0] * k[1][0] + e[1] * k[1][1] + e[2] * k[1][2] + e[3] * k[1][3];
+        w = [w[0] + us * h, w[1] + us * dt, w[2] + ud * h, w[3] + ud * dt];
+    }
+    let e = z[2] * r.sa;
+    let a = (vt - vh.v) * r.kv + phi * r.kp + e;
+    let xv = values(x);
+    let xn = [
+        xv[0] + xv[1] * dt + (w[0] + u[0] * h),
+        xv[1] + (w[1] + u[0] * dt),
+        xv[2] + xv[3] * dt + (w[2] + u[1] * h),
+        xv[3] + (w[3] + u[1] * dt),
+    ];
+    let v1 = vh.v + a * dt;
+    let clipped = v1.lt(F8::zero());
+    let v1 = F8::select(clipped, F8::zero(), v1);
+    let s1 = sh.v + (vh.v + v1) * (0.5 * dt);
+    (
+        [D8::of(xn[0]), D8::of(xn[1]), D8::of(xn[2]), D8::of(xn[3])],
+        D8::of(s1),
+        D8::of(v1),
+        clipped,
+    )
+}
+
+/// The ego's start in every lane.
+#[inline(always)]
+fn start<const N: usize>(p: &Prepared) -> [D8<N>; 4] {
+    [
+        D8::cst(p.x0[0]),
+        D8::cst(p.x0[1]),
+        D8::cst(p.x0[2]),
+        D8::cst(p.x0[3]),
+    ]
+}
+
+/// The lanes' normals of the rollout stream at step `t` (the fourth, the target speed's, at
+/// t = 0 only).
+#[inline(always)]
+fn rollout_normals(p: &Prepared, samples: U8, t: usize) -> [F8; 4] {
+    normals(
+        p.counter,
+        counter3(ROLLOUT, samples, t),
+        p.key,
+        t == 0,
+    )
+}
+
+/// The costs of the samples in the lanes (forward rollouts).
+#[inline(always)]
+pub(crate) fn costs(
+    m: &Model,
+    p: &Prepared,
+    r: &Response,
+    fb: Option<&Feedback>,
+    samples: U8,
+) -> F8 {
+    let mut x = start(p);
+    let mut sh = D8::cst(p.sh0);
+    let mut vh = D8::cst(p.vh0);
+    let mut vt = F8::zero();
+    let mut j = F8::zero();
+    for (t, &u) in p.controls.iter().enumerate() {
+        let z = rollout_normals(p, samples, t);
+        if t == 0 {
+            vt = z[3] * r.target.1 + r.target.0;
+        }
+        let (xn, s1, v1, _) = rollout_step(m, r, fb, t, &x, sh, vh, u, &z, vt);
+        (x, sh, vh) = (xn, s1, v1);
+        j = j + m.step_cost(&x, sh).v;
+    }
+    j
+}
+
+/// The lanes' `dJ/du_t` by the adjoint recursion (as the reference's `sample_gradient`):
+/// `grad[t] = (dJ/da_s, dJ/da_d)` per lane.
+#[inline(always)]
+pub(crate) fn gradient(
+    m: &Model,
+    p: &Prepared,
+    r: &Response,
+    fb: Option<&Feedback>,
+    samples: U8,
+    grad: &mut Vec<[F8; 2]>,
+) {
+    let n = p.controls.len();
+    let dt = m.dt;
+    let h = 0.5 * dt * dt;
+    let mut states: Vec<([F8; 4], F8, F8)> = Vec::with_capacity(n + 1);
+    let mut clipped: Vec<M8> = Vec::with_capacity(n);
+    let mut x = start(p);
+    let mut sh = D8::cst(p.sh0);
+    let mut vh = D8::cst(p.vh0);
+    let mut vt = F8::zero();
+    states.push((values(&x), sh.v, vh.v));
+    for (t, &u) in p.controls.iter().enumerate() {
+        let z = rollout_normals(p, samples, t);
+        if t == 0 {
+            vt = z[3] * r.target.1 + r.target.0;
+        }
+        let (xn, s1, v1, c) = rollout_step(m, r, fb, t, &x, sh, vh, u, &z, vt);
+        (x, sh, vh) = (xn, s1, v1);
+        states.push((values(&x), sh.v, vh.v));
+        clipped.push(c);
+    }
+    grad.clear();
+    grad.resize(n, [F8::zero(); 2]);
+    // lam = dJ/d(state after step t) over (s, s_dot, d, d_dot, s_h, v_h).
+    let mut lam = [F8::zero(); 6];
+    for t in (0..n).rev() {
+        let (xa, sha, _) = states[t + 1];
+        let xd = [var6(xa[0], 0), var6(xa[1], 1), var6(xa[2], 2), var6(xa[3], 3)];
+        let c = m.step_cost(&xd, var6(sha, 4));
+        for (l, d) in lam.iter_mut().zip(c.d) {
+            *l = *l + d;
+        }
+        grad[t] = [lam[0] * h + lam[1] * dt, lam[2] * h + lam[3] * dt];
+        let (xb, shb, vhb) = states[t];
+        let xd = [var6(xb[0], 0), var6(xb[1], 1), var6(xb[2], 2), var6(xb[3], 3)];
+        let phi = m.pressure(&xd, var6(shb, 4), var6(vhb, 5));
+        // a = kv (v* - vh) + kp phi + e.
+        let mut da = phi.d;
+        for d in &mut da {
+            *d = *d * r.kp;
+        }
+        da[5] = da[5] - F8::splat(r.kv);
+        let lam_v1 = lam[5] + lam[4] * (0.5 * dt);
+        let mut prev = [
+            lam[0],
+            lam[0] * dt + lam[1],
+            lam[2],
+            lam[2] * dt + lam[3],
+            lam[4],
+            lam[4] * (0.5 * dt),
+        ];
+        // Where the speed was not clipped, through v_h' = v_h + a dt.
+        let open = !clipped[t];
+        prev[5] = F8::select(open, prev[5] + lam_v1, prev[5]);
+        let k = lam_v1 * dt;
+        for (pi, d) in prev.iter_mut().zip(da) {
+            *pi = F8::select(open, *pi + k * d, *pi);
+        }
+        lam = prev;
+    }
+}
+
+/// The lookahead's per-lane truth: the true mode's response model and its target posterior
+/// (mean, sd), lane by lane.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Truth {
+    pub kv: F8,
+    pub kp: F8,
+    pub sa: F8,
+    pub mean: F8,
+    pub sd: F8,
+}
+
+/// What the lookahead needs of the belief and its filters.
+#[derive(Debug, Clone)]
+pub(crate) struct Lookahead {
+    /// Modes per intent.
+    pub shape: Vec<usize>,
+    pub pi0: Vec<f32>,
+    pub w0: Vec<f32>,
+    /// Per mode, the filter's mean at the start `(v, v*)`.
+    pub filters: Vec<[f32; 2]>,
+    /// Per mode, the filter's transition `(1 - kv dt, kv dt, kp dt)`.
+    pub transition: Vec<[f32; 3]>,
+    /// Per (step, mode), step-major: `(1 / s2, log_norm, k0, k1)` (the reference's
+    /// `FilterGain`, computed in f64).
+    pub gains: Vec<[f32; 4]>,
+    pub steps: usize,
+    pub block: usize,
+}
+
+/// The lanes' final entropies of a lookahead of `la.steps` steps (as the reference's
+/// `expected_entropy_n`, with the belief update stabilised per intent: see
+/// [`update_lanes`]).
+#[inline(always)]
+pub(crate) fn lookahead_entropy<const N: usize>(
+    m: &Model,
+    p: &Prepared,
+    la: &Lookahead,
+    truth: &Truth,
+    samples: U8,
+) -> D8<N> {
+    let nm = la.filters.len();
+    let dt = m.dt;
+    let h = 0.5 * dt * dt;
+    let mut pi: Vec<D8<N>> = la.pi0.iter().map(|&x| D8::cst(x)).collect();
+    let mut w: Vec<D8<N>> = la.w0.iter().map(|&x| D8::cst(x)).collect();
+    let mut fv: Vec<D8<N>> = la.filters.iter().map(|f| D8::cst(f[0])).collect();
+    let mut fvt: Vec<D8<N>> = la.filters.iter().map(|f| D8::cst(f[1])).collect();
+    let mut logl: Vec<D8<N>> = vec![D8::cst(0.0); nm];
+    let mut sc = UpdateScratch::<N>::new(nm, la.shape.len());
+    let mut x = start(p);
+    let mut sh = D8::<N>::cst(p.sh0);
+    let mut vh = D8::<N>::cst(p.vh0);
+    let mut v_obs_prev = vh;
+    let mut vt = F8::zero();
+    for t in 0..la.steps {
+        let z = normals(p.counter, counter3(ENTROPY, samples, t), p.key, false);
+        if t == 0 {
+            vt = truth.mean + truth.sd * z[2];
+        }
+        let c = p.controls[t];
+        let (a_s, a_d) = (
+            D8::<N>::var(c[0], 2 * (t / la.block)),
+            D8::<N>::var(c[1], 2 * (t / la.block) + 1),
+        );
+        // The true human responds to the ego's current state.
+        let phi = m.pressure(&x, sh, vh);
+        let a = (-vh + vt) * truth.kv + phi * truth.kp + z[0] * truth.sa;
+        let xn = [
+            x[0] + x[1] * dt + a_s * h,
+            x[1] + a_s * dt,
+            x[2] + x[3] * dt + a_d * h,
+            x[3] + a_d * dt,
+        ];
+        let v1 = vh + a * dt;
+        let v1 = D8::select(v1.v.lt(F8::zero()), D8::cst(0.0), v1);
+        let s1 = sh + (vh + v1) * (0.5 * dt);
+        // The ego observes the new speed and updates its belief from the state it saw.
+        let v_obs = v1 + z[1] * m.sensor_velocity_sd;
+        let phi_f = if m.pressure_reads_speed() {
+            m.pressure(&x, sh, v_obs_prev)
+        } else {
+            phi
+        };
+        let gains = &la.gains[t * nm..(t + 1) * nm];
+        for k in 0..nm {
+            let [f00, f01, kpdt] = la.transition[k];
+            let [inv_s2, log_norm, k0, k1] = gains[k];
+            let v = fv[k] * f00 + fvt[k] * f01 + phi_f * kpdt;
+            let y = v_obs - v;
+            logl[k] = -(y * y) * inv_s2 - log_norm;
+            fv[k] = v + y * k0;
+            fvt[k] = fvt[k] + y * k1;
+        }
+        update_lanes(&mut pi, &mut w, &la.shape, &logl, m.gamma, &mut sc);
+        v_obs_prev = v_obs;
+        (x, sh, vh) = (xn, s1, v1);
+    }
+    let mut hsum = D8::<N>::cst(0.0);
+    for q in pi.iter().chain(&w) {
+        let term = -(*q * q.ln());
+        hsum = hsum + D8::select(q.v.gt(F8::zero()), term, D8::cst(0.0));
+    }
+    hsum
+}
+
+/// Scratch of [`update_lanes`]: per mode the scaled likelihoods, per intent the largest
+/// log-likelihood and the scaled likelihood.
+pub(crate) struct UpdateScratch<const N: usize> {
+    s: Vec<D8<N>>,
+    mx: Vec<F8>,
+    lik: Vec<D8<N>>,
+}
+
+impl<const N: usize> UpdateScratch<N> {
+    pub fn new(modes: usize, intents: usize) -> Self {
+        Self {
+            s: vec![D8::cst(0.0); modes],
+            mx: vec![F8::zero(); intents],
+            lik: vec![D8::cst(0.0); intents],
+        }
+    }
+}
+
+/// One step of Algorithm 1 on probabilities, lane by lane (the reference's `update_lin`), with
+/// the likelihoods scaled per intent: `s_ik = w_ik exp(log l_ik - m_i)`, `m_i` the intent's
+/// largest log-likelihood, so that an intent's weights are renormalised exactly however far
+/// below the others it lies, and `pi_i <- pi_i L_i e^(m_i - top) / z`. (The reference scales by
+/// the overall largest and switches to logarithms where that underflows f64; in f32 the
+/// underflow would come some 87 nats below the best, so the scaling is per intent instead: the
+/// same numbers up to rounding wherever the reference's are normal floats.) An intent with no
+/// likelihood keeps its w (and gets pi = 0); a lane whose total is zero keeps its pi.
+#[inline(always)]
+pub(crate) fn update_lanes<const N: usize>(
+    pi: &mut [D8<N>],
+    w: &mut [D8<N>],
+    shape: &[usize],
+    logl: &[D8<N>],
+    gamma: f32,
+    sc: &mut UpdateScratch<N>,
+) {
+    let ni = shape.len() as f32;
+    let keep = gamma.min(1.0);
+    for p in pi.iter_mut() {
+        *p = *p * keep + (1.0 - keep) / ni;
+    }
+    let mut off = 0;
+    let mut top = F8::splat(f32::NEG_INFINITY);
+    for (i, &k) in shape.iter().enumerate() {
+        for x in &mut w[off..off + k] {
+            *x = *x * keep + (1.0 - keep) / k as f32;
+        }
+        let mut mi = F8::splat(f32::NEG_INFINITY);
+        for l in &logl[off..off + k] {
+            mi = mi.max(l.v);
+        }
+        let mut li = D8::<N>::cst(0.0);
+        for j in off..off + k {
+            sc.s[j] = w[j] * (logl[j] - mi).exp();
+            li = li + sc.s[j];
+        }
+        let alive = li.v.gt(F8::zero());
+        for j in off..off + k {
+            w[j] = D8::select(alive, sc.s[j] / li, w[j]);
+        }
+        top = top.max(mi);
+        sc.mx[i] = mi;
+        sc.lik[i] = li;
+        off += k;
+    }
+    let mut z = D8::<N>::cst(0.0);
+    for i in 0..shape.len() {
+        sc.lik[i] = sc.lik[i] * (sc.mx[i] - top).exp();
+        z = z + pi[i] * sc.lik[i];
+    }
+    let ok = z.v.gt(F8::zero());
+    for i in 0..shape.len() {
+        pi[i] = D8::select(ok, pi[i] * sc.lik[i] / z, pi[i]);
+    }
+}

@@ -1,0 +1,652 @@
+//! Eight f32 lanes, their dual numbers and the transcendental functions the fast evaluator needs.
+//!
+//! [`F8`] (eight `f32`), [`U8`] (eight `u32`) and [`M8`] (eight lane masks) are plain arrays
+//! whose operations are loops over the eight lanes, every one `#[inline(always)]`: compiled
+//! inside a function with AVX2 enabled ([`super::dispatch`]) each loop becomes one 256-bit
+//! instruction, on aarch64 two NEON instructions, and elsewhere whatever the target has (SSE2 on
+//! any x86-64). [`D8`] carries a value and `N` derivatives per lane, forward mode, like
+//! [`crate::autodiff::Dual`]; `D8<0>` is a plain value.
+//!
+//! **Only correctly rounded operations.** Every function here is built from IEEE-754 additions,
+//! multiplications, divisions, square roots, comparisons, selections and integer operations on
+//! the bits, never a fused multiply-add (Rust does not contract `a * b + c`), an approximate
+//! reciprocal or a library call. Each lane's result is therefore determined by its inputs alone,
+//! bit for bit, whichever instruction set runs it: AVX2, NEON and the scalar fallback agree.
+//!
+//! **Error bounds** (measured over dense grids against `f64` in the tests below, and what the
+//! construction gives):
+//! * [`F8::exp`]: relative error at most 2.5e-7 (about 2 ulp) on [-87.3, 88.3], range reduced
+//!   by `n ln 2` with `ln 2` split in two and a degree-7 Taylor polynomial on |r| <= ln 2 / 2
+//!   (truncation below 5.3e-9); 0 below -87.33 (no subnormal results), +inf above 88.72, and
+//!   NaN for NaN.
+//! * [`F8::ln`]: absolute error at most 1.2e-7 on [0.5, 2] and relative error at most 2.5e-7
+//!   elsewhere on the positive floats (subnormals included); from `x = 2^e m`, `m` in
+//!   [sqrt(1/2), sqrt(2)), `ln m = 2 atanh(s)`, `s = (m - 1) / (m + 1)`, with five terms (|s| <=
+//!   0.1716, truncation below 1e-9); `ln 0 = -inf`, NaN for negative numbers and NaN.
+//! * [`F8::cos_sin_tau`]: `(cos 2 pi u, sin 2 pi u)` within 4e-7 absolute for any finite `u`
+//!   in [-2^22, 2^22]: the reduction `u - round(u)` and then to the nearest quarter turn is exact,
+//!   leaving an angle in [-pi/4, pi/4] for Taylor polynomials of degree 10 (cosine) and 9 (sine).
+
+use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Not, Sub};
+
+/// Lanes per vector.
+pub const W: usize = 8;
+
+/// Eight `f32`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C, align(32))]
+pub struct F8(pub [f32; W]);
+
+/// Eight `u32`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(C, align(32))]
+pub struct U8(pub [u32; W]);
+
+/// Eight lane masks: all bits set (true) or none (false).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(C, align(32))]
+pub struct M8(pub [u32; W]);
+
+macro_rules! lanes {
+    ($ty:ident, $elem:ty, |$i:ident| $e:expr) => {{
+        let mut r = $ty([<$elem>::default(); W]);
+        for $i in 0..W {
+            r.0[$i] = $e;
+        }
+        r
+    }};
+}
+
+impl M8 {
+    #[inline(always)]
+    pub fn splat(b: bool) -> Self {
+        Self([if b { u32::MAX } else { 0 }; W])
+    }
+    /// Whether lane `i` is set.
+    #[inline(always)]
+    pub fn get(self, i: usize) -> bool {
+        self.0[i] != 0
+    }
+    /// Whether any lane is set.
+    #[inline(always)]
+    pub fn any(self) -> bool {
+        let mut x = 0;
+        for i in 0..W {
+            x |= self.0[i];
+        }
+        x != 0
+    }
+}
+
+impl BitAnd for M8 {
+    type Output = Self;
+    #[inline(always)]
+    fn bitand(self, o: Self) -> Self {
+        lanes!(M8, u32, |i| self.0[i] & o.0[i])
+    }
+}
+
+impl BitOr for M8 {
+    type Output = Self;
+    #[inline(always)]
+    fn bitor(self, o: Self) -> Self {
+        lanes!(M8, u32, |i| self.0[i] | o.0[i])
+    }
+}
+
+impl Not for M8 {
+    type Output = Self;
+    #[inline(always)]
+    fn not(self) -> Self {
+        lanes!(M8, u32, |i| !self.0[i])
+    }
+}
+
+#[inline(always)]
+fn mask(b: bool) -> u32 {
+    // `0u32.wrapping_sub(b as u32)`: all ones for true, branch-free.
+    0u32.wrapping_sub(u32::from(b))
+}
+
+impl U8 {
+    #[inline(always)]
+    pub fn splat(x: u32) -> Self {
+        Self([x; W])
+    }
+    /// `(high, low)` words of the lanes' 64-bit products with `m`.
+    #[inline(always)]
+    pub fn mul_hi_lo(self, m: u32) -> (Self, Self) {
+        let mut hi = Self([0; W]);
+        let mut lo = Self([0; W]);
+        for i in 0..W {
+            let p = u64::from(self.0[i]) * u64::from(m);
+            hi.0[i] = (p >> 32) as u32;
+            lo.0[i] = p as u32;
+        }
+        (hi, lo)
+    }
+    /// Lane-wise exclusive or.
+    #[inline(always)]
+    pub fn xor(self, o: Self) -> Self {
+        lanes!(U8, u32, |i| self.0[i] ^ o.0[i])
+    }
+    /// Lane-wise exclusive or with a constant.
+    #[inline(always)]
+    pub fn xor_splat(self, k: u32) -> Self {
+        lanes!(U8, u32, |i| self.0[i] ^ k)
+    }
+    /// `(x + 1/2) / 2^32` rounded to f32, a uniform in (0, 1] (the largest words round to 1).
+    #[inline(always)]
+    pub fn u01(self) -> F8 {
+        lanes!(F8, f32, |i| (self.0[i] as f32 + 0.5) * 2.328_306_4e-10)
+    }
+}
+
+impl F8 {
+    #[inline(always)]
+    pub fn splat(x: f32) -> Self {
+        Self([x; W])
+    }
+    #[inline(always)]
+    pub fn zero() -> Self {
+        Self([0.0; W])
+    }
+    #[inline(always)]
+    pub fn sqrt(self) -> Self {
+        lanes!(F8, f32, |i| self.0[i].sqrt())
+    }
+    /// Lane-wise maximum (`f32::max`: the other operand where one is NaN).
+    #[inline(always)]
+    pub fn max(self, o: Self) -> Self {
+        lanes!(F8, f32, |i| if self.0[i] > o.0[i] {
+            self.0[i]
+        } else {
+            o.0[i]
+        })
+    }
+    #[inline(always)]
+    pub fn lt(self, o: Self) -> M8 {
+        lanes!(M8, u32, |i| mask(self.0[i] < o.0[i]))
+    }
+    #[inline(always)]
+    pub fn gt(self, o: Self) -> M8 {
+        lanes!(M8, u32, |i| mask(self.0[i] > o.0[i]))
+    }
+    #[inline(always)]
+    pub fn is_nan(self) -> M8 {
+        lanes!(M8, u32, |i| mask(self.0[i].is_nan()))
+    }
+    #[inline(always)]
+    pub fn bits(self) -> U8 {
+        lanes!(U8, u32, |i| self.0[i].to_bits())
+    }
+    #[inline(always)]
+    pub fn from_bits(b: U8) -> Self {
+        lanes!(F8, f32, |i| f32::from_bits(b.0[i]))
+    }
+    /// `a` where the mask is set, else `b`.
+    #[inline(always)]
+    pub fn select(m: M8, a: Self, b: Self) -> Self {
+        lanes!(F8, f32, |i| f32::from_bits(
+            (m.0[i] & a.0[i].to_bits()) | (!m.0[i] & b.0[i].to_bits())
+        ))
+    }
+    /// Sum of the first `n` lanes in lane order, in f64.
+    #[inline(always)]
+    pub fn sum_f64(self, n: usize) -> f64 {
+        self.0[..n].iter().map(|&x| f64::from(x)).sum()
+    }
+
+    /// Round to the nearest integer (ties to even), for |x| < 2^22, as a float.
+    #[inline(always)]
+    fn round_small(self) -> Self {
+        const MAGIC: f32 = 12_582_912.0; // 1.5 * 2^23
+        (self + MAGIC) - MAGIC
+    }
+
+    /// `e^x` (module docs for the error bound).
+    #[inline(always)]
+    pub fn exp(self) -> Self {
+        const LOG2E: f32 = std::f32::consts::LOG2_E;
+        const LN2_HI: f32 = 0.693_359_4; // 0.693359375, few bits: n * LN2_HI is exact
+        const LN2_LO: f32 = -2.121_944_4e-4;
+        const MAGIC: f32 = 12_582_912.0;
+        let x = self;
+        // Clamped into the range of normal results; the ends are selected below.
+        let xc = lanes!(F8, f32, |i| x.0[i].clamp(-87.33, 88.37));
+        let t = xc * LOG2E + MAGIC;
+        let n = t - MAGIC;
+        let r = (xc - n * LN2_HI) - n * LN2_LO;
+        // 1 + r + r^2/2 + ... + r^7/7!, Horner.
+        let mut p = r * (1.0 / 5040.0) + (1.0 / 720.0);
+        p = p * r + (1.0 / 120.0);
+        p = p * r + (1.0 / 24.0);
+        p = p * r + (1.0 / 6.0);
+        p = p * r + 0.5;
+        p = p * r + 1.0;
+        p = p * r + 1.0;
+        // 2^n from the integer in t's low mantissa bits (t = 1.5 * 2^23 + n).
+        let tb = t.bits();
+        let scale = lanes!(F8, f32, |i| f32::from_bits(
+            (tb.0[i].wrapping_sub(0x4B40_0000).wrapping_add(127)) << 23
+        ));
+        let y = p * scale;
+        let y = F8::select(x.lt(F8::splat(-87.33)), F8::zero(), y);
+        let y = F8::select(x.gt(F8::splat(88.72)), F8::splat(f32::INFINITY), y);
+        F8::select(x.is_nan(), x, y)
+    }
+
+    /// The natural logarithm (module docs for the error bound).
+    #[inline(always)]
+    pub fn ln(self) -> Self {
+        const LN2_HI: f32 = 0.693_359_4;
+        const LN2_LO: f32 = -2.121_944_4e-4;
+        let x = self;
+        // Subnormals scaled into the normal range first.
+        let tiny = x.lt(F8::splat(f32::MIN_POSITIVE));
+        let xs = F8::select(tiny, x * 16_777_216.0, x); // 2^24
+        let bias = F8::select(tiny, F8::splat(-24.0), F8::zero());
+        let b = xs.bits();
+        // x = 2^e m with m in [1, 2), then m folded into [sqrt(1/2), sqrt(2)).
+        let m = lanes!(F8, f32, |i| f32::from_bits((b.0[i] & 0x007F_FFFF) | 0x3F80_0000));
+        let e = lanes!(F8, f32, |i| ((b.0[i] >> 23) & 0xFF) as i32 as f32 - 127.0);
+        let big = m.gt(F8::splat(std::f32::consts::SQRT_2));
+        let m = F8::select(big, m * 0.5, m);
+        let e = F8::select(big, e + 1.0, e) + bias;
+        let s = (m - 1.0) / (m + 1.0);
+        let s2 = s * s;
+        let mut p = s2 * (1.0 / 9.0) + (1.0 / 7.0);
+        p = p * s2 + (1.0 / 5.0);
+        p = p * s2 + (1.0 / 3.0);
+        p = p * s2 + 1.0;
+        let lnm = (s + s) * p;
+        let y = e * LN2_HI + (lnm + e * LN2_LO);
+        // ln 0 = -inf, ln(x < 0) = NaN, ln inf = inf, NaN stays NaN.
+        let y = F8::select(x.gt(F8::splat(f32::MAX)), F8::splat(f32::INFINITY), y);
+        let zero = lanes!(M8, u32, |i| mask(x.0[i] == 0.0));
+        let y = F8::select(zero, F8::splat(f32::NEG_INFINITY), y);
+        let bad = x.lt(F8::zero()) | x.is_nan();
+        F8::select(bad, F8::splat(f32::NAN), y)
+    }
+
+    /// `(cos 2 pi u, sin 2 pi u)` (module docs for the error bound).
+    #[inline(always)]
+    pub fn cos_sin_tau(self) -> (Self, Self) {
+        let r = self - self.round_small();
+        let q = (r * 4.0).round_small();
+        let f = r - q * 0.25;
+        let x = f * std::f32::consts::TAU;
+        let x2 = x * x;
+        let mut c = x2 * (-1.0 / 3_628_800.0) + (1.0 / 40_320.0);
+        c = c * x2 + (-1.0 / 720.0);
+        c = c * x2 + (1.0 / 24.0);
+        c = c * x2 - 0.5;
+        c = c * x2 + 1.0;
+        let mut s = x2 * (1.0 / 362_880.0) + (-1.0 / 5040.0);
+        s = s * x2 + (1.0 / 120.0);
+        s = s * x2 + (-1.0 / 6.0);
+        s = s * x2 + 1.0;
+        s = s * x;
+        // Rotate by q quarter turns, q in {-2, -1, 0, 1, 2}.
+        let qi = lanes!(U8, u32, |i| (q.0[i] as i32 & 3) as u32);
+        let odd = lanes!(M8, u32, |i| mask(qi.0[i] & 1 == 1));
+        let neg_c = lanes!(M8, u32, |i| mask(qi.0[i] == 1 || qi.0[i] == 2));
+        let neg_s = lanes!(M8, u32, |i| mask(qi.0[i] >= 2));
+        let (cc, ss) = (F8::select(odd, s, c), F8::select(odd, c, s));
+        (
+            F8::select(neg_c, -cc, cc),
+            F8::select(neg_s, -ss, ss),
+        )
+    }
+
+    /// The logistic function `1 / (1 + e^-x)`.
+    #[inline(always)]
+    pub fn sigmoid(self) -> Self {
+        F8::splat(1.0) / ((-self).exp() + 1.0)
+    }
+}
+
+macro_rules! f8_binary {
+    ($tr:ident, $f:ident, $op:tt) => {
+        impl $tr for F8 {
+            type Output = Self;
+            #[inline(always)]
+            fn $f(self, o: Self) -> Self {
+                lanes!(F8, f32, |i| self.0[i] $op o.0[i])
+            }
+        }
+        impl $tr<f32> for F8 {
+            type Output = Self;
+            #[inline(always)]
+            fn $f(self, c: f32) -> Self {
+                lanes!(F8, f32, |i| self.0[i] $op c)
+            }
+        }
+    };
+}
+
+f8_binary!(Add, add, +);
+f8_binary!(Sub, sub, -);
+f8_binary!(Mul, mul, *);
+f8_binary!(Div, div, /);
+
+impl Neg for F8 {
+    type Output = Self;
+    #[inline(always)]
+    fn neg(self) -> Self {
+        lanes!(F8, f32, |i| -self.0[i])
+    }
+}
+
+/// Eight lanes of a value with `N` partial derivatives (forward mode; `D8<0>` is a value).
+#[derive(Clone, Copy, Debug)]
+pub struct D8<const N: usize> {
+    pub v: F8,
+    pub d: [F8; N],
+}
+
+impl<const N: usize> D8<N> {
+    /// A constant in every lane.
+    #[inline(always)]
+    pub fn cst(x: f32) -> Self {
+        Self::of(F8::splat(x))
+    }
+    /// Lanes of constants.
+    #[inline(always)]
+    pub fn of(v: F8) -> Self {
+        Self {
+            v,
+            d: [F8::zero(); N],
+        }
+    }
+    /// The `i`-th seeded input, `x` in every lane (`i >= N`: a constant).
+    #[inline(always)]
+    pub fn var(x: f32, i: usize) -> Self {
+        let mut r = Self::cst(x);
+        if i < N {
+            r.d[i] = F8::splat(1.0);
+        }
+        r
+    }
+    /// A function of this value with value `v` and derivative `dv` (chain rule).
+    #[inline(always)]
+    fn chain(self, v: F8, dv: F8) -> Self {
+        let mut d = self.d;
+        for x in &mut d {
+            *x = *x * dv;
+        }
+        Self { v, d }
+    }
+    #[inline(always)]
+    pub fn exp(self) -> Self {
+        let e = self.v.exp();
+        self.chain(e, e)
+    }
+    #[inline(always)]
+    pub fn ln(self) -> Self {
+        self.chain(self.v.ln(), F8::splat(1.0) / self.v)
+    }
+    #[inline(always)]
+    pub fn sqrt(self) -> Self {
+        let r = self.v.sqrt();
+        self.chain(r, F8::splat(0.5) / r)
+    }
+    #[inline(always)]
+    pub fn sigmoid(self) -> Self {
+        let s = self.v.sigmoid();
+        self.chain(s, s * (F8::splat(1.0) - s))
+    }
+    /// `a` where the mask is set, else `b` (values and derivatives).
+    #[inline(always)]
+    pub fn select(m: M8, a: Self, b: Self) -> Self {
+        let mut d = b.d;
+        for (x, y) in d.iter_mut().zip(a.d) {
+            *x = F8::select(m, y, *x);
+        }
+        Self {
+            v: F8::select(m, a.v, b.v),
+            d,
+        }
+    }
+}
+
+impl<const N: usize> Add for D8<N> {
+    type Output = Self;
+    #[inline(always)]
+    fn add(self, o: Self) -> Self {
+        let mut d = self.d;
+        for (x, y) in d.iter_mut().zip(o.d) {
+            *x = *x + y;
+        }
+        Self { v: self.v + o.v, d }
+    }
+}
+
+impl<const N: usize> Sub for D8<N> {
+    type Output = Self;
+    #[inline(always)]
+    fn sub(self, o: Self) -> Self {
+        let mut d = self.d;
+        for (x, y) in d.iter_mut().zip(o.d) {
+            *x = *x - y;
+        }
+        Self { v: self.v - o.v, d }
+    }
+}
+
+impl<const N: usize> Mul for D8<N> {
+    type Output = Self;
+    #[inline(always)]
+    fn mul(self, o: Self) -> Self {
+        let mut d = self.d;
+        for (x, y) in d.iter_mut().zip(o.d) {
+            *x = *x * o.v + self.v * y;
+        }
+        Self { v: self.v * o.v, d }
+    }
+}
+
+impl<const N: usize> Div for D8<N> {
+    type Output = Self;
+    #[inline(always)]
+    fn div(self, o: Self) -> Self {
+        let inv = F8::splat(1.0) / o.v;
+        let q = self.v * inv;
+        let mut d = self.d;
+        for (x, y) in d.iter_mut().zip(o.d) {
+            *x = (*x - q * y) * inv;
+        }
+        Self { v: q, d }
+    }
+}
+
+impl<const N: usize> Neg for D8<N> {
+    type Output = Self;
+    #[inline(always)]
+    fn neg(self) -> Self {
+        let mut d = self.d;
+        for x in &mut d {
+            *x = -*x;
+        }
+        Self { v: -self.v, d }
+    }
+}
+
+impl<const N: usize> Add<F8> for D8<N> {
+    type Output = Self;
+    #[inline(always)]
+    fn add(mut self, c: F8) -> Self {
+        self.v = self.v + c;
+        self
+    }
+}
+
+impl<const N: usize> Sub<F8> for D8<N> {
+    type Output = Self;
+    #[inline(always)]
+    fn sub(mut self, c: F8) -> Self {
+        self.v = self.v - c;
+        self
+    }
+}
+
+impl<const N: usize> Mul<F8> for D8<N> {
+    type Output = Self;
+    #[inline(always)]
+    fn mul(self, c: F8) -> Self {
+        let mut d = self.d;
+        for x in &mut d {
+            *x = *x * c;
+        }
+        Self { v: self.v * c, d }
+    }
+}
+
+impl<const N: usize> Add<f32> for D8<N> {
+    type Output = Self;
+    #[inline(always)]
+    fn add(self, c: f32) -> Self {
+        self + F8::splat(c)
+    }
+}
+
+impl<const N: usize> Sub<f32> for D8<N> {
+    type Output = Self;
+    #[inline(always)]
+    fn sub(self, c: f32) -> Self {
+        self - F8::splat(c)
+    }
+}
+
+impl<const N: usize> Mul<f32> for D8<N> {
+    type Output = Self;
+    #[inline(always)]
+    fn mul(self, c: f32) -> Self {
+        self * F8::splat(c)
+    }
+}
+
+impl<const N: usize> Div<f32> for D8<N> {
+    type Output = Self;
+    #[inline(always)]
+    fn div(self, c: f32) -> Self {
+        self * (1.0 / c)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every lane of `f` over `xs` against `g` in f64: the worst error as `err(got, want)`.
+    fn worst(
+        xs: impl Iterator<Item = f32>,
+        f: impl Fn(F8) -> F8,
+        g: impl Fn(f64) -> f64,
+        err: impl Fn(f64, f64) -> f64,
+    ) -> (f64, f32) {
+        let xs: Vec<f32> = xs.collect();
+        let mut w = (0.0, 0.0);
+        for c in xs.chunks(W) {
+            let mut lanes = [c[0]; W];
+            lanes[..c.len()].copy_from_slice(c);
+            let y = f(F8(lanes));
+            for (&x, &y) in lanes.iter().zip(&y.0) {
+                let e = err(f64::from(y), g(f64::from(x)));
+                if e > w.0 || e.is_nan() {
+                    w = (e, x);
+                }
+            }
+        }
+        w
+    }
+
+    fn grid(lo: f32, hi: f32, n: usize) -> impl Iterator<Item = f32> {
+        (0..=n).map(move |i| lo + (hi - lo) * (i as f32 / n as f32))
+    }
+
+    fn rel(a: f64, b: f64) -> f64 {
+        ((a - b) / b).abs()
+    }
+
+    #[test]
+    fn exp_is_within_its_bound_and_its_ends_are_exact() {
+        let (e, at) = worst(grid(-87.3, 88.3, 400_000), F8::exp, f64::exp, rel);
+        assert!(e <= 2.5e-7, "exp: relative error {e:e} at {at}");
+        let y = F8([-88.0, -1e30, 89.0, f32::INFINITY, f32::NEG_INFINITY, 0.0, f32::NAN, 1.0]).exp();
+        assert_eq!(&y.0[..6], &[0.0, 0.0, f32::INFINITY, f32::INFINITY, 0.0, 1.0]);
+        assert!(y.0[6].is_nan());
+        assert!((y.0[7] - std::f32::consts::E).abs() <= f32::EPSILON * 3.0);
+    }
+
+    #[test]
+    fn ln_is_within_its_bound_over_the_floats() {
+        let near = |a: f64, b: f64| (a - b).abs();
+        let (e, at) = worst(grid(0.5, 2.0, 400_000), F8::ln, f64::ln, near);
+        assert!(e <= 1.2e-7, "ln near 1: absolute error {e:e} at {at}");
+        // Every binade, normal and subnormal, at a few mantissas each.
+        let xs = (-149..128).flat_map(|k| {
+            [1.0f64, 1.1, 1.4142, 1.5, 1.9999]
+                .map(move |m| (m * 2f64.powi(k)) as f32)
+                .into_iter()
+                .filter(|x| *x > 0.0 && x.is_finite() && !(0.5..=2.0).contains(x))
+        });
+        let (e, at) = worst(xs, F8::ln, f64::ln, rel);
+        assert!(e <= 2.5e-7, "ln: relative error {e:e} at {at}");
+        let y = F8([0.0, -1.0, f32::INFINITY, f32::NAN, 1.0, 2.0, 0.5, 1e-45]).ln();
+        assert_eq!(y.0[0], f32::NEG_INFINITY);
+        assert!(y.0[1].is_nan() && y.0[3].is_nan());
+        assert_eq!(y.0[2], f32::INFINITY);
+        assert_eq!(y.0[4], 0.0);
+        assert!((f64::from(y.0[7]) - f64::from(1e-45f32).ln()).abs() < 1e-5);
+    }
+
+    #[test]
+    fn cos_sin_tau_is_within_its_bound() {
+        for (lo, hi) in [(0.0, 1.0), (-3.0, 3.0), (1000.0, 1001.0)] {
+            let tau = std::f64::consts::TAU;
+            let abs = |a: f64, b: f64| (a - b).abs();
+            let (ec, at) = worst(
+                grid(lo, hi, 200_000),
+                |u| u.cos_sin_tau().0,
+                |u| (tau * u).cos(),
+                abs,
+            );
+            assert!(ec <= 4e-7, "cos: absolute error {ec:e} at {at}");
+            let (es, at) = worst(
+                grid(lo, hi, 200_000),
+                |u| u.cos_sin_tau().1,
+                |u| (tau * u).sin(),
+                abs,
+            );
+            assert!(es <= 4e-7, "sin: absolute error {es:e} at {at}");
+        }
+    }
+
+    /// `u32 -> f32` rounds to nearest in every lane (the conversion the uniforms start from).
+    #[test]
+    fn uniforms_are_the_rounded_words() {
+        let words = U8([0, 1, 255, 1 << 31, u32::MAX - 127, u32::MAX - 128, u32::MAX, 12345]);
+        let u = words.u01();
+        for (w, u) in words.0.iter().zip(u.0) {
+            let want = ((f64::from(*w) + 0.5) / 4_294_967_296.0) as f32;
+            assert!((u - want).abs() <= want * f32::EPSILON, "{w}: {u} vs {want}");
+            assert!(u > 0.0 && u <= 1.0);
+        }
+        let (hi, lo) = U8([0xFFFF_FFFF; W]).mul_hi_lo(0xD251_1F53);
+        let p = 0xFFFF_FFFFu64 * 0xD251_1F53;
+        assert_eq!((hi.0[3], lo.0[3]), ((p >> 32) as u32, p as u32));
+    }
+
+    /// The duals' derivatives are the functions' derivatives.
+    #[test]
+    fn duals_differentiate() {
+        let x = D8::<1>::var(0.7, 0);
+        let y = (x * x).exp() / (x.sigmoid() + 1.0) - x.ln() * x.sqrt();
+        let f = |x: f64| (x * x).exp() / (1.0 / (1.0 + (-x).exp()) + 1.0) - x.ln() * x.sqrt();
+        let h = 1e-6;
+        let fd = (f(0.7 + h) - f(0.7 - h)) / (2.0 * h);
+        assert!((f64::from(y.v.0[0]) - f(0.7)).abs() < 1e-6);
+        assert!((f64::from(y.d[0].0[5]) - fd).abs() < 1e-5 * fd.abs().max(1.0));
+    }
+}

@@ -1,0 +1,523 @@
+//! The fast CPU evaluator (`--backend cpu`): the reference's model in f32, eight samples at a
+//! time in SIMD lanes, with the instruction set chosen at run time.
+//!
+//! **What it computes** is what the reference ([`super::CpuEvaluator`], `--backend reference`)
+//! computes, by the same formulas in f32 (as the shaders do):
+//! * every sample's cost from its forward rollout, eight samples per lane group; the Philox
+//!   words are the reference's (the same counters and key), turned into normals by f32
+//!   Box-Muller with the vectorised `ln`, `sqrt` and `cos`/`sin` of [`lanes`];
+//! * the tail (the `m` largest costs, ties to the lower sample index), CVaR, VaR and the mean in
+//!   f64 from the f32 costs, summed in sample order;
+//! * the CVaR gradient by the adjoint recursion through the tail's samples, eight per group, in
+//!   f32 lanes with dual numbers for the pressure's and the cost's derivatives;
+//! * `E[H]` and its gradient by the lookahead of Algorithm 1, eight lookahead samples per group,
+//!   dual numbers in f32 lanes for the derivatives, the filters' gains computed once per step in
+//!   f64 (they depend on neither the sample nor the plan). The belief update scales the
+//!   likelihoods per intent rather than by the overall largest ([`kernel::update_lanes`]), which
+//!   keeps it exact in f32 where the reference falls back on logarithms.
+//!
+//! A request whose belief has fewer filters than the library has modes (before the first
+//! observation, or a caller without a belief) has its `E[H]` computed by the reference: its
+//! lookahead carries likelihoods from sample to sample, in order, which no lane grouping keeps.
+//!
+//! **Instruction sets** ([`Isa`]): on x86-64 with AVX2 (and FMA, which the kernels do not use:
+//! see below) the kernels run in 256-bit registers, eight lanes per instruction; elsewhere in the
+//! target's baseline (SSE2 on any x86-64, NEON on aarch64, scalar code on other targets). The
+//! choice is made once per evaluator, at run time, so that one binary runs anywhere.
+//!
+//! **Determinism.** Every lane is computed by correctly rounded IEEE-754 operations only (no
+//! fused multiply-add, no approximate reciprocals, no library calls: [`lanes`]), each sample
+//! alone in its lane, and every reduction over samples runs in f64 in sample order. Results are
+//! therefore the same bits for any thread count, batch split and request order, and on every
+//! instruction set: AVX2, SSE2, NEON and scalar code agree bit for bit (a test holds the AVX2
+//! path to the baseline's bits). They are not the reference's bits: f32 against f64, within the
+//! tolerances the shaders are held to ([`crate::experiment::parity::F32_TOLERANCES`]).
+
+pub mod kernel;
+pub mod lanes;
+
+use super::{CpuEvaluator, Entropy, Evaluation, Evaluator, Request};
+use crate::belief::modes::Interaction;
+use crate::vehicle::PathControl;
+use kernel::{Feedback, Geometry, Lookahead, Model, Prepared, Response, Truth};
+use lanes::{D8, F8, U8, W};
+use rayon::prelude::*;
+
+/// The instruction set the kernels run in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Isa {
+    /// x86-64 with AVX2 and FMA: eight lanes per 256-bit instruction.
+    Avx2,
+    /// The target's baseline: SSE2 on x86-64 (two 4-lane instructions per operation), NEON on
+    /// aarch64, scalar code elsewhere.
+    Baseline,
+}
+
+impl Isa {
+    /// The best the running processor has.
+    pub fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+                return Self::Avx2;
+            }
+        }
+        Self::Baseline
+    }
+
+    /// Every instruction set this processor can run (the best first).
+    pub fn available() -> Vec<Self> {
+        match Self::detect() {
+            Self::Avx2 => vec![Self::Avx2, Self::Baseline],
+            Self::Baseline => vec![Self::Baseline],
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Avx2 => "avx2",
+            Self::Baseline => {
+                if cfg!(target_arch = "x86_64") {
+                    "sse2"
+                } else if cfg!(target_arch = "aarch64") {
+                    "neon"
+                } else {
+                    "scalar"
+                }
+            }
+        }
+    }
+}
+
+/// The kernels' entry points, each compiled for the baseline and (on x86-64) with AVX2.
+mod dispatch {
+    use super::Isa;
+    use super::kernel::{self, Feedback, Lookahead, Model, Prepared, Response, Truth};
+    use super::lanes::{D8, F8, U8};
+
+    macro_rules! entry {
+        ($name:ident $(<$n:ident>)? ($($arg:ident: $ty:ty),*) -> $ret:ty) => {
+            #[inline(never)]
+            pub(crate) fn $name$(<const $n: usize>)?(isa: Isa, $($arg: $ty),*) -> $ret {
+                #[cfg(target_arch = "x86_64")]
+                {
+                    #[target_feature(enable = "avx2,fma")]
+                    fn avx2$(<const $n: usize>)?($($arg: $ty),*) -> $ret {
+                        kernel::$name$(::<$n>)?($($arg),*)
+                    }
+                    if isa == Isa::Avx2 {
+                        // SAFETY: `Isa::Avx2` is only ever detected (`Isa::detect`) on a
+                        // processor with AVX2 and FMA.
+                        return unsafe { avx2$(::<$n>)?($($arg),*) };
+                    }
+                }
+                let _ = isa;
+                kernel::$name$(::<$n>)?($($arg),*)
+            }
+        };
+    }
+
+    entry!(costs(m: &Model, p: &Prepared, r: &Response, fb: Option<&Feedback>, samples: U8) -> F8);
+    entry!(gradient(
+        m: &Model,
+        p: &Prepared,
+        r: &Response,
+        fb: Option<&Feedback>,
+        samples: U8,
+        grad: &mut Vec<[F8; 2]>
+    ) -> ());
+    entry!(lookahead_entropy<N>(
+        m: &Model,
+        p: &Prepared,
+        la: &Lookahead,
+        truth: &Truth,
+        samples: U8
+    ) -> D8<N>);
+}
+
+/// The fast CPU evaluator of a model (the reference's fields: [`CpuEvaluator`]).
+#[derive(Debug, Clone)]
+pub struct FastEvaluator {
+    reference: CpuEvaluator,
+    model: Model,
+    feedback_gains: Option<Vec<[[f32; 4]; 2]>>,
+    isa: Isa,
+}
+
+impl FastEvaluator {
+    /// The evaluator of `model` on the best instruction set present.
+    pub fn new(model: CpuEvaluator) -> Self {
+        Self::with_isa(model, Isa::detect())
+    }
+
+    /// The evaluator of `model` on `isa`, or on the baseline where the processor lacks it.
+    pub fn with_isa(model: CpuEvaluator, isa: Isa) -> Self {
+        let isa = if Isa::available().contains(&isa) {
+            isa
+        } else {
+            Isa::Baseline
+        };
+        let f = &model.library.features;
+        let c = &model.params.cost;
+        let geometry = match model.interaction {
+            Interaction::Merge { line_d, .. } => Geometry::Merge {
+                line_d: line_d as f32,
+            },
+            Interaction::Crossing {
+                ego_zone,
+                human_zone,
+            } => Geometry::Crossing {
+                ego_zone: (ego_zone.0 as f32, ego_zone.1 as f32),
+                human_zone: (human_zone.0 as f32, human_zone.1 as f32),
+            },
+        };
+        let pn = model.params.process_noise;
+        let m = Model {
+            geometry,
+            dt: model.dt as f32,
+            lateral_lookahead: f.lateral_lookahead as f32,
+            inv_lateral_scale: (1.0 / f.lateral_scale) as f32,
+            inv_longitudinal_scale: (1.0 / f.longitudinal_scale) as f32,
+            inv_time_scale: (1.0 / f.time_scale) as f32,
+            near_time: f.near_time as f32,
+            inv_near_scale: (1.0 / f.near_scale) as f32,
+            speed_floor2: (f.speed_floor * f.speed_floor) as f32,
+            crossing_scale: f.crossing_scale as f32,
+            safe_gap: c.safe_gap as f32,
+            inv_cost_scale: (1.0 / c.scale) as f32,
+            smoothing2: (c.smoothing * c.smoothing) as f32,
+            inv_cost_lateral_scale: (1.0 / c.lateral_scale) as f32,
+            length: model.footprint.length as f32,
+            width: model.footprint.width as f32,
+            process_noise: pn.map(|x| x as f32),
+            sensor_velocity_sd: model.sensor_velocity_sd as f32,
+            gamma: model.gamma as f32,
+        };
+        let feedback_gains = model
+            .feedback
+            .as_ref()
+            .map(|g| g.iter().map(|k| k.map(|row| row.map(|x| x as f32))).collect());
+        Self {
+            reference: model,
+            model: m,
+            feedback_gains,
+            isa,
+        }
+    }
+
+    /// The instruction set it runs on.
+    pub fn isa(&self) -> Isa {
+        self.isa
+    }
+
+    /// The model it evaluates (the reference evaluator of the same model).
+    pub fn reference(&self) -> &CpuEvaluator {
+        &self.reference
+    }
+
+    fn prepare(&self, r: &Request<'_>) -> Prepared {
+        let s = r.snapshot;
+        Prepared {
+            x0: [s.ego.s, s.ego.s_dot, s.ego.d, s.ego.d_dot].map(|x| x as f32),
+            sh0: s.human_s as f32,
+            vh0: s.human_v as f32,
+            controls: r
+                .controls
+                .iter()
+                .map(|u| [u.a_s as f32, u.a_d as f32])
+                .collect(),
+            key: crate::rng::key_from_seed(r.key.seed),
+            counter: [r.key.trial, r.key.step, r.key.request],
+        }
+    }
+
+    /// The noise-free mean path under the plan (in f64, then f32), for the feedback term.
+    fn feedback(&self, r: &Request<'_>) -> Option<Feedback> {
+        let gains = self.feedback_gains.as_ref()?;
+        if gains.is_empty() {
+            return None;
+        }
+        let s = r.snapshot;
+        let dt = self.reference.dt;
+        let h = 0.5 * dt * dt;
+        let mut mu = [s.ego.s, s.ego.s_dot, s.ego.d, s.ego.d_dot];
+        let mut mean = Vec::with_capacity(r.controls.len());
+        for u in r.controls {
+            mean.push(mu.map(|x| x as f32));
+            mu = [
+                mu[0] + mu[1] * dt + u.a_s * h,
+                mu[1] + u.a_s * dt,
+                mu[2] + mu[3] * dt + u.a_d * h,
+                mu[3] + u.a_d * dt,
+            ];
+        }
+        Some(Feedback {
+            gains: gains.clone(),
+            mean,
+        })
+    }
+
+    fn response(&self, r: &Request<'_>) -> Response {
+        let mode = self
+            .reference
+            .library
+            .modes()
+            .nth(r.mode)
+            .expect("request mode index within the library");
+        let (mean, sd) = r.snapshot.target_posterior(&self.reference.library, r.mode);
+        Response {
+            kv: mode.speed_gain as f32,
+            kp: mode.pressure_gain as f32,
+            sa: mode.accel_sd as f32,
+            target: (mean as f32, sd as f32),
+        }
+    }
+
+    /// Every sample's cost, in sample order.
+    fn costs(&self, p: &Prepared, resp: &Response, fb: Option<&Feedback>) -> Vec<f64> {
+        let samples = self.reference.params.samples;
+        let mut costs = vec![0.0; samples];
+        let group = |(g, out): (usize, &mut [f64])| {
+            let lanes = group_lanes(g * W, samples);
+            let c = dispatch::costs(self.isa, &self.model, p, resp, fb, lanes);
+            for (o, &c) in out.iter_mut().zip(&c.0) {
+                *o = f64::from(c);
+            }
+        };
+        if super::rollout::parallel() && samples > 4 * W {
+            costs.par_chunks_mut(W).enumerate().for_each(group);
+        } else {
+            costs.chunks_mut(W).enumerate().for_each(group);
+        }
+        costs
+    }
+
+    fn evaluate_cvar(&self, r: &Request<'_>) -> Evaluation {
+        let p = self.prepare(r);
+        let resp = self.response(r);
+        let fb = self.feedback(r);
+        let costs = self.costs(&p, &resp, fb.as_ref());
+        let s_count = costs.len();
+        let m = super::tail_size(self.reference.params.alpha, s_count);
+        let worst = super::rollout::worst_indices(&costs, m);
+        let mean = costs.iter().sum::<f64>() / s_count as f64;
+        let cvar = worst.iter().map(|&k| costs[k]).sum::<f64>() / m as f64;
+        let var = costs[worst[m - 1]];
+        let n = r.controls.len();
+        let mut grad = vec![PathControl::default(); n];
+        let mut g = Vec::new();
+        for chunk in worst.chunks(W) {
+            let mut lanes = U8::splat(chunk[chunk.len() - 1] as u32);
+            for (l, &k) in chunk.iter().enumerate() {
+                lanes.0[l] = k as u32;
+            }
+            dispatch::gradient(self.isa, &self.model, &p, &resp, fb.as_ref(), lanes, &mut g);
+            // Summed in the tail's order, as the reference.
+            for l in 0..chunk.len() {
+                for (a, b) in grad.iter_mut().zip(&g) {
+                    a.a_s += f64::from(b[0].0[l]) / m as f64;
+                    a.a_d += f64::from(b[1].0[l]) / m as f64;
+                }
+            }
+        }
+        Evaluation {
+            mean,
+            var,
+            cvar,
+            cvar_grad: grad,
+            expected_entropy: f64::NAN,
+            entropy_grad: Vec::new(),
+        }
+    }
+
+    fn expected_entropy(&self, r: &Request<'_>) -> (f64, Vec<PathControl>) {
+        let ev = &self.reference;
+        if r.snapshot.filters.len() < ev.library.num_modes() {
+            return super::entropy::expected_entropy(ev, r);
+        }
+        let lookahead = ev.params.entropy_lookahead.min(r.controls.len());
+        let block = ev.params.entropy_block.max(1);
+        if r.entropy == Entropy::Value {
+            return (self.entropy_n::<0>(r, lookahead, block).0, Vec::new());
+        }
+        match lookahead.div_ceil(block) {
+            0 | 1 => self.entropy_n::<2>(r, lookahead, block),
+            2 => self.entropy_n::<4>(r, lookahead, block),
+            3 => self.entropy_n::<6>(r, lookahead, block),
+            4 => self.entropy_n::<8>(r, lookahead, block),
+            5 => self.entropy_n::<10>(r, lookahead, block),
+            6 => self.entropy_n::<12>(r, lookahead, block),
+            7 => self.entropy_n::<14>(r, lookahead, block),
+            _ => self.entropy_n::<{ 2 * super::MAX_ENTROPY_BLOCKS }>(r, lookahead, block),
+        }
+    }
+
+    /// `E[H]` with `N >= 2 ceil(lookahead / block)` derivative slots (as the reference's
+    /// `expected_entropy_n`).
+    fn entropy_n<const N: usize>(
+        &self,
+        r: &Request<'_>,
+        lookahead: usize,
+        block: usize,
+    ) -> (f64, Vec<PathControl>) {
+        let ev = &self.reference;
+        let snap = r.snapshot;
+        let shape = ev.library.shape();
+        let modes: Vec<_> = ev.library.modes().collect();
+        let nm = modes.len();
+        // Joint weights and their CDF for the stratified true modes (in f64, as the reference).
+        let mut cdf = Vec::with_capacity(nm);
+        let mut acc = 0.0;
+        let mut off = 0;
+        for (i, &k) in shape.iter().enumerate() {
+            for j in off..off + k {
+                acc += snap.pi[i] * snap.w[j];
+                cdf.push(acc);
+            }
+            off += k;
+        }
+        let dt = ev.dt;
+        let r2 = ev.sensor_velocity_sd * ev.sensor_velocity_sd;
+        let mut gains = Vec::with_capacity(lookahead * nm);
+        let mut cov = snap.filters.clone();
+        for _ in 0..lookahead {
+            for (m, f) in modes.iter().zip(cov.iter_mut()) {
+                let g = m.filter_gain(f, dt, r2);
+                gains.push([
+                    (1.0 / g.s2) as f32,
+                    g.log_norm as f32,
+                    g.k0 as f32,
+                    g.k1 as f32,
+                ]);
+                (f.p00, f.p01, f.p11) = (g.p00, g.p01, g.p11);
+            }
+        }
+        let la = Lookahead {
+            shape: shape.clone(),
+            pi0: snap.pi.iter().map(|&x| x as f32).collect(),
+            w0: snap.w.iter().map(|&x| x as f32).collect(),
+            filters: snap.filters[..nm]
+                .iter()
+                .map(|f| [f.v as f32, f.vt as f32])
+                .collect(),
+            transition: modes
+                .iter()
+                .map(|m| {
+                    [
+                        (1.0 - m.speed_gain * dt) as f32,
+                        (m.speed_gain * dt) as f32,
+                        (m.pressure_gain * dt) as f32,
+                    ]
+                })
+                .collect(),
+            gains,
+            steps: lookahead,
+            block,
+        };
+        let p = self.prepare(r);
+        let samples = ev.params.entropy_samples;
+        let posterior: Vec<(f64, f64)> = (0..nm)
+            .map(|m| snap.target_posterior(&ev.library, m))
+            .collect();
+        let group = |g: usize| -> D8<N> {
+            let lanes = group_lanes(g * W, samples);
+            let mut truth = Truth {
+                kv: F8::zero(),
+                kp: F8::zero(),
+                sa: F8::zero(),
+                mean: F8::zero(),
+                sd: F8::zero(),
+            };
+            for l in 0..W {
+                let j = lanes.0[l] as usize;
+                let u = (j as f64 + 0.5) / samples as f64 * acc;
+                let m = cdf.iter().position(|&c| u < c).unwrap_or(nm - 1);
+                truth.kv.0[l] = modes[m].speed_gain as f32;
+                truth.kp.0[l] = modes[m].pressure_gain as f32;
+                truth.sa.0[l] = modes[m].accel_sd as f32;
+                truth.mean.0[l] = posterior[m].0 as f32;
+                truth.sd.0[l] = posterior[m].1 as f32;
+            }
+            dispatch::lookahead_entropy::<N>(self.isa, &self.model, &p, &la, &truth, lanes)
+        };
+        let groups = samples.div_ceil(W);
+        let per_group: Vec<D8<N>> = if super::rollout::parallel() && groups > 1 {
+            (0..groups).into_par_iter().map(group).collect()
+        } else {
+            (0..groups).map(group).collect()
+        };
+        // Summed in sample order, in f64.
+        let mut total = 0.0;
+        let mut dtotal = [0.0f64; N];
+        for (g, h) in per_group.iter().enumerate() {
+            for l in 0..W.min(samples - g * W) {
+                total += f64::from(h.v.0[l]);
+                for (d, hd) in dtotal.iter_mut().zip(&h.d) {
+                    *d += f64::from(hd.0[l]);
+                }
+            }
+        }
+        let n = samples as f64;
+        let mean = total / n;
+        if N == 0 {
+            return (mean, Vec::new());
+        }
+        let mut grad = vec![PathControl::default(); r.controls.len()];
+        for (t, g) in grad.iter_mut().enumerate().take(lookahead) {
+            let b = t / block;
+            let len = (lookahead - b * block).min(block) as f64;
+            *g = PathControl {
+                a_s: dtotal[2 * b] / n / len,
+                a_d: dtotal[2 * b + 1] / n / len,
+            };
+        }
+        (mean, grad)
+    }
+
+    /// Evaluates one request (the unit of work; results do not depend on batching).
+    pub fn evaluate_one(&self, r: &Request<'_>) -> Evaluation {
+        let mut ev = if r.cvar {
+            self.evaluate_cvar(r)
+        } else {
+            Evaluation {
+                mean: f64::NAN,
+                var: f64::NAN,
+                cvar: f64::NAN,
+                ..Evaluation::default()
+            }
+        };
+        if r.entropy.is_on() {
+            let (h, g) = self.expected_entropy(r);
+            ev.expected_entropy = h;
+            ev.entropy_grad = g;
+        } else {
+            ev.expected_entropy = f64::NAN;
+        }
+        ev
+    }
+}
+
+/// The lanes of the group of samples from `k0` (the last group padded with repeats of the last
+/// sample, whose results are dropped).
+fn group_lanes(k0: usize, samples: usize) -> U8 {
+    let mut lanes = U8::splat(0);
+    for (l, x) in lanes.0.iter_mut().enumerate() {
+        *x = (k0 + l).min(samples - 1) as u32;
+    }
+    lanes
+}
+
+impl Evaluator for FastEvaluator {
+    fn name(&self) -> &str {
+        "cpu"
+    }
+
+    fn evaluate(&self, requests: &[Request<'_>], out: &mut Vec<Evaluation>) {
+        out.clear();
+        requests
+            .par_iter()
+            .map(|r| self.evaluate_one(r))
+            .collect_into_vec(out);
+    }
+}
