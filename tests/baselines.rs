@@ -718,7 +718,7 @@ fn ap_mp_runs_the_same_episodes_on_wgpu() {
     for sc in [ScenarioKind::MERGE, ScenarioKind::INTERSECTION] {
         let scenario = Scenario::builtin(sc);
         let mut traces = Vec::new();
-        for backend in [&Backend::Cpu, &gpu] {
+        for backend in [&Backend::Reference, &gpu] {
             let mut p = PlannerKind::ApMp.build_on(&config, backend);
             let mut rec = TraceRecorder::default();
             let s = run_episode(&scenario, p.as_mut(), 0, 0, &mut [&mut rec]);

@@ -150,7 +150,7 @@ fn run(
     let mut tracer = TraceRecorder::default();
     let record = {
         let mut extra: Vec<&mut dyn Recorder> = vec![&mut tracer];
-        run_job(&job, &scenario, &config, &Backend::Cpu, &mut extra)
+        run_job(&job, &scenario, &config, &Backend::Reference, &mut extra)
     };
     let cols = tracer.trace.columns();
     let mut h = Fnv::new();

@@ -46,7 +46,7 @@ fn run(batch: usize, threads: usize, traces: bool) -> Vec<EpisodeRecord> {
     pool.install(|| {
         run_jobs(
             &jobs,
-            &Backend::Cpu,
+            &Backend::Reference,
             &RunOptions {
                 batch,
                 configs: vec![PlannerConfig::default()],
@@ -80,7 +80,7 @@ fn records_do_not_depend_on_batch_size_or_threads() {
                 j,
                 &Scenario::builtin(j.scenario),
                 &PlannerConfig::default(),
-                &Backend::Cpu,
+                &Backend::Reference,
                 &mut [],
             )
         })
@@ -122,7 +122,7 @@ fn the_batcher_batches_across_episodes() {
             point: 0,
         })
         .collect();
-    let batcher = Lockstep::new(Backend::Cpu);
+    let batcher = Lockstep::new(Backend::Reference);
     let backend = Backend::Lockstep(batcher.clone());
     let sc = Scenario::builtin(ScenarioKind::MERGE);
     // Four threads, one episode each, in lockstep through the same batcher.
@@ -177,7 +177,7 @@ fn each_job_runs_with_its_points_configuration() {
     let mut got: Vec<Option<EpisodeRecord>> = vec![None; jobs.len()];
     run_jobs(
         &jobs,
-        &Backend::Cpu,
+        &Backend::Reference,
         &RunOptions {
             batch: 4,
             configs: configs.clone(),
@@ -188,7 +188,13 @@ fn each_job_runs_with_its_points_configuration() {
     );
     let sc = Scenario::builtin(ScenarioKind::MERGE);
     for (j, r) in jobs.iter().zip(&got) {
-        let alone = run_job(j, &sc, &configs[j.point as usize], &Backend::Cpu, &mut []);
+        let alone = run_job(
+            j,
+            &sc,
+            &configs[j.point as usize],
+            &Backend::Reference,
+            &mut [],
+        );
         assert_eq!(
             alone.outcome_key(),
             r.as_ref().unwrap().outcome_key(),

@@ -230,24 +230,25 @@ fn time_batches(ev: &dyn Evaluator, requests: &[Request<'_>], repeats: u32) -> V
         .collect()
 }
 
-/// CPU evaluator throughput in sample-steps per second: a batch of one request per mode of the
-/// shipped library (S samples over N steps each, CVaR and its gradient), timed over `repeats`
-/// batches on `threads` threads (0: all cores). Returns (sample-steps per second, median batch
-/// seconds).
-pub fn evaluator(kind: ScenarioKind, threads: usize, repeats: u32) -> (f64, f64) {
-    let (ev, snap, plan) = mode_batch(kind);
-    let requests = mode_requests(&ev, &snap, &plan);
+/// A CPU evaluator's throughput in sample-steps per second (`backend`: [`Backend::Cpu`] or
+/// [`Backend::Reference`]): a batch of one request per mode of the shipped library (S samples
+/// over N steps each, CVaR and its gradient, the same keys every batch, as the planner's SCP
+/// iterations within a step), timed over `repeats` batches on `threads` threads (0: all
+/// cores). Returns (sample-steps per second, median batch seconds).
+pub fn evaluator(
+    kind: ScenarioKind,
+    backend: &Backend,
+    threads: usize,
+    repeats: u32,
+) -> Result<(f64, f64), BackendError> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
         .expect("a thread pool");
-    let mut times = pool.install(|| time_batches(&ev, &requests, repeats));
-    let median = quantile(&mut times, 0.5);
-    let sample_steps = (requests.len() * ev.params.samples * ev.params.horizon) as f64;
-    (sample_steps / median, median)
+    pool.install(|| evaluator_on(kind, backend, repeats))
 }
 
-/// [`evaluator`]'s batch on `backend` (the CPU on the current rayon pool, or the wgpu
+/// [`evaluator`]'s batch on `backend` (a CPU evaluator on the current rayon pool, or the wgpu
 /// adapter). Returns (sample-steps per second, median batch seconds), or why the backend could
 /// not make the evaluator.
 pub fn evaluator_on(
@@ -311,10 +312,36 @@ pub struct EvaluatorBenchOptions {
     /// Cells whose estimated time (warm-up and timed batches) on a backend exceeds this many
     /// seconds are skipped.
     pub budget_s: f64,
-    /// Measure the CPU rows (one thread and all threads).
+    /// Measure the fast CPU evaluator's rows (one thread and all threads).
     pub cpu: bool,
+    /// Measure the reference evaluator's rows (one thread and all threads).
+    pub reference: bool,
     /// Measure the wgpu rows (every adapter that computes).
     pub wgpu: bool,
+    /// Fresh draws (keys new to every batch), cached ones (the same keys every batch), or both.
+    pub draws: Vec<Draws>,
+}
+
+/// Whether a cell's batches draw new random numbers or repeat the same keys.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Draws {
+    /// Keys new to every batch: nothing can be reused (the planner's first evaluation of a
+    /// step).
+    Fresh,
+    /// The same keys every batch (the planner's later SCP iterations within a step): the
+    /// reference keeps the draws of its most recent keys (a few MiB) and reuses them; the fast
+    /// evaluator and the shaders draw again.
+    Cached,
+}
+
+impl Draws {
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Fresh => "fresh",
+            Self::Cached => "cached",
+        }
+    }
 }
 
 impl Default for EvaluatorBenchOptions {
@@ -325,7 +352,9 @@ impl Default for EvaluatorBenchOptions {
             repeats: 3,
             budget_s: 20.0,
             cpu: true,
+            reference: true,
             wgpu: true,
+            draws: vec![Draws::Fresh, Draws::Cached],
         }
     }
 }
@@ -333,7 +362,7 @@ impl Default for EvaluatorBenchOptions {
 /// One cell of `bench evaluator`: a backend (and device) at S samples and a batch size.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct EvaluatorBenchRow {
-    /// `cpu` or `wgpu`.
+    /// `cpu`, `reference` or `wgpu`.
     pub backend: String,
     /// `1 thread`, `2 threads`, or the adapter's name, type and API.
     pub device: String,
@@ -347,14 +376,17 @@ pub struct EvaluatorBenchRow {
     pub requests: usize,
     /// N, steps per rollout.
     pub horizon: usize,
+    /// `fresh` or `cached` ([`Draws`]).
+    pub draws: Draws,
     /// Timed batches (after one warm-up batch); 0 when skipped.
     pub batches: u32,
     /// `requests x samples x horizon` over the median batch time (None when skipped).
     pub sample_steps_per_second: Option<f64>,
     /// The median batch wall time in milliseconds (None when skipped).
     pub ms_per_batch: Option<f64>,
-    /// This row's sample-steps per second over the CPU's on all threads in the same cell.
-    pub ratio_vs_cpu_all_threads: Option<f64>,
+    /// This row's sample-steps per second over the reference's in the same cell, on as many
+    /// threads (the wgpu rows: over the reference on all threads).
+    pub ratio_vs_reference: Option<f64>,
     /// The time the cell was estimated to take (warm-up and timed batches), from the fastest
     /// rate measured so far on the same device (None for the first cell).
     pub estimated_s: Option<f64>,
@@ -372,6 +404,8 @@ pub struct EvaluatorBench {
     pub budget_s: f64,
     /// Threads of the all-threads CPU rows (rayon's global pool).
     pub cpu_threads: usize,
+    /// The fast CPU evaluator's instruction set (`avx2`, `sse2`, `neon` or `scalar`).
+    pub cpu_isa: String,
     /// Rows by device (CPU one thread, CPU all threads, then each adapter), then S, then
     /// requests.
     pub rows: Vec<EvaluatorBenchRow>,
@@ -455,6 +489,18 @@ impl Workload {
     /// calibration) and `batch` (so every batch draws its numbers, like the planner's first
     /// evaluation of a step, and no batch finds another's draws cached).
     fn requests(&self, count: usize, run: u64, batch: u32) -> Vec<Request<'_>> {
+        self.requests_keyed(count, run, batch)
+    }
+
+    /// [`Self::requests`] with the keys of `draws`: fresh per batch, or batch 0's every time.
+    fn requests_for(&self, count: usize, run: u64, batch: u32, draws: Draws) -> Vec<Request<'_>> {
+        match draws {
+            Draws::Fresh => self.requests_keyed(count, run, batch),
+            Draws::Cached => self.requests_keyed(count, run, 0),
+        }
+    }
+
+    fn requests_keyed(&self, count: usize, run: u64, batch: u32) -> Vec<Request<'_>> {
         let n = self.snapshots.len();
         (0..count)
             .map(|j| Request {
@@ -487,7 +533,8 @@ struct BenchDevice {
 }
 
 impl BenchDevice {
-    fn cpu(threads: usize) -> Self {
+    /// A CPU evaluator (`backend`: [`Backend::Cpu`] or [`Backend::Reference`]) on `threads`.
+    fn cpu(backend: Backend, threads: usize) -> Self {
         let device = if threads == 1 {
             "1 thread".to_string()
         } else {
@@ -501,7 +548,7 @@ impl BenchDevice {
             ),
         };
         Self {
-            backend: Backend::Cpu,
+            backend,
             device,
             threads: Some(threads),
             adapter: None,
@@ -521,7 +568,11 @@ impl BenchDevice {
                 let d = ctx.describe();
                 (Backend::Wgpu(ctx), d, None)
             }
-            Err(e) => (Backend::Cpu, fallback, Some(format!("backend `wgpu`: {e}"))),
+            Err(e) => (
+                Backend::Reference,
+                fallback,
+                Some(format!("backend `wgpu`: {e}")),
+            ),
         };
         Self {
             backend,
@@ -543,9 +594,10 @@ impl BenchDevice {
 
 /// `beliefsteer bench evaluator`: the evaluators' throughput side by side, in sample-steps per
 /// second (`requests x S x N` over the median wall time of `repeats` batches after one warm-up
-/// batch), for the CPU reference on one thread and on all threads and the wgpu evaluator on
-/// every adapter that computes, over every S in `options.samples` and every batch size in
-/// `options.requests`.
+/// batch), for the fast CPU evaluator and the reference, each on one thread and on all threads,
+/// and the wgpu evaluator on every adapter that computes, over fresh and cached draws
+/// ([`Draws`]), every S in `options.samples` and every batch size in `options.requests`, with
+/// each row's ratio to the reference in the same cell.
 ///
 /// Requests are CVaR requests (with the gradient, no entropy) of the merge, horizon 30, over
 /// the shipped mode library, with varied snapshots and plans (up to 1024 distinct ones, cycled
@@ -568,12 +620,20 @@ pub fn evaluator_table(
     counts.dedup();
     let cpu_threads = rayon::current_num_threads().max(1);
     let mut devices = Vec::new();
-    if options.cpu {
-        devices.push(BenchDevice::cpu(1));
-        if cpu_threads > 1 {
-            devices.push(BenchDevice::cpu(cpu_threads));
+    for (on, backend) in [
+        (options.cpu, Backend::Cpu),
+        (options.reference, Backend::Reference),
+    ] {
+        if on {
+            devices.push(BenchDevice::cpu(backend.clone(), 1));
+            if cpu_threads > 1 {
+                devices.push(BenchDevice::cpu(backend, cpu_threads));
+            }
         }
     }
+    let mut draws = options.draws.clone();
+    draws.sort_unstable();
+    draws.dedup();
     if options.wgpu {
         for r in beliefsteer::gpu::adapters().iter().filter(|r| r.compute) {
             devices.push(BenchDevice::wgpu(r));
@@ -591,19 +651,21 @@ pub fn evaluator_table(
         };
         CpuEvaluator::for_scenario(&scenario, params, library.clone(), 0.95)
     };
-    // Each device's cells, least work first.
-    let mut cells: Vec<(usize, usize)> = samples
-        .iter()
-        .flat_map(|&s| counts.iter().map(move |&r| (s, r)))
-        .collect();
-    cells.sort_by_key(|&(s, r)| (s.saturating_mul(r), s));
+    // Each device's cells, least work first (fresh draws before cached).
+    let mut cells: Vec<(Draws, usize, usize)> = Vec::new();
+    for &d in &draws {
+        for &s in &samples {
+            cells.extend(counts.iter().map(|&r| (d, s, r)));
+        }
+    }
+    cells.sort_by_key(|&(d, s, r)| (s.saturating_mul(r), s, d));
     let mut rows = Vec::new();
     // Every cell and calibration draws under its own seed.
     let mut run: u64 = 0;
     for (order, dev) in devices.iter().enumerate() {
         // The fastest rate measured on this device (sample-steps per second).
         let mut best: Option<f64> = None;
-        for &(s, count) in &cells {
+        for &(draws, s, count) in &cells {
             let work = (count * s * horizon) as f64;
             let mut row = EvaluatorBenchRow {
                 backend: dev.backend.name().into(),
@@ -613,15 +675,21 @@ pub fn evaluator_table(
                 samples: s,
                 requests: count,
                 horizon,
+                draws,
                 batches: 0,
                 sample_steps_per_second: None,
                 ms_per_batch: None,
-                ratio_vs_cpu_all_threads: None,
+                ratio_vs_reference: None,
                 estimated_s: None,
                 skipped: None,
             };
             if let Some(e) = &dev.error {
-                row.backend = if dev.adapter.is_some() { "wgpu" } else { "cpu" }.into();
+                row.backend = if dev.adapter.is_some() {
+                    "wgpu"
+                } else {
+                    dev.backend.name()
+                }
+                .into();
                 row.skipped = Some(e.clone());
                 progress(&row);
                 rows.push((order, row));
@@ -665,7 +733,7 @@ pub fn evaluator_table(
                 ev.evaluate(&workload.requests(count, run, 0), &mut out);
                 (1..=repeats)
                     .map(|b| {
-                        let reqs = workload.requests(count, run, b);
+                        let reqs = workload.requests_for(count, run, b, draws);
                         let t = Instant::now();
                         ev.evaluate(&reqs, &mut out);
                         let dt = t.elapsed().as_secs_f64();
@@ -684,19 +752,31 @@ pub fn evaluator_table(
             rows.push((order, row));
         }
     }
-    rows.sort_by_key(|(order, r)| (*order, r.samples, r.requests));
+    rows.sort_by_key(|(order, r)| (r.draws, *order, r.samples, r.requests));
     let mut rows: Vec<EvaluatorBenchRow> = rows.into_iter().map(|(_, r)| r).collect();
-    let reference: Vec<(usize, usize, f64)> = rows
+    // The reference's rate per (draws, threads, S, requests).
+    let reference: Vec<(Draws, usize, usize, usize, f64)> = rows
         .iter()
-        .filter(|r| r.backend == "cpu" && r.threads == Some(cpu_threads))
-        .filter_map(|r| Some((r.samples, r.requests, r.sample_steps_per_second?)))
+        .filter(|r| r.backend == "reference")
+        .filter_map(|r| {
+            Some((
+                r.draws,
+                r.threads?,
+                r.samples,
+                r.requests,
+                r.sample_steps_per_second?,
+            ))
+        })
         .collect();
     for r in &mut rows {
+        let threads = r.threads.unwrap_or(cpu_threads);
         let base = reference
             .iter()
-            .find(|(s, n, _)| *s == r.samples && *n == r.requests)
-            .map(|x| x.2);
-        r.ratio_vs_cpu_all_threads = match (r.sample_steps_per_second, base) {
+            .find(|(d, t, s, n, _)| {
+                *d == r.draws && *t == threads && *s == r.samples && *n == r.requests
+            })
+            .map(|x| x.4);
+        r.ratio_vs_reference = match (r.sample_steps_per_second, base) {
             (Some(x), Some(b)) if b > 0.0 => Some(x / b),
             _ => None,
         };
@@ -707,6 +787,7 @@ pub fn evaluator_table(
         repeats,
         budget_s: options.budget_s,
         cpu_threads,
+        cpu_isa: beliefsteer::risk::fast::Isa::detect().name().into(),
         rows,
     }
 }
@@ -715,8 +796,8 @@ impl EvaluatorBench {
     /// The table as Markdown (one row per device, S and batch size).
     pub fn to_markdown(&self) -> String {
         let mut t = String::from(
-            "| backend | device | S | requests | sample-steps/s | ms per batch | vs CPU all threads |\n\
-             |---|---|---:|---:|---:|---:|---:|\n",
+            "| draws | backend | device | S | requests | sample-steps/s | ms per batch | vs reference |\n\
+             |---|---|---|---:|---:|---:|---:|---:|\n",
         );
         for r in &self.rows {
             let (rate, ms, ratio) = match (&r.skipped, r.sample_steps_per_second) {
@@ -733,14 +814,18 @@ impl EvaluatorBench {
                     format!("{x:.3e}"),
                     r.ms_per_batch
                         .map_or("-".to_string(), |m| format!("{m:.2}")),
-                    r.ratio_vs_cpu_all_threads
+                    r.ratio_vs_reference
                         .map_or("-".to_string(), |q| format!("{q:.2}")),
                 ),
                 (None, None) => ("-".into(), "-".into(), "-".into()),
             };
             t.push_str(&format!(
-                "| {} | {} | {} | {} | {rate} | {ms} | {ratio} |\n",
-                r.backend, r.device, r.samples, r.requests
+                "| {} | {} | {} | {} | {} | {rate} | {ms} | {ratio} |\n",
+                r.draws.name(),
+                r.backend,
+                r.device,
+                r.samples,
+                r.requests
             ));
         }
         t

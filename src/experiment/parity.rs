@@ -826,7 +826,7 @@ pub fn same_episodes(
         .map(|t| (ScenarioKind::MERGE, t))
         .chain((0..intersection).map(|t| (ScenarioKind::INTERSECTION, t)));
     for (kind, trial) in trials {
-        let (oc, tc) = run(&Backend::Cpu, kind, trial);
+        let (oc, tc) = run(&Backend::Reference, kind, trial);
         let (og, tg) = run(backend, kind, trial);
         if oc != og {
             return Err(format!(

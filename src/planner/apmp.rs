@@ -296,7 +296,7 @@ impl ApMpPlanner {
         Self {
             params,
             library,
-            backend: Backend::Cpu,
+            backend: Backend::Reference,
             model: None,
             evaluator: None,
             setting: None,

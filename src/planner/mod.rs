@@ -244,12 +244,12 @@ impl PlannerKind {
     /// `[ap-ih]`, `[cc-mpc]` and `[ap-mp]` tables), evaluating on the CPU whatever the
     /// file's `backend` says (see [`PlannerKind::build_on`]).
     pub fn build_with(self, config: &PlannerConfig) -> Box<dyn Planner> {
-        self.build_on(config, &crate::backend::Backend::Cpu)
+        self.build_on(config, &crate::backend::Backend::Reference)
     }
 
     /// A fresh planner of this kind with the parameters of a planner file, evaluating on
     /// `backend` (resolved by the caller, from the file's `backend` key or a `--backend` flag,
-    /// with [`crate::backend::Backend::resolve`]). On [`crate::backend::Backend::Cpu`] this is
+    /// with [`crate::backend::Backend::resolve`]). On [`crate::backend::Backend::Reference`] this is
     /// exactly [`PlannerKind::build_with`]; planners that do not evaluate ignore the backend.
     pub fn build_on(
         self,

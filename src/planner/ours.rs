@@ -395,7 +395,7 @@ impl OursPlanner {
             params,
             slots: Slots::of(&library),
             library,
-            backend: Backend::Cpu,
+            backend: Backend::Reference,
             model: None,
             evaluator: None,
             setting: None,
@@ -1399,7 +1399,7 @@ mod tests {
         use crate::scenario::{Scenario, ScenarioKind};
         let sc = Scenario::builtin(ScenarioKind::MERGE);
         let p = OursPlanner::new("ours", OursParams::default(), ModeLibrary::builtin())
-            .with_backend(Backend::Cpu);
+            .with_backend(Backend::Reference);
         let mut planner = NoEvaluator(p);
         // A few steps from the episode's start, observed exactly.
         let world = crate::sim::World::new(&sc, &sc.initial_condition(0, 0));

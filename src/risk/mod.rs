@@ -345,7 +345,7 @@ impl CpuEvaluator {
 
 impl Evaluator for CpuEvaluator {
     fn name(&self) -> &str {
-        "cpu"
+        "reference"
     }
 
     fn evaluate(&self, requests: &[Request<'_>], out: &mut Vec<Evaluation>) {

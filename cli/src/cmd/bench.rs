@@ -105,10 +105,15 @@ pub struct BenchEvaluatorArgs {
     /// Timed batches per cell (the median is reported), after one warm-up batch.
     #[arg(long, default_value_t = 3)]
     repeats: u32,
-    /// Only the CPU rows (cpu) or only the wgpu rows (wgpu; no adapter is an error); every row
-    /// when omitted or auto.
+    /// Only the CPU rows (cpu: the fast evaluator's and the reference's, side by side), only
+    /// the reference's (reference) or only the wgpu rows (wgpu; no adapter is an error); every
+    /// row when omitted or auto.
     #[arg(long, value_parser = choice::<BackendChoice>(), value_name = "BACKEND")]
     backend: Option<BackendChoice>,
+    /// Fresh draws (keys new to every batch), cached draws (the same keys every batch, as the
+    /// planner's SCP iterations within a step), or both, comma-separated.
+    #[arg(long, value_delimiter = ',', value_parser = parse_draws, default_value = "fresh,cached", value_name = "DRAWS,...")]
+    draws: Vec<bench::Draws>,
     /// Skip any cell estimated to take longer than this (seconds, warm-up included) on its
     /// device.
     #[arg(long, default_value_t = 20.0, value_name = "SECONDS")]
@@ -261,12 +266,18 @@ fn planner(args: BenchPlannerArgs) -> anyhow::Result<()> {
         // One thread, and all of them where there are more.
         let all = rayon::current_num_threads();
         for threads in if all > 1 { vec![1, 0] } else { vec![1] } {
-            let (rate, secs) = bench::evaluator(scenario, threads, args.repeats);
             let n = if threads == 1 { 1 } else { all };
             let label = format!("{n} thread{}", if n == 1 { "" } else { "s" });
+            let (fast, fast_secs) =
+                bench::evaluator(scenario, &Backend::Cpu, threads, args.repeats)?;
+            let (reference, ref_secs) =
+                bench::evaluator(scenario, &Backend::Reference, threads, args.repeats)?;
             out!(
-                "CPU evaluator ({scenario}, {label}): {rate:.3e} sample-steps/s (median batch of 9 modes x 100 samples x 30 steps: {:.2} ms)",
-                1e3 * secs
+                "CPU evaluators ({scenario}, {label}; median batch of 9 modes x 100 samples x 30 steps, the same keys every batch): cpu ({}) {fast:.3e} sample-steps/s ({:.2} ms), reference {reference:.3e} ({:.2} ms): {:.2}x",
+                beliefsteer::risk::fast::Isa::detect().name(),
+                1e3 * fast_secs,
+                1e3 * ref_secs,
+                fast / reference
             );
         }
         if let Backend::Wgpu(ctx) = &shared {
@@ -314,10 +325,11 @@ fn evaluator(args: BenchEvaluatorArgs) -> anyhow::Result<()> {
         ))
         .into());
     }
-    let (cpu, wgpu) = match args.backend {
-        None | Some(BackendChoice::Auto) => (true, true),
-        Some(BackendChoice::Cpu) => (true, false),
-        Some(BackendChoice::Wgpu) => (false, true),
+    let (cpu, reference, wgpu) = match args.backend {
+        None | Some(BackendChoice::Auto) => (true, true, true),
+        Some(BackendChoice::Cpu) => (true, true, false),
+        Some(BackendChoice::Reference) => (false, true, false),
+        Some(BackendChoice::Wgpu) => (false, false, true),
     };
     if args.backend == Some(BackendChoice::Wgpu)
         && !beliefsteer::gpu::adapters().iter().any(|r| r.compute)
@@ -331,7 +343,9 @@ fn evaluator(args: BenchEvaluatorArgs) -> anyhow::Result<()> {
         repeats: args.repeats,
         budget_s: args.budget_s,
         cpu,
+        reference,
         wgpu,
+        draws: args.draws,
     };
     let bench = bench::evaluator_table(&options, &mut |r| {
         let what = match (&r.skipped, r.sample_steps_per_second, r.ms_per_batch) {
@@ -343,7 +357,8 @@ fn evaluator(args: BenchEvaluatorArgs) -> anyhow::Result<()> {
             _ => "-".into(),
         };
         err!(
-            "bench evaluator: {} {} · S {} · {} requests: {what}",
+            "bench evaluator: {} draws · {} {} · S {} · {} requests: {what}",
+            r.draws.name(),
             r.backend,
             r.device,
             r.samples,
@@ -355,11 +370,12 @@ fn evaluator(args: BenchEvaluatorArgs) -> anyhow::Result<()> {
         out!("{doc}");
     } else {
         out!(
-            "evaluator throughput ({} snapshots, horizon {}, median of {} batches after a warm-up; budget {} s per cell)",
+            "evaluator throughput ({} snapshots, horizon {}, median of {} batches after a warm-up; budget {} s per cell; the fast CPU evaluator on {})",
             bench.scenario,
             bench.horizon,
             bench.repeats,
-            bench.budget_s
+            bench.budget_s,
+            bench.cpu_isa
         );
         out!("");
         out!("{}", bench.to_markdown().trim_end());
@@ -449,4 +465,12 @@ fn episodes(args: BenchEpisodesArgs) -> anyhow::Result<()> {
         output::write_atomic(&path, format!("{doc:#}\n").as_bytes())?;
     }
     Ok(())
+}
+
+fn parse_draws(s: &str) -> Result<bench::Draws, String> {
+    match s {
+        "fresh" => Ok(bench::Draws::Fresh),
+        "cached" => Ok(bench::Draws::Cached),
+        _ => Err(format!("`{s}`: must be fresh or cached")),
+    }
 }

@@ -150,8 +150,8 @@ impl Model {
                 let ds = x[0] - sh;
                 let gap = (ds * ds + self.smoothing2).sqrt() - self.length;
                 let lane_center = 2.0 * line_d;
-                let w = ((x[2] - (lane_center - self.width)) * self.inv_cost_lateral_scale)
-                    .sigmoid();
+                let w =
+                    ((x[2] - (lane_center - self.width)) * self.inv_cost_lateral_scale).sigmoid();
                 (gap, w)
             }
             Geometry::Crossing {
@@ -254,7 +254,12 @@ fn rollout_step(
     if let Some(fb) = fb {
         let k = &fb.gains[t.min(fb.gains.len() - 1)];
         let mu = &fb.mean[t];
-        let e = [x[0].v - mu[0], x[1].v - mu[1], x[2].v - mu[2], x[3].v - mu[3]];
+        let e = [
+            x[0].v - mu[0],
+            x[1].v - mu[1],
+            x[2].v - mu[2],
+            x[3].v - mu[3],
+        ];
         let us = e[0] * k[0][0] + e[1] * k[0][1] + e[2] * k[0][2] + e[3] * k[0][3];
         let ud = e[0] * k[1][0] + e[1] * k[1][1] + e[2] * k[1][2] + e[3] * k[1][3];
         w = [w[0] + us * h, w[1] + us * dt, w[2] + ud * h, w[3] + ud * dt];
@@ -295,12 +300,7 @@ fn start<const N: usize>(p: &Prepared) -> [D8<N>; 4] {
 /// t = 0 only).
 #[inline(always)]
 fn rollout_normals(p: &Prepared, samples: U8, t: usize) -> [F8; 4] {
-    normals(
-        p.counter,
-        counter3(ROLLOUT, samples, t),
-        p.key,
-        t == 0,
-    )
+    normals(p.counter, counter3(ROLLOUT, samples, t), p.key, t == 0)
 }
 
 /// The costs of the samples in the lanes (forward rollouts).
@@ -366,14 +366,24 @@ pub(crate) fn gradient(
     let mut lam = [F8::zero(); 6];
     for t in (0..n).rev() {
         let (xa, sha, _) = states[t + 1];
-        let xd = [var6(xa[0], 0), var6(xa[1], 1), var6(xa[2], 2), var6(xa[3], 3)];
+        let xd = [
+            var6(xa[0], 0),
+            var6(xa[1], 1),
+            var6(xa[2], 2),
+            var6(xa[3], 3),
+        ];
         let c = m.step_cost(&xd, var6(sha, 4));
         for (l, d) in lam.iter_mut().zip(c.d) {
             *l = *l + d;
         }
         grad[t] = [lam[0] * h + lam[1] * dt, lam[2] * h + lam[3] * dt];
         let (xb, shb, vhb) = states[t];
-        let xd = [var6(xb[0], 0), var6(xb[1], 1), var6(xb[2], 2), var6(xb[3], 3)];
+        let xd = [
+            var6(xb[0], 0),
+            var6(xb[1], 1),
+            var6(xb[2], 2),
+            var6(xb[3], 3),
+        ];
         let phi = m.pressure(&xd, var6(shb, 4), var6(vhb, 5));
         // a = kv (v* - vh) + kp phi + e.
         let mut da = phi.d;

@@ -248,7 +248,9 @@ impl F8 {
         let bias = F8::select(tiny, F8::splat(-24.0), F8::zero());
         let b = xs.bits();
         // x = 2^e m with m in [1, 2), then m folded into [sqrt(1/2), sqrt(2)).
-        let m = lanes!(F8, f32, |i| f32::from_bits((b.0[i] & 0x007F_FFFF) | 0x3F80_0000));
+        let m = lanes!(F8, f32, |i| f32::from_bits(
+            (b.0[i] & 0x007F_FFFF) | 0x3F80_0000
+        ));
         let e = lanes!(F8, f32, |i| ((b.0[i] >> 23) & 0xFF) as i32 as f32 - 127.0);
         let big = m.gt(F8::splat(std::f32::consts::SQRT_2));
         let m = F8::select(big, m * 0.5, m);
@@ -293,10 +295,7 @@ impl F8 {
         let neg_c = lanes!(M8, u32, |i| mask(qi.0[i] == 1 || qi.0[i] == 2));
         let neg_s = lanes!(M8, u32, |i| mask(qi.0[i] >= 2));
         let (cc, ss) = (F8::select(odd, s, c), F8::select(odd, c, s));
-        (
-            F8::select(neg_c, -cc, cc),
-            F8::select(neg_s, -ss, ss),
-        )
+        (F8::select(neg_c, -cc, cc), F8::select(neg_s, -ss, ss))
     }
 
     /// The logistic function `1 / (1 + e^-x)`.
@@ -573,8 +572,21 @@ mod tests {
     fn exp_is_within_its_bound_and_its_ends_are_exact() {
         let (e, at) = worst(grid(-87.3, 88.3, 400_000), F8::exp, f64::exp, rel);
         assert!(e <= 2.5e-7, "exp: relative error {e:e} at {at}");
-        let y = F8([-88.0, -1e30, 89.0, f32::INFINITY, f32::NEG_INFINITY, 0.0, f32::NAN, 1.0]).exp();
-        assert_eq!(&y.0[..6], &[0.0, 0.0, f32::INFINITY, f32::INFINITY, 0.0, 1.0]);
+        let y = F8([
+            -88.0,
+            -1e30,
+            89.0,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            0.0,
+            f32::NAN,
+            1.0,
+        ])
+        .exp();
+        assert_eq!(
+            &y.0[..6],
+            &[0.0, 0.0, f32::INFINITY, f32::INFINITY, 0.0, 1.0]
+        );
         assert!(y.0[6].is_nan());
         assert!((y.0[7] - std::f32::consts::E).abs() <= f32::EPSILON * 3.0);
     }
@@ -626,11 +638,23 @@ mod tests {
     /// `u32 -> f32` rounds to nearest in every lane (the conversion the uniforms start from).
     #[test]
     fn uniforms_are_the_rounded_words() {
-        let words = U8([0, 1, 255, 1 << 31, u32::MAX - 127, u32::MAX - 128, u32::MAX, 12345]);
+        let words = U8([
+            0,
+            1,
+            255,
+            1 << 31,
+            u32::MAX - 127,
+            u32::MAX - 128,
+            u32::MAX,
+            12345,
+        ]);
         let u = words.u01();
         for (w, u) in words.0.iter().zip(u.0) {
             let want = ((f64::from(*w) + 0.5) / 4_294_967_296.0) as f32;
-            assert!((u - want).abs() <= want * f32::EPSILON, "{w}: {u} vs {want}");
+            assert!(
+                (u - want).abs() <= want * f32::EPSILON,
+                "{w}: {u} vs {want}"
+            );
             assert!(u > 0.0 && u <= 1.0);
         }
         let (hi, lo) = U8([0xFFFF_FFFF; W]).mul_hi_lo(0xD251_1F53);

@@ -194,10 +194,11 @@ impl FastEvaluator {
             sensor_velocity_sd: model.sensor_velocity_sd as f32,
             gamma: model.gamma as f32,
         };
-        let feedback_gains = model
-            .feedback
-            .as_ref()
-            .map(|g| g.iter().map(|k| k.map(|row| row.map(|x| x as f32))).collect());
+        let feedback_gains = model.feedback.as_ref().map(|g| {
+            g.iter()
+                .map(|k| k.map(|row| row.map(|x| x as f32)))
+                .collect()
+        });
         Self {
             reference: model,
             model: m,
