@@ -47,3 +47,105 @@ fn edge_cases_agree_with_the_reference() {
         parity::run_suites(&suites, &fast(Isa::detect()), &TOL, false),
     );
 }
+
+/// Every number of an evaluation, as bits.
+fn bits(evals: &[Evaluation]) -> Vec<u64> {
+    let mut out = Vec::new();
+    for e in evals {
+        out.extend([e.mean, e.var, e.cvar, e.expected_entropy].map(f64::to_bits));
+        for g in e.cvar_grad.iter().chain(&e.entropy_grad) {
+            out.extend([g.a_s.to_bits(), g.a_d.to_bits()]);
+        }
+    }
+    out
+}
+
+fn pool(threads: usize) -> rayon::ThreadPool {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .expect("a thread pool")
+}
+
+/// The random and edge suites give the same bits on every instruction set the processor has
+/// (AVX2 against the baseline's SSE2 here), on one thread and on four, in one batch, one
+/// request at a time and in reverse order.
+#[test]
+fn the_same_bits_on_every_instruction_set_thread_count_and_batch_split() {
+    let (one, four) = (pool(1), pool(4));
+    let isas = Isa::available();
+    if std::env::var("CI").is_ok_and(|v| v == "true") && cfg!(target_arch = "x86_64") {
+        // CI's machines have AVX2: the comparison must not silently be the baseline alone.
+        assert!(isas.contains(&Isa::Avx2), "no AVX2 on this CI machine");
+    }
+    let mut compared = 0;
+    for suite in parity::random_suites()
+        .into_iter()
+        .chain(parity::edge_suites())
+    {
+        let reqs = parity::requests(&suite.cases);
+        let mut want = Vec::new();
+        let base = FastEvaluator::with_isa(suite.reference.clone(), Isa::Baseline);
+        one.install(|| base.evaluate(&reqs, &mut want));
+        let want = bits(&want);
+        for &isa in &isas {
+            let ev = FastEvaluator::with_isa(suite.reference.clone(), isa);
+            assert_eq!(ev.isa(), isa);
+            let mut got = Vec::new();
+            four.install(|| ev.evaluate(&reqs, &mut got));
+            assert!(
+                bits(&got) == want,
+                "{} on {}: 4 threads",
+                suite.label,
+                isa.name()
+            );
+            let alone: Vec<Evaluation> = reqs
+                .iter()
+                .map(|r| {
+                    let mut o = Vec::new();
+                    ev.evaluate(std::slice::from_ref(r), &mut o);
+                    o.remove(0)
+                })
+                .collect();
+            assert!(
+                bits(&alone) == want,
+                "{} on {}: alone",
+                suite.label,
+                isa.name()
+            );
+            let rev: Vec<_> = reqs.iter().rev().copied().collect();
+            ev.evaluate(&rev, &mut got);
+            got.reverse();
+            assert!(
+                bits(&got) == want,
+                "{} on {}: reversed",
+                suite.label,
+                isa.name()
+            );
+            compared += reqs.len();
+        }
+    }
+    assert!(compared >= 300);
+}
+
+/// 100,000 requests in one batch.
+#[test]
+fn a_hundred_thousand_requests_in_one_batch() {
+    let m = report(
+        "100,000 requests",
+        parity::large_batch(&fast(Isa::detect()), &TOL),
+    );
+    assert_eq!(m.requests, 100_000);
+}
+
+/// `ours` on both CPU evaluators from the same seeds (10 merge, 4 intersection): the same
+/// outcomes, lengths and fallbacks, the ego's paths within the shaders' 5 cm up to the first
+/// decision taken differently (measured: within 3e-5 m before it; 6 of the 14 episodes take one,
+/// from step 9 to 52, after which the paths part by up to 0.5 m with the same outcome).
+#[test]
+fn ours_runs_the_same_episodes_on_both_cpu_evaluators() {
+    report(
+        "ours on cpu and reference",
+        parity::same_episodes(&Backend::Cpu, 10, 4, &TOL),
+    );
+}

@@ -102,8 +102,8 @@ fn a_hundred_thousand_requests_in_one_batch() {
 }
 
 /// `ours` on both backends from the same seeds (10 merge, 4 intersection): the same outcome,
-/// the same fallbacks, and the ego's path within 5 cm of the CPU run's at every step (the
-/// backends differ by f32 rounding; on lavapipe the paths agree to about a micrometre).
+/// length and fallbacks, and the ego's path within 5 cm of the reference's at every step up to
+/// the first decision that f32 rounding tipped the other way (at most half the episodes).
 #[test]
 fn ours_runs_the_same_episodes_on_both_backends() {
     let Some(ctx) = context("ours_runs_the_same_episodes_on_both_backends") else {

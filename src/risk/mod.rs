@@ -1,4 +1,6 @@
-//! Monte Carlo risk and information: the CPU reference evaluator.
+//! Monte Carlo risk and information: the CPU reference evaluator (`--backend reference`, f64:
+//! the specification, the ground truth of every parity test and the backend the determinism
+//! hashes are pinned on) and, in [`fast`], the same model in f32 SIMD lanes (`--backend cpu`).
 //!
 //! For a batch of [`Request`]s (an episode snapshot, a mode (i, k) and a candidate control
 //! sequence `u_0..u_{N-1}` over the 30-step horizon), the evaluator returns per request:

@@ -303,26 +303,39 @@ fn rollout_normals(p: &Prepared, samples: U8, t: usize) -> [F8; 4] {
     normals(p.counter, counter3(ROLLOUT, samples, t), p.key, t == 0)
 }
 
-/// The costs of the samples in the lanes (forward rollouts).
+/// The lanes' draws of the rollout stream over `z.len()` steps: the normals each step uses
+/// into `z`, and the target speed's normal (the fourth at t = 0) returned.
+#[inline(always)]
+pub(crate) fn draw(p: &Prepared, samples: U8, z: &mut [[F8; 3]]) -> F8 {
+    let mut target = F8::zero();
+    for (t, zt) in z.iter_mut().enumerate() {
+        let n = rollout_normals(p, samples, t);
+        if t == 0 {
+            target = n[3];
+        }
+        *zt = [n[0], n[1], n[2]];
+    }
+    target
+}
+
+/// The costs of the lanes' samples (forward rollouts) from their draws ([`draw`]).
 #[inline(always)]
 pub(crate) fn costs(
     m: &Model,
     p: &Prepared,
     r: &Response,
     fb: Option<&Feedback>,
-    samples: U8,
+    target: F8,
+    z: &[[F8; 3]],
 ) -> F8 {
     let mut x = start(p);
     let mut sh = D8::cst(p.sh0);
     let mut vh = D8::cst(p.vh0);
-    let mut vt = F8::zero();
+    let vt = target * r.target.1 + r.target.0;
     let mut j = F8::zero();
-    for (t, &u) in p.controls.iter().enumerate() {
-        let z = rollout_normals(p, samples, t);
-        if t == 0 {
-            vt = z[3] * r.target.1 + r.target.0;
-        }
-        let (xn, s1, v1, _) = rollout_step(m, r, fb, t, &x, sh, vh, u, &z, vt);
+    for (t, (&u, zt)) in p.controls.iter().zip(z).enumerate() {
+        let zt = [zt[0], zt[1], zt[2], F8::zero()];
+        let (xn, s1, v1, _) = rollout_step(m, r, fb, t, &x, sh, vh, u, &zt, vt);
         (x, sh, vh) = (xn, s1, v1);
         j = j + m.step_cost(&x, sh).v;
     }

@@ -16,6 +16,10 @@
 //!   likelihoods per intent rather than by the overall largest ([`kernel::update_lanes`]), which
 //!   keeps it exact in f32 where the reference falls back on logarithms.
 //!
+//! **Draws kept.** A request's rollout draws depend on its key and sizes only, and the planner
+//! evaluates each key once per SCP iteration within a step: the evaluator keeps the f32 normals
+//! of its most recent keys in lane order (about 4 MiB), as the reference keeps its f64 ones.
+//!
 //! A request whose belief has fewer filters than the library has modes (before the first
 //! observation, or a caller without a belief) has its `E[H]` computed by the reference: its
 //! lookahead carries likelihoods from sample to sample, in order, which no lane grouping keeps.
@@ -36,7 +40,7 @@
 pub mod kernel;
 pub mod lanes;
 
-use super::{CpuEvaluator, Entropy, Evaluation, Evaluator, Request};
+use super::{CpuEvaluator, Entropy, Evaluation, Evaluator, Request, RequestKey};
 use crate::belief::modes::Interaction;
 use crate::vehicle::PathControl;
 use kernel::{Feedback, Geometry, Lookahead, Model, Prepared, Response, Truth};
@@ -118,7 +122,15 @@ mod dispatch {
         };
     }
 
-    entry!(costs(m: &Model, p: &Prepared, r: &Response, fb: Option<&Feedback>, samples: U8) -> F8);
+    entry!(draw(p: &Prepared, samples: U8, z: &mut [[F8; 3]]) -> F8);
+    entry!(costs(
+        m: &Model,
+        p: &Prepared,
+        r: &Response,
+        fb: Option<&Feedback>,
+        target: F8,
+        z: &[[F8; 3]]
+    ) -> F8);
     entry!(gradient(
         m: &Model,
         p: &Prepared,
@@ -276,12 +288,29 @@ impl FastEvaluator {
     }
 
     /// Every sample's cost, in sample order.
-    fn costs(&self, p: &Prepared, resp: &Response, fb: Option<&Feedback>) -> Vec<f64> {
+    fn costs(
+        &self,
+        r: &Request<'_>,
+        p: &Prepared,
+        resp: &Response,
+        fb: Option<&Feedback>,
+    ) -> Vec<f64> {
         let samples = self.reference.params.samples;
+        let steps = p.controls.len();
+        let table = lane_table(self.isa, r, p, samples);
         let mut costs = vec![0.0; samples];
         let group = |(g, out): (usize, &mut [f64])| {
-            let lanes = group_lanes(g * W, samples);
-            let c = dispatch::costs(self.isa, &self.model, p, resp, fb, lanes);
+            let c = match &table {
+                Some(t) => {
+                    let (target, z) = t.group(g);
+                    dispatch::costs(self.isa, &self.model, p, resp, fb, target, z)
+                }
+                None => {
+                    let mut z = vec![[F8::zero(); 3]; steps];
+                    let target = dispatch::draw(self.isa, p, group_lanes(g * W, samples), &mut z);
+                    dispatch::costs(self.isa, &self.model, p, resp, fb, target, &z)
+                }
+            };
             for (o, &c) in out.iter_mut().zip(&c.0) {
                 *o = f64::from(c);
             }
@@ -298,7 +327,7 @@ impl FastEvaluator {
         let p = self.prepare(r);
         let resp = self.response(r);
         let fb = self.feedback(r);
-        let costs = self.costs(&p, &resp, fb.as_ref());
+        let costs = self.costs(r, &p, &resp, fb.as_ref());
         let s_count = costs.len();
         let m = super::tail_size(self.reference.params.alpha, s_count);
         let worst = super::rollout::worst_indices(&costs, m);
@@ -497,6 +526,125 @@ impl FastEvaluator {
         }
         ev
     }
+}
+
+/// A request's rollout draws in lane groups (as the reference's noise table, in f32 and by
+/// groups of [`W`] samples): per group, the target speeds' normals and per step the three
+/// normals each step uses. The draws depend on the request's key and sizes only, so one table
+/// serves every request with the same key: the planner evaluates each mode's request once per
+/// SCP iteration within a step, with the same key.
+struct LaneTable {
+    /// The instruction set that drew it (the same bits on every one; kept apart so that a
+    /// test comparing instruction sets compares their draws too).
+    isa: Isa,
+    key: RequestKey,
+    samples: usize,
+    steps: usize,
+    target: Vec<F8>,
+    /// Per (group, t), group-major.
+    z: Vec<[F8; 3]>,
+}
+
+impl LaneTable {
+    fn build(isa: Isa, p: &Prepared, key: RequestKey, samples: usize) -> Self {
+        let steps = p.controls.len();
+        let groups = samples.div_ceil(W);
+        let mut target = vec![F8::zero(); groups];
+        let mut z = vec![[F8::zero(); 3]; groups * steps.max(1)];
+        let draw = |(g, (tg, zg)): (usize, (&mut F8, &mut [[F8; 3]]))| {
+            *tg = dispatch::draw(isa, p, group_lanes(g * W, samples), &mut zg[..steps]);
+        };
+        let chunk = steps.max(1);
+        if super::rollout::parallel() && groups > 4 {
+            target
+                .par_iter_mut()
+                .zip(z.par_chunks_mut(chunk))
+                .enumerate()
+                .for_each(draw);
+        } else {
+            target
+                .iter_mut()
+                .zip(z.chunks_mut(chunk))
+                .enumerate()
+                .for_each(draw);
+        }
+        Self {
+            isa,
+            key,
+            samples,
+            steps,
+            target,
+            z,
+        }
+    }
+
+    fn matches(&self, isa: Isa, key: &RequestKey, samples: usize, steps: usize) -> bool {
+        self.isa == isa && self.key == *key && self.samples == samples && self.steps == steps
+    }
+
+    fn size(&self) -> usize {
+        lane_table_size(self.samples, self.steps)
+    }
+
+    fn group(&self, g: usize) -> (F8, &[[F8; 3]]) {
+        let n = self.steps.max(1);
+        (self.target[g], &self.z[g * n..g * n + self.steps])
+    }
+}
+
+/// A table's size in the cache's budget, in lane vectors (32 bytes each).
+fn lane_table_size(samples: usize, steps: usize) -> usize {
+    samples
+        .div_ceil(W)
+        .saturating_mul(steps.max(1).saturating_mul(3).saturating_add(1))
+        .saturating_add(1)
+}
+
+/// What the lane-table cache may hold (in lane vectors: 4 MiB) and the largest table it takes
+/// (larger requests draw each group as it is rolled out).
+const LANE_CACHE_BUDGET: usize = 1 << 17;
+const LANE_CACHE_MAX_TABLE: usize = LANE_CACHE_BUDGET / 4;
+
+/// The most recently used lane tables, newest last. A table is a pure function of its key and
+/// sizes, so sharing it between evaluators, threads and batches cannot change a result.
+static LANE_CACHE: std::sync::Mutex<Vec<std::sync::Arc<LaneTable>>> =
+    std::sync::Mutex::new(Vec::new());
+
+/// The cached (or a newly built and cached) table of a request's draws, or `None` when the
+/// request is too large to cache.
+fn lane_table(
+    isa: Isa,
+    r: &Request<'_>,
+    p: &Prepared,
+    samples: usize,
+) -> Option<std::sync::Arc<LaneTable>> {
+    let steps = p.controls.len();
+    if lane_table_size(samples, steps) > LANE_CACHE_MAX_TABLE {
+        return None;
+    }
+    let lock = || LANE_CACHE.lock().unwrap_or_else(|e| e.into_inner());
+    {
+        let mut cache = lock();
+        if let Some(i) = cache
+            .iter()
+            .position(|t| t.matches(isa, &r.key, samples, steps))
+        {
+            let t = cache.remove(i);
+            cache.push(t.clone());
+            return Some(t);
+        }
+    }
+    // Built outside the lock (a table another thread built meanwhile holds the same numbers).
+    let table = std::sync::Arc::new(LaneTable::build(isa, p, r.key, samples));
+    let mut cache = lock();
+    if !cache.iter().any(|t| t.matches(isa, &r.key, samples, steps)) {
+        cache.push(table.clone());
+        let mut total: usize = cache.iter().map(|t| t.size()).sum();
+        while total > LANE_CACHE_BUDGET {
+            total -= cache.remove(0).size();
+        }
+    }
+    Some(table)
 }
 
 /// The lanes of the group of samples from `k0` (the last group padded with repeats of the last
