@@ -98,7 +98,7 @@ fn records_do_not_depend_on_batch_size_or_threads() {
     // The records carry what the tables need.
     let ours = &alone[0];
     assert_eq!(ours.planner, "ours");
-    assert_eq!(ours.backend, "cpu");
+    assert_eq!(ours.backend, "reference");
     assert_eq!(
         ours.belief_intents,
         ["aggressive", "neutral", "cooperative"]

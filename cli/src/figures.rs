@@ -94,8 +94,10 @@ fn rerun(
         &mut [&mut rec],
     );
     if let Some(r) = recorded {
-        // On the CPU an episode repeats bit for bit; wgpu's f32 evaluator may drift.
-        if r.outcome_key() != record.outcome_key() && r.backend == "cpu" {
+        // On either CPU evaluator an episode repeats bit for bit; wgpu's may drift.
+        if r.outcome_key() != record.outcome_key()
+            && (r.backend == "cpu" || r.backend == "reference")
+        {
             eprintln!(
                 "warning: {} {} trial {trial} re-ran differently from its record \
                  (recorded {}, re-run {})",
