@@ -690,9 +690,29 @@ fn bench_evaluator_reports_sample_steps_per_second() {
     );
     let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let rows = doc["rows"].as_array().unwrap();
-    assert!(!rows.is_empty());
+    // `--backend cpu`: the fast evaluator's rows and the reference's, fresh and cached draws.
+    let mut kinds: Vec<(&str, &str)> = rows
+        .iter()
+        .map(|r| (r["backend"].as_str().unwrap(), r["draws"].as_str().unwrap()))
+        .collect();
+    kinds.sort_unstable();
+    kinds.dedup();
+    assert_eq!(
+        kinds,
+        [
+            ("cpu", "cached"),
+            ("cpu", "fresh"),
+            ("reference", "cached"),
+            ("reference", "fresh")
+        ]
+    );
     for r in rows {
-        assert_eq!(r["backend"], "cpu");
+        let ratio = r["ratio_vs_reference"].as_f64().unwrap();
+        if r["backend"] == "reference" {
+            assert_eq!(ratio, 1.0, "{r}");
+        } else {
+            assert!(ratio > 0.0 && ratio.is_finite(), "{r}");
+        }
         assert_eq!(
             (r["samples"].as_u64(), r["requests"].as_u64()),
             (Some(100), Some(9))

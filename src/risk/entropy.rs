@@ -258,17 +258,7 @@ fn expected_entropy_n<const N: usize>(
     let nm = ev.library.num_modes();
     let modes: Vec<_> = ev.library.modes().collect();
     let snap = r.snapshot;
-    // Joint weights omega_ik = pi_i w_ik and their CDF for the stratified true modes.
-    let mut cdf = Vec::with_capacity(nm);
-    let mut acc = 0.0;
-    let mut off = 0;
-    for (i, &k) in shape.iter().enumerate() {
-        for j in off..off + k {
-            acc += snap.pi[i] * snap.w[j];
-            cdf.push(acc);
-        }
-        off += k;
-    }
+    let strata = Strata::of(snap, &shape);
     let key = key_from_seed(r.key.seed);
     let dt = ev.dt;
     let h = 0.5 * dt * dt;
@@ -296,8 +286,7 @@ fn expected_entropy_n<const N: usize>(
     };
     // The final entropy of lookahead sample j (`logl` is scratch).
     let sample = |j: usize, logl: &mut Vec<Dual<N>>| -> Dual<N> {
-        let u = (j as f64 + 0.5) / samples as f64 * acc;
-        let truth = cdf.iter().position(|&c| u < c).unwrap_or(nm - 1);
+        let truth = strata.mode(j, samples);
         let mode = modes[truth];
         let mut pi = pi0.clone();
         let mut w = w0.clone();
@@ -381,14 +370,62 @@ fn expected_entropy_n<const N: usize>(
     if N == 0 {
         return (mean.v, Vec::new());
     }
-    let mut grad = vec![PathControl::default(); r.controls.len()];
+    (
+        mean.v,
+        spread_gradient(&mean.d, r.controls.len(), lookahead, block),
+    )
+}
+
+/// The lookahead's stratified true modes: the CDF of the joint weights `omega_ik = pi_i w_ik`
+/// (intent-major) of a snapshot.
+pub(crate) struct Strata {
+    cdf: Vec<f64>,
+}
+
+impl Strata {
+    pub(crate) fn of(snap: &super::Snapshot, shape: &[usize]) -> Self {
+        let mut cdf = Vec::with_capacity(snap.w.len());
+        let mut acc = 0.0;
+        let mut off = 0;
+        for (i, &k) in shape.iter().enumerate() {
+            for j in off..off + k {
+                acc += snap.pi[i] * snap.w[j];
+                cdf.push(acc);
+            }
+            off += k;
+        }
+        Self { cdf }
+    }
+
+    /// The true mode of lookahead sample `j` of `samples`: the inverse CDF at `(j + 1/2) /
+    /// samples` of the total weight.
+    pub(crate) fn mode(&self, j: usize, samples: usize) -> usize {
+        let total = self.cdf.last().copied().unwrap_or(0.0);
+        let u = (j as f64 + 0.5) / samples as f64 * total;
+        self.cdf
+            .iter()
+            .position(|&c| u < c)
+            .unwrap_or(self.cdf.len().saturating_sub(1))
+    }
+}
+
+/// The per-control gradient of `E[H]` from its block derivatives `d` (`d[2b]`, `d[2b + 1]`:
+/// a_s and a_d of block b of `block` steps), spread evenly over each block's controls within
+/// the lookahead (zero beyond), over `n` controls.
+pub(crate) fn spread_gradient(
+    d: &[f64],
+    n: usize,
+    lookahead: usize,
+    block: usize,
+) -> Vec<PathControl> {
+    let mut grad = vec![PathControl::default(); n];
     for (t, g) in grad.iter_mut().enumerate().take(lookahead) {
         let b = t / block;
         let len = (lookahead - b * block).min(block) as f64;
         *g = PathControl {
-            a_s: mean.d[2 * b] / len,
-            a_d: mean.d[2 * b + 1] / len,
+            a_s: d[2 * b] / len,
+            a_d: d[2 * b + 1] / len,
         };
     }
-    (mean.v, grad)
+    grad
 }

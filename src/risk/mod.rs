@@ -206,6 +206,32 @@ impl RiskParams {
     }
 }
 
+/// A request's evaluation from its parts as asked for: `cvar` (CVaR, VaR, the mean and the
+/// gradient; NaN and empty when not asked for) and `entropy` (`E[H]` and its gradient; NaN and
+/// empty when off).
+pub(crate) fn assemble(
+    r: &Request<'_>,
+    cvar: impl FnOnce() -> Evaluation,
+    entropy: impl FnOnce() -> (f64, Vec<PathControl>),
+) -> Evaluation {
+    let mut ev = if r.cvar {
+        cvar()
+    } else {
+        Evaluation {
+            mean: f64::NAN,
+            var: f64::NAN,
+            cvar: f64::NAN,
+            ..Evaluation::default()
+        }
+    };
+    if r.entropy.is_on() {
+        (ev.expected_entropy, ev.entropy_grad) = entropy();
+    } else {
+        ev.expected_entropy = f64::NAN;
+    }
+    ev
+}
+
 /// `m = max(1, ceil(alpha S))`, with products that are integral up to rounding treated as
 /// integral (0.07 * 100 is 7.000000000000001 in binary floating point; m is 7).
 pub fn tail_size(alpha: f64, samples: usize) -> usize {
@@ -324,24 +350,11 @@ impl CpuEvaluator {
 
     /// Evaluates one request (the unit of work; results do not depend on batching).
     pub fn evaluate_one(&self, r: &Request<'_>) -> Evaluation {
-        let mut ev = if r.cvar {
-            rollout::evaluate_cvar(self, r)
-        } else {
-            Evaluation {
-                mean: f64::NAN,
-                var: f64::NAN,
-                cvar: f64::NAN,
-                ..Evaluation::default()
-            }
-        };
-        if r.entropy.is_on() {
-            let (h, g) = entropy::expected_entropy(self, r);
-            ev.expected_entropy = h;
-            ev.entropy_grad = g;
-        } else {
-            ev.expected_entropy = f64::NAN;
-        }
-        ev
+        assemble(
+            r,
+            || rollout::evaluate_cvar(self, r),
+            || entropy::expected_entropy(self, r),
+        )
     }
 }
 

@@ -709,11 +709,13 @@ pub(crate) fn evaluate_cvar(ev: &CpuEvaluator, r: &Request<'_>) -> Evaluation {
     let s_count = ev.params.samples;
     let noise = RolloutNoise::of(r, s_count);
     let costs = all_costs(ev, r, mode, &noise, s_count);
-    let m = super::tail_size(ev.params.alpha, s_count);
-    let worst = worst_indices(&costs, m);
-    let mean = costs.iter().sum::<f64>() / s_count as f64;
-    let cvar = worst.iter().map(|&k| costs[k]).sum::<f64>() / m as f64;
-    let var = costs[worst[m - 1]];
+    let Tail {
+        worst,
+        mean,
+        cvar,
+        var,
+    } = Tail::of(&costs, ev.params.alpha);
+    let m = worst.len();
     let n = r.controls.len();
     let mut grad = vec![PathControl::default(); n];
     let mut g = vec![PathControl::default(); n];
@@ -748,6 +750,28 @@ pub fn sample_costs(ev: &CpuEvaluator, r: &Request<'_>) -> Vec<f64> {
         .expect("request mode index within the library");
     let noise = RolloutNoise::of(r, ev.params.samples);
     all_costs(ev, r, mode, &noise, ev.params.samples)
+}
+
+/// The tail of a request's sample costs: the `m = max(1, ceil(alpha S))` largest, largest
+/// first (ties to the lower index), and the mean, CVaR and VaR, summed in sample order.
+pub(crate) struct Tail {
+    pub worst: Vec<usize>,
+    pub mean: f64,
+    pub cvar: f64,
+    pub var: f64,
+}
+
+impl Tail {
+    pub(crate) fn of(costs: &[f64], alpha: f64) -> Self {
+        let m = super::tail_size(alpha, costs.len());
+        let worst = worst_indices(costs, m);
+        Self {
+            mean: costs.iter().sum::<f64>() / costs.len() as f64,
+            cvar: worst.iter().map(|&k| costs[k]).sum::<f64>() / m as f64,
+            var: costs[worst[m - 1]],
+            worst,
+        }
+    }
 }
 
 /// Indices of the `m` largest costs, largest first, ties broken by the lower index.

@@ -25,14 +25,16 @@ pub enum BenchCommand {
     /// and the peak memory.
     World(BenchWorldArgs),
     /// Planner time per MPC step on one core (median, 95th percentile, and for `ours` the split
-    /// between evaluation and QP solving), and the CPU evaluator's throughput.
+    /// between evaluation and QP solving), and both CPU evaluators' throughput side by side.
     Planner(BenchPlannerArgs),
     /// The evaluators side by side in sample-steps per second (requests x S x 30 steps over the
-    /// median batch time, after a warm-up batch): the CPU on one thread and on all threads, and
-    /// wgpu on every adapter that computes, over S and batch sizes.
+    /// median batch time, after a warm-up batch): the fast CPU evaluator and the f64 reference,
+    /// each on one thread and on all threads, and wgpu on every adapter that computes, over
+    /// fresh and cached draws, S and batch sizes, each row with its ratio to the reference.
     ///
     /// Requests: CVaR and its gradient (no entropy) at varied merge snapshots, keys distinct per
-    /// request and fresh per batch. On each device the cells run from the least work up; a cell
+    /// request and, with fresh draws, per batch (cached: the same keys every batch, as the
+    /// planner's SCP iterations within a step). On each device the cells run from the least work up; a cell
     /// whose estimated time (from the fastest rate measured so far on that device) exceeds
     /// --budget-s is skipped and reported as over budget. Progress goes to standard error, the
     /// table (Markdown, or JSON with --json) to standard output.

@@ -328,12 +328,13 @@ impl FastEvaluator {
         let resp = self.response(r);
         let fb = self.feedback(r);
         let costs = self.costs(r, &p, &resp, fb.as_ref());
-        let s_count = costs.len();
-        let m = super::tail_size(self.reference.params.alpha, s_count);
-        let worst = super::rollout::worst_indices(&costs, m);
-        let mean = costs.iter().sum::<f64>() / s_count as f64;
-        let cvar = worst.iter().map(|&k| costs[k]).sum::<f64>() / m as f64;
-        let var = costs[worst[m - 1]];
+        let super::rollout::Tail {
+            worst,
+            mean,
+            cvar,
+            var,
+        } = super::rollout::Tail::of(&costs, self.reference.params.alpha);
+        let m = worst.len();
         let n = r.controls.len();
         let mut grad = vec![PathControl::default(); n];
         let mut g = Vec::new();
@@ -396,17 +397,7 @@ impl FastEvaluator {
         let shape = ev.library.shape();
         let modes: Vec<_> = ev.library.modes().collect();
         let nm = modes.len();
-        // Joint weights and their CDF for the stratified true modes (in f64, as the reference).
-        let mut cdf = Vec::with_capacity(nm);
-        let mut acc = 0.0;
-        let mut off = 0;
-        for (i, &k) in shape.iter().enumerate() {
-            for j in off..off + k {
-                acc += snap.pi[i] * snap.w[j];
-                cdf.push(acc);
-            }
-            off += k;
-        }
+        let strata = super::entropy::Strata::of(snap, &shape);
         let dt = ev.dt;
         let r2 = ev.sensor_velocity_sd * ev.sensor_velocity_sd;
         let mut gains = Vec::with_capacity(lookahead * nm);
@@ -460,9 +451,7 @@ impl FastEvaluator {
                 sd: F8::zero(),
             };
             for l in 0..W {
-                let j = lanes.0[l] as usize;
-                let u = (j as f64 + 0.5) / samples as f64 * acc;
-                let m = cdf.iter().position(|&c| u < c).unwrap_or(nm - 1);
+                let m = strata.mode(lanes.0[l] as usize, samples);
                 truth.kv.0[l] = modes[m].speed_gain as f32;
                 truth.kp.0[l] = modes[m].pressure_gain as f32;
                 truth.sa.0[l] = modes[m].accel_sd as f32;
@@ -489,42 +478,19 @@ impl FastEvaluator {
             }
         }
         let n = samples as f64;
-        let mean = total / n;
         if N == 0 {
-            return (mean, Vec::new());
+            return (total / n, Vec::new());
         }
-        let mut grad = vec![PathControl::default(); r.controls.len()];
-        for (t, g) in grad.iter_mut().enumerate().take(lookahead) {
-            let b = t / block;
-            let len = (lookahead - b * block).min(block) as f64;
-            *g = PathControl {
-                a_s: dtotal[2 * b] / n / len,
-                a_d: dtotal[2 * b + 1] / n / len,
-            };
-        }
-        (mean, grad)
+        let d = dtotal.map(|x| x / n);
+        (
+            total / n,
+            super::entropy::spread_gradient(&d, r.controls.len(), lookahead, block),
+        )
     }
 
     /// Evaluates one request (the unit of work; results do not depend on batching).
     pub fn evaluate_one(&self, r: &Request<'_>) -> Evaluation {
-        let mut ev = if r.cvar {
-            self.evaluate_cvar(r)
-        } else {
-            Evaluation {
-                mean: f64::NAN,
-                var: f64::NAN,
-                cvar: f64::NAN,
-                ..Evaluation::default()
-            }
-        };
-        if r.entropy.is_on() {
-            let (h, g) = self.expected_entropy(r);
-            ev.expected_entropy = h;
-            ev.entropy_grad = g;
-        } else {
-            ev.expected_entropy = f64::NAN;
-        }
-        ev
+        super::assemble(r, || self.evaluate_cvar(r), || self.expected_entropy(r))
     }
 }
 
