@@ -297,6 +297,11 @@ pub fn random_cases(
         .collect()
 }
 
+/// `error <= bound`, false for a NaN error (so that a NaN anywhere fails a check).
+fn within(error: f64, bound: f64) -> bool {
+    error <= bound
+}
+
 fn close(a: f64, b: f64, rtol: f64, atol: f64) -> bool {
     (a - b).abs() <= atol + rtol * b.abs().max(a.abs())
 }
@@ -372,8 +377,7 @@ pub fn compare(
                 ));
             }
             let (d, n) = grad_error(&g.cvar_grad, &w.cvar_grad);
-            // Written so that a NaN anywhere fails.
-            if !(d <= tol.cvar_grad_rel * n + tol.cvar_grad_abs) {
+            if !within(d, tol.cvar_grad_rel * n + tol.cvar_grad_abs) {
                 // Only a tail that f32 cannot tell apart may differ.
                 let mut costs = sample_costs(reference, r);
                 costs.sort_by(|a, b| b.total_cmp(a));
@@ -410,7 +414,7 @@ pub fn compare(
                     }
                 } else {
                     let (d, n) = grad_error(&g.entropy_grad, &w.entropy_grad);
-                    if !(d <= tol.entropy_grad_rel * n + tol.entropy_grad_abs)
+                    if !within(d, tol.entropy_grad_rel * n + tol.entropy_grad_abs)
                         || g.entropy_grad.len() != w.entropy_grad.len()
                     {
                         return Err(format!("{at}: E[H] gradient off by {d:.3e} (norm {n:.3e})"));
@@ -685,7 +689,7 @@ pub fn draws(ctx: &GpuContext, tol: &Tolerances) -> Result<Measured, String> {
             let (cc, d) = box_muller(u01(want[2]), u01(want[3]));
             for (x, y) in [a, b, cc, d].iter().zip(g) {
                 let e = (x - f64::from(*y)).abs();
-                if !(e < tol.normal) {
+                if !within(e, tol.normal) {
                     return Err(format!("counter {c:?} key {key:?}: normal {y} vs {x}"));
                 }
                 out.worst_normal = out.worst_normal.max(e);
@@ -821,7 +825,7 @@ pub fn large_batch(candidate: &MakeCandidate<'_>, tol: &Tolerances) -> Result<Me
             .worst_value
             .max((g.cvar - w.cvar).abs() / (tol.value_abs + w.cvar.abs()));
         let (d, nrm) = grad_error(&g.cvar_grad, &w.cvar_grad);
-        if !(d <= tol.cvar_grad_rel * nrm + tol.cvar_grad_abs) {
+        if !within(d, tol.cvar_grad_rel * nrm + tol.cvar_grad_abs) {
             return Err(format!(
                 "request {i}: gradient off by {d:.3e} (norm {nrm:.3e})"
             ));
@@ -881,7 +885,7 @@ pub fn same_episodes(
             let d = (a.ego.x - b.ego.x).hypot(a.ego.y - b.ego.y);
             if !parted {
                 out.worst_path = out.worst_path.max(d);
-                if !(d < tol.path) {
+                if !within(d, tol.path) {
                     return Err(format!(
                         "{kind} trial {trial} step {}: the egos {d} m apart, every decision the same",
                         a.step

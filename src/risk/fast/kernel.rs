@@ -3,7 +3,7 @@
 //! can be, in f32.
 //!
 //! Every function here is `#[inline(always)]`, so that the entry points of
-//! [`super::dispatch`], compiled once for the target's baseline and once with AVX2 enabled,
+//! `fast::dispatch`, compiled once for the target's baseline and once with AVX2 enabled,
 //! each get their own copy of the whole kernel in their instruction set.
 
 use super::lanes::{D8, F8, M8, U8, W};
@@ -571,6 +571,7 @@ impl<const N: usize> UpdateScratch<N> {
 /// same numbers up to rounding wherever the reference's are normal floats.) An intent with no
 /// likelihood keeps its w (and gets pi = 0); a lane whose total is zero keeps its pi.
 #[inline(always)]
+#[allow(clippy::needless_range_loop)] // indices into several arrays at once, as the reference
 pub(crate) fn update_lanes<const N: usize>(
     pi: &mut [D8<N>],
     w: &mut [D8<N>],

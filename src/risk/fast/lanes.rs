@@ -2,7 +2,7 @@
 //!
 //! [`F8`] (eight `f32`), [`U8`] (eight `u32`) and [`M8`] (eight lane masks) are plain arrays
 //! whose operations are loops over the eight lanes, every one `#[inline(always)]`: compiled
-//! inside a function with AVX2 enabled ([`super::dispatch`]) each loop becomes one 256-bit
+//! inside a function with AVX2 enabled (`fast::dispatch`) each loop becomes one 256-bit
 //! instruction, on aarch64 two NEON instructions, and elsewhere whatever the target has (SSE2 on
 //! any x86-64). [`D8`] carries a value and `N` derivatives per lane, forward mode, like
 //! [`crate::autodiff::Dual`]; `D8<0>` is a plain value.
@@ -598,7 +598,7 @@ mod tests {
         assert!(e <= 1.2e-7, "ln near 1: absolute error {e:e} at {at}");
         // Every binade, normal and subnormal, at a few mantissas each.
         let xs = (-149..128).flat_map(|k| {
-            [1.0f64, 1.1, 1.4142, 1.5, 1.9999]
+            [1.0f64, 1.1, 1.414, 1.5, 1.9999]
                 .map(move |m| (m * 2f64.powi(k)) as f32)
                 .into_iter()
                 .filter(|x| *x > 0.0 && x.is_finite() && !(0.5..=2.0).contains(x))

@@ -13,7 +13,7 @@
 //! * `E[H]` and its gradient by the lookahead of Algorithm 1, eight lookahead samples per group,
 //!   dual numbers in f32 lanes for the derivatives, the filters' gains computed once per step in
 //!   f64 (they depend on neither the sample nor the plan). The belief update scales the
-//!   likelihoods per intent rather than by the overall largest ([`kernel::update_lanes`]), which
+//!   likelihoods per intent rather than by the overall largest (`kernel::update_lanes`), which
 //!   keeps it exact in f32 where the reference falls back on logarithms.
 //!
 //! **Draws kept.** A request's rollout draws depend on its key and sizes only, and the planner
