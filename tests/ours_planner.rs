@@ -290,3 +290,52 @@ fn a_heavy_probing_weight_keeps_plans_of_lower_expected_entropy() {
         assert!(heavy < light, "{kind}: {heavy} vs {light}");
     }
 }
+
+/// The dense QP solver and clarabel (the reference) steer the planners the same way: `ours` and
+/// `cc-mpc` (the most rows per QP) on three episodes of each scenario take the same outcome and
+/// length with either; the ego's paths agree within a centimetre up to the first step where
+/// the applied controls differ by more than 1e-3 m/s^2 (a discrete choice of the SCP tipped by
+/// the solutions' differences, of the order of the solvers' tolerance).
+#[test]
+fn both_qp_solvers_steer_the_same_episodes() {
+    use beliefsteer::planner::PlannerConfig;
+    use beliefsteer::steering::qp::QpSolver;
+    let (mut worst, mut flips, mut episodes) = (0.0f64, 0, 0);
+    for kind in ScenarioKind::PAPER {
+        let sc = Scenario::builtin(kind);
+        for planner in [PlannerKind::Ours, PlannerKind::CcMpc] {
+            for trial in 0..3 {
+                let run = |solver: QpSolver| {
+                    let config = PlannerConfig::default().with_qp_solver(solver);
+                    let mut p = planner.build_with(&config);
+                    let mut rec = TraceRecorder::default();
+                    let s = run_episode(&sc, p.as_mut(), 0, trial, &mut [&mut rec]);
+                    (s.metrics.outcome, rec.trace)
+                };
+                let (oa, ta) = run(QpSolver::Dense);
+                let (ob, tb) = run(QpSolver::Clarabel);
+                let what = format!("{kind} {planner} trial {trial}");
+                assert_eq!(oa, ob, "{what}");
+                assert_eq!(ta.rows.len(), tb.rows.len(), "{what}");
+                episodes += 1;
+                for (a, b) in ta.rows.iter().zip(&tb.rows) {
+                    let d = (a.ego.x - b.ego.x).hypot(a.ego.y - b.ego.y);
+                    worst = worst.max(d);
+                    assert!(d < 0.01, "{what} step {}: {d} m apart", a.step);
+                    let du = a.action.iter().zip(&b.action).fold(0.0f64, |m, (x, y)| {
+                        m.max((x.control.a_s - y.control.a_s).abs())
+                            .max((x.control.a_d - y.control.a_d).abs())
+                    });
+                    if du > 1e-3 {
+                        flips += 1;
+                        break;
+                    }
+                }
+            }
+        }
+    }
+    println!(
+        "dense vs clarabel: paths within {worst:.1e} m before a choice tipped; {flips} of {episodes} episodes tipped one"
+    );
+    assert!(flips * 2 <= episodes, "{flips} of {episodes} episodes");
+}

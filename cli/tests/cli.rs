@@ -284,9 +284,10 @@ fn an_unknown_planner() {
     assert_usage_error(&out, &["magic", "idm"]);
 }
 
-/// `bench planner` times several planners on several scenarios in one run, one row each, with
-/// each median as a ratio to the first planner's on the same scenario; an unknown planner in
-/// the list is a usage error naming it.
+/// `bench planner` times several planners on several scenarios in one run, one row each (a
+/// planner with QPs once per QP solver asked for), with each median as a ratio to the first
+/// planner's on the same scenario and solver, and to the same planner's with the first solver;
+/// an unknown planner or solver in a list is a usage error naming it.
 #[test]
 fn bench_planner_times_planners_side_by_side() {
     let dir = tempfile::tempdir().unwrap();
@@ -304,6 +305,8 @@ fn bench_planner_times_planners_side_by_side() {
             "1",
             "--backend",
             "cpu",
+            "--qp-solver",
+            "dense,clarabel",
         ],
         dir.path(),
     );
@@ -314,34 +317,52 @@ fn bench_planner_times_planners_side_by_side() {
         .filter(|l| l.starts_with("| merge |") || l.starts_with("| intersection |"))
         .map(|l| l.trim_matches('|').split('|').map(str::trim).collect())
         .collect();
-    let order: Vec<(&str, &str)> = rows.iter().map(|r| (r[0], r[1])).collect();
+    let order: Vec<(&str, &str, &str)> = rows.iter().map(|r| (r[0], r[1], r[2])).collect();
     assert_eq!(
         order,
         [
-            ("merge", "ap-ih"),
-            ("merge", "idm"),
-            ("intersection", "ap-ih"),
-            ("intersection", "idm"),
+            ("merge", "ap-ih", "dense"),
+            ("merge", "ap-ih", "clarabel"),
+            ("merge", "idm", "-"),
+            ("intersection", "ap-ih", "dense"),
+            ("intersection", "ap-ih", "clarabel"),
+            ("intersection", "idm", "-"),
         ],
         "{text}"
     );
+    // The table rounds to 0.01: a ratio is that of the unrounded medians.
+    let close = |ratio: &str, median: f64, base: f64| {
+        let ratio: f64 = ratio.parse().unwrap();
+        (ratio - median / base).abs() < 0.05 + 0.01 / base
+    };
+    let median = |r: &[&str]| -> f64 { r[5].parse().unwrap() };
     for r in &rows {
-        let median: f64 = r[4].parse().unwrap();
-        let ratio: f64 = r[10].parse().unwrap();
-        let base: f64 = rows.iter().find(|b| b[0] == r[0]).unwrap()[4]
-            .parse()
+        // The first planner's row of the same scenario and solver (idm's: the first solver's).
+        let solver = if r[2] == "-" { "dense" } else { r[2] };
+        let base = rows
+            .iter()
+            .find(|b| b[0] == r[0] && b[2] == solver)
             .unwrap();
-        // The table rounds to 0.01: the ratio is that of the unrounded medians.
-        assert!((ratio - median / base).abs() < 0.05 + 0.01 / base, "{r:?}");
+        assert!(close(r[11], median(r), median(base)), "{r:?}");
         if r[1] == "ap-ih" {
-            assert_eq!(r[10], "1.00", "{r:?}");
+            assert_eq!(r[11], "1.00", "{r:?}");
+            let dense = rows
+                .iter()
+                .find(|b| b[0] == r[0] && b[1] == r[1] && b[2] == "dense")
+                .unwrap();
+            assert!(close(r[12], median(r), median(dense)), "{r:?}");
         } else {
-            // idm has no evaluator and no QP.
-            assert_eq!((r[7], r[8]), ("-", "-"), "{r:?}");
+            // idm has no evaluator, no QP and no solver to compare.
+            assert_eq!((r[8], r[9], r[12]), ("-", "-", "-"), "{r:?}");
         }
     }
     let bad = beliefsteer(&["bench", "planner", "--planner", "ours,magic"], dir.path());
     assert_usage_error(&bad, &["magic"]);
+    let bad = beliefsteer(
+        &["bench", "planner", "--qp-solver", "dense,osqp"],
+        dir.path(),
+    );
+    assert_usage_error(&bad, &["osqp"]);
 }
 
 /// `bench episodes` times the reproduction's planners and a sweep's points through the runner on

@@ -93,6 +93,8 @@ pub struct ApIhParams {
     pub slack_penalty: f64,
     /// Clearance rows at every this many steps of the horizon. Default 3.
     pub constraint_stride: usize,
+    /// The steering QPs' solver: `dense` (default) or `clarabel` ([`crate::steering::qp::QpSolver`]).
+    pub qp_solver: crate::steering::qp::QpSolver,
 }
 
 mpc_block!(ApIhParams);
@@ -118,6 +120,7 @@ impl Default for ApIhParams {
             speed_gain: 1.0,
             slack_penalty: 200.0,
             constraint_stride: 3,
+            qp_solver: crate::steering::qp::QpSolver::Dense,
         }
     }
 }
@@ -381,6 +384,7 @@ impl Planner for ApIhPlanner {
                     p.slack_penalty,
                     p.block,
                     extra,
+                    p.qp_solver,
                 )
             })
             .collect();

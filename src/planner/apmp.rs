@@ -88,6 +88,8 @@ pub struct ApMpParams {
     /// The ego's per-step process noise on (s, s_dot, d, d_dot), as the evaluator's. Default
     /// (0.02 m, 0.05 m/s, 0.01 m, 0.02 m/s).
     pub process_noise: [f64; 4],
+    /// The steering QPs' solver: `dense` (default) or `clarabel` ([`crate::steering::qp::QpSolver`]).
+    pub qp_solver: crate::steering::qp::QpSolver,
 }
 
 mpc_block!(ApMpParams);
@@ -113,6 +115,8 @@ impl Default for ApMpParams {
             slack_penalty: 200.0,
             constraint_stride: 3,
             process_noise: r.process_noise,
+
+            qp_solver: crate::steering::qp::QpSolver::Dense,
         }
     }
 }
@@ -533,6 +537,7 @@ impl Planner for ApMpPlanner {
                     p.slack_penalty,
                     p.block,
                     extra,
+                    p.qp_solver,
                 )
             })
             .collect();

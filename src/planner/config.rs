@@ -11,6 +11,7 @@ use super::ours::OursParams;
 use crate::backend::BackendChoice;
 use crate::belief::ModeLibrary;
 use crate::config::{ConfigError, ConfigFile, FieldError, Source};
+use crate::steering::qp::QpSolver;
 use serde::Deserialize;
 
 /// The `modes` key's name for the shipped identified library (`experiments/modes.toml`, written
@@ -46,6 +47,18 @@ pub struct PlannerConfig {
     pub ap_mp: ApMpParams,
     /// `cei` ([`super::cei`]).
     pub cei: CeiPlannerParams,
+}
+
+impl PlannerConfig {
+    /// The same configuration with every planner's steering QPs solved by `solver` (`ours` and
+    /// its ablations, `ap-ih`, `cc-mpc`, `ap-mp`).
+    pub fn with_qp_solver(mut self, solver: QpSolver) -> Self {
+        self.ours.qp_solver = solver;
+        self.ap_ih.qp_solver = solver;
+        self.cc_mpc.qp_solver = solver;
+        self.ap_mp.qp_solver = solver;
+        self
+    }
 }
 
 impl Default for PlannerConfig {
@@ -193,6 +206,8 @@ mod tests {
             ("[ours]\nalpha = \"high\"\n", "ours.alpha"),
             ("[ours.cost]\nscale = 0.0\n", "ours.cost.scale"),
             ("backend = \"gpu\"\n", "backend"),
+            ("[ours]\nqp_solver = \"osqp\"\n", "ours.qp_solver"),
+            ("[cc-mpc]\nqp_solver = 1\n", "cc-mpc.qp_solver"),
         ] {
             let e = PlannerConfig::from_toml_str(text, "p.toml")
                 .unwrap_err()
@@ -202,6 +217,34 @@ mod tests {
                 "{text:?}: {e}"
             );
         }
+    }
+
+    #[test]
+    fn the_qp_solver_key_is_read_per_planner() {
+        let c = PlannerConfig::from_toml_str("", "p.toml").unwrap();
+        assert_eq!(c.ours.qp_solver, QpSolver::Dense);
+        let c = PlannerConfig::from_toml_str(
+            "[ours]\nqp_solver = \"clarabel\"\n[ap-mp]\nqp_solver = \"clarabel\"\n",
+            "p.toml",
+        )
+        .unwrap();
+        assert_eq!(
+            (
+                c.ours.qp_solver,
+                c.ap_ih.qp_solver,
+                c.cc_mpc.qp_solver,
+                c.ap_mp.qp_solver
+            ),
+            (
+                QpSolver::Clarabel,
+                QpSolver::Dense,
+                QpSolver::Dense,
+                QpSolver::Clarabel
+            )
+        );
+        let all = c.with_qp_solver(QpSolver::Clarabel);
+        assert_eq!(all.cc_mpc.qp_solver, QpSolver::Clarabel);
+        assert_eq!(all.ap_ih.qp_solver, QpSolver::Clarabel);
     }
 
     #[test]

@@ -45,6 +45,7 @@ macro_rules! mpc_block {
                     gamma: self.gamma,
                     slack_penalty: self.slack_penalty,
                     constraint_stride: self.constraint_stride,
+                    qp_solver: self.qp_solver,
                 }
             }
         }
@@ -232,6 +233,26 @@ impl PlannerKind {
     /// `cc-mpc` (closed-form predictions only) and `cei` do not.
     pub fn evaluates(self) -> bool {
         !matches!(self, Self::Idm | Self::ApIh | Self::CcMpc | Self::Cei)
+    }
+
+    /// Whether planners of this kind solve steering QPs (and so care about the QP solver): all
+    /// but `idm` and `cei`.
+    pub fn solves_qps(self) -> bool {
+        !matches!(self, Self::Idm | Self::Cei)
+    }
+
+    /// The steering QPs' solver that a planner file gives planners of this kind (the default
+    /// for those that solve none).
+    pub fn qp_solver(self, config: &PlannerConfig) -> crate::steering::qp::QpSolver {
+        match self {
+            Self::Ours | Self::OursNoprobe | Self::OursNocvar | Self::OursFlat => {
+                config.ours.qp_solver
+            }
+            Self::ApIh => config.ap_ih.qp_solver,
+            Self::CcMpc => config.cc_mpc.qp_solver,
+            Self::ApMp => config.ap_mp.qp_solver,
+            Self::Idm | Self::Cei => crate::steering::qp::QpSolver::default(),
+        }
     }
 
     /// A fresh planner of this kind with its default parameters, evaluating on the CPU.

@@ -21,7 +21,7 @@ use super::{Plan, PlanStatus};
 use crate::belief::modes::{Interaction, Mode, ModeLibrary, Place};
 use crate::config::FieldError;
 use crate::scenario::Scenario;
-use crate::steering::qp::{LinearRow, QpData, QpWeights, SteeringQp};
+use crate::steering::qp::{LinearRow, QpData, QpSolver, QpWeights, SteeringQp};
 use crate::vehicle::{EgoLimits, PathControl, PathState};
 
 /// What a planner learns about the scenario at reset.
@@ -156,7 +156,8 @@ pub fn target_precision(mode: &Mode) -> [f64; 4] {
 }
 
 /// The QP of one mode: `ours`' weights (the mode's ego-target precision) with `slack_penalty` as
-/// beta, and room for `extra` rows (fresh solver state: planners build theirs at every reset).
+/// beta, and room for `extra` rows, solved by `solver` (fresh solver state: planners build theirs
+/// at every reset).
 pub fn mode_qp(
     mode: &Mode,
     horizon: usize,
@@ -166,6 +167,7 @@ pub fn mode_qp(
     slack_penalty: f64,
     block: usize,
     extra: usize,
+    solver: QpSolver,
 ) -> SteeringQp {
     SteeringQp::with_rows(
         horizon,
@@ -179,6 +181,7 @@ pub fn mode_qp(
         block,
         extra,
     )
+    .with_solver(solver)
 }
 
 /// How a "behind" target the ego can no longer reach is treated (merge only).
@@ -345,6 +348,8 @@ pub struct MpcParams {
     pub slack_penalty: f64,
     /// Constraints are imposed every this many steps (and at the horizon).
     pub constraint_stride: usize,
+    /// The steering QPs' solver.
+    pub qp_solver: QpSolver,
 }
 
 /// What [`solve_goal`] found.
@@ -498,6 +503,7 @@ impl Check<'_> {
             gamma,
             slack_penalty,
             constraint_stride,
+            qp_solver: _,
         } = *m;
         self.count("horizon", horizon, 1, 255, " steps")?;
         self.count("block", block, 1, horizon, " (at most horizon)")?;

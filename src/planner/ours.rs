@@ -76,7 +76,7 @@ use crate::risk::{
     CostParams, CpuEvaluator, Entropy, Evaluation, Evaluator, Request, RequestKey, RiskParams,
     Snapshot,
 };
-use crate::steering::qp::{QpData, SteeringQp};
+use crate::steering::qp::{QpData, QpSolver, SteeringQp};
 use crate::vehicle::{PathControl, PathState};
 use serde::{Deserialize, Serialize};
 
@@ -144,6 +144,9 @@ pub struct OursParams {
     pub feedback_terminal_sd: [f64; 4],
     pub process_noise: [f64; 4],
     pub cost: CostParams,
+    /// The steering QPs' solver: `dense` (default), or `clarabel`, the reference it is tested
+    /// against ([`crate::steering::qp`]).
+    pub qp_solver: QpSolver,
 }
 
 impl Default for OursParams {
@@ -176,6 +179,7 @@ impl Default for OursParams {
             feedback_terminal_sd: [0.3, 0.3, 0.1, 0.1],
             process_noise: r.process_noise,
             cost: r.cost,
+            qp_solver: QpSolver::Dense,
         }
     }
 }
@@ -540,7 +544,19 @@ impl Planner for OursPlanner {
         self.qps = self
             .library
             .modes()
-            .map(|m| mpc::mode_qp(m, p.horizon, sc.dt, p.rho_u, p.rho_du, p.beta, p.block, 0))
+            .map(|m| {
+                mpc::mode_qp(
+                    m,
+                    p.horizon,
+                    sc.dt,
+                    p.rho_u,
+                    p.rho_du,
+                    p.beta,
+                    p.block,
+                    0,
+                    p.qp_solver,
+                )
+            })
             .collect();
         self.plans = vec![vec![PathControl::default(); p.horizon]; nm];
         self.trust = vec![p.trust_region; nm];

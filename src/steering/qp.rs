@@ -22,10 +22,22 @@
 //! CVaR slack (the paper lists beta = 5 without defining it); the regularisation terms are ours,
 //! small, and keep the plan smooth where the paper's objective does not determine it.
 //!
-//! The QP's structure (P, the sparsity of A, the cones) is built once per mode; each iteration
-//! updates q, the CVaR row of A and b in place (clarabel's data updates; presolve and
-//! zero-dropping are off so the structure stays fixed). A failed or infeasible solve is a
-//! [`QpStatus`], never a panic.
+//! **Solvers** ([`QpSolver`]). The default is our dense interior-point solver
+//! ([`crate::steering::dense`]): the problem is small (21 variables at the defaults) and its
+//! bounds are simple, which a sparse conic solver cannot exploit. *A departure:* the design
+//! solves these QPs with clarabel; at the defaults clarabel took about half of `ours`' MPC step
+//! and nearly all of `cc-mpc`'s, the dense solver a fifth of that and less (`beliefsteer bench
+//! planner --qp-solver dense,clarabel`). `clarabel` stays selectable
+//! (the planner files' `qp_solver = "clarabel"`) and is the reference the dense solver is
+//! tested against. Both solve the same data to the same tolerances (clarabel's defaults, 1e-8):
+//! the QP's structure (P, the sparsity of A) is built once per mode, each iteration writes q,
+//! the CVaR row of A and b in place, and the dense solver reads its bounds and general rows from
+//! them. For clarabel the data are updated in the solver (presolve and zero-dropping off so the
+//! structure stays fixed; its equilibration is the one of its first solve); the dense solver
+//! keeps no state between solves, so a solve depends on its own data only. The dense solver
+//! leaves out general rows that cannot bind (zero coefficients on the controls and a
+//! right-hand side `>= 0`, implied by `sigma >= 0`: the CVaR row without the constraint, unused
+//! extra rows). A failed solve is a [`QpStatus`], never a panic.
 //!
 //! **Extra rows** (for the baselines, [`crate::planner::baseline`]): a QP built with
 //! [`SteeringQp::with_rows`] holds a fixed number of further soft linear inequalities
@@ -33,11 +45,54 @@
 //! [`SteeringQp::solve_with_rows`]; unused ones are zero rows with a loose bound. A QP built with
 //! [`SteeringQp::new`] has none, and its matrices and solves are exactly those described above.
 
+use crate::steering::dense::{DenseProblem, DenseQp, DenseStatus};
 use crate::vehicle::{PathControl, PathState};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
+
+/// The solver of the steering QPs (module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum QpSolver {
+    /// The dense interior-point solver ([`crate::steering::dense`]).
+    #[default]
+    Dense,
+    /// clarabel, the sparse conic solver (the reference).
+    Clarabel,
+}
+
+impl QpSolver {
+    /// The name used in planner files and records.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Dense => "dense",
+            Self::Clarabel => "clarabel",
+        }
+    }
+}
+
+impl crate::config::Choice for QpSolver {
+    const CHOICES: &'static [Self] = &[Self::Dense, Self::Clarabel];
+
+    fn name(self) -> &'static str {
+        QpSolver::name(self)
+    }
+
+    fn about(self) -> &'static str {
+        match self {
+            Self::Dense => "Our dense interior-point solver (the default)",
+            Self::Clarabel => "clarabel, the sparse conic solver (the reference)",
+        }
+    }
+}
+
+impl std::fmt::Display for QpSolver {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
 
 /// Weights of the QP that do not change between steps.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -115,6 +170,13 @@ pub struct SteeringQp {
     b: Vec<f64>,
     /// Extra linear inequality rows ([`LinearRow`]) the structure holds (0 for [`SteeringQp::new`]).
     extra: usize,
+    kind: QpSolver,
+    dense: DenseQp,
+    /// The dense solver's data: bounds, general rows and their right-hand sides.
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+    rows: Vec<f64>,
+    rhs: Vec<f64>,
 }
 
 /// An extra linear inequality of the QP over the per-step controls, soft through the shared
@@ -133,11 +195,15 @@ pub struct LinearRow {
 /// The bound of an unused extra row (its coefficients are zero, so it never binds).
 const INACTIVE_ROW_BOUND: f64 = 1e3;
 
+/// Interior-point iterations per solve, for either solver.
+const MAX_ITER: u32 = 100;
+
 impl std::fmt::Debug for SteeringQp {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("SteeringQp")
             .field("n", &self.n)
             .field("weights", &self.weights)
+            .field("solver", &self.kind)
             .finish()
     }
 }
@@ -197,6 +263,15 @@ impl SteeringQp {
             colptr.push(rowval.len());
         }
         let p = CscMatrix::new(nv, nv, colptr, rowval, nzval);
+        // The dense solver's Hessian: the same P, full.
+        let mut p_full = vec![0.0; nv * nv];
+        for c in 0..2 * nb {
+            for r in 0..2 * nb {
+                if r % 2 == c % 2 {
+                    p_full[r * nv + c] = pv[r.min(c) * nv + r.max(c)];
+                }
+            }
+        }
         // A: row 0 the CVaR row, row 1 -sigma <= 0, then +u_j <= hi_j and -u_j <= -lo_j, then
         // the extra rows (dense over the controls, -sigma).
         let m = 2 + 4 * nb + extra;
@@ -222,7 +297,7 @@ impl SteeringQp {
             .verbose(false)
             .presolve_enable(false)
             .input_sparse_dropzeros(false)
-            .max_iter(100)
+            .max_iter(MAX_ITER)
             .build()
             .expect("valid clarabel settings");
         Self {
@@ -239,7 +314,24 @@ impl SteeringQp {
             q: vec![0.0; nv],
             b: vec![0.0; m],
             extra,
+            kind: QpSolver::default(),
+            dense: DenseQp::new(nv, p_full, MAX_ITER),
+            lower: vec![0.0; nv],
+            upper: vec![0.0; nv],
+            rows: Vec::new(),
+            rhs: Vec::new(),
         }
+    }
+
+    /// The same QP solved by `solver`.
+    pub fn with_solver(mut self, solver: QpSolver) -> Self {
+        self.kind = solver;
+        self
+    }
+
+    /// The solver in use.
+    pub fn solver(&self) -> QpSolver {
+        self.kind
     }
 
     /// How many extra rows the structure holds.
@@ -397,6 +489,90 @@ impl SteeringQp {
                 INACTIVE_ROW_BOUND
             };
         }
+        let (status, x, iterations) = match self.kind {
+            QpSolver::Clarabel => match self.solve_clarabel(d, rows) {
+                Ok(r) => r,
+                Err(sol) => return sol,
+            },
+            QpSolver::Dense => self.solve_dense(),
+        };
+        let ok = status.is_ok() && x.iter().all(|x| x.is_finite());
+        let u = if ok {
+            (0..n)
+                .map(|t| PathControl {
+                    a_s: x[2 * blk(t)],
+                    a_d: x[2 * blk(t) + 1],
+                })
+                .collect()
+        } else {
+            d.nominal.to_vec()
+        };
+        QpSolution {
+            status: if ok || !status.is_ok() {
+                status
+            } else {
+                QpStatus::Failed("non-finite solution".into())
+            },
+            u,
+            slack: if ok { x[2 * nb].max(0.0) } else { 0.0 },
+            iterations,
+        }
+    }
+
+    /// The dense solver on the data written by [`SteeringQp::solve_with_rows`]: the bounds are
+    /// the box rows of `b`, the general rows the CVaR row and the extra rows of `A` (those that
+    /// cannot bind left out).
+    fn solve_dense(&mut self) -> (QpStatus, Vec<f64>, u32) {
+        let nb = self.nb;
+        let nv = 2 * nb + 1;
+        let stride = 3 + self.extra;
+        for j in 0..2 * nb {
+            self.upper[j] = self.b[2 + 2 * j];
+            self.lower[j] = -self.b[3 + 2 * j];
+        }
+        self.lower[2 * nb] = -self.b[1];
+        self.upper[2 * nb] = f64::INFINITY;
+        self.rows.clear();
+        self.rhs.clear();
+        // Row 0 (CVaR) at offset 0 of each column, extra row r at offset 3 + r.
+        for (offset, rhs) in std::iter::once((0, self.b[0]))
+            .chain((0..self.extra).map(|r| (3 + r, self.b[2 + 4 * nb + r])))
+        {
+            let coeff = |j: usize| self.a.nzval[stride * j + offset];
+            if rhs >= 0.0 && (0..2 * nb).all(|j| coeff(j) == 0.0) {
+                continue;
+            }
+            self.rows.extend((0..2 * nb).map(coeff));
+            self.rows.push(-1.0);
+            self.rhs.push(rhs);
+        }
+        debug_assert_eq!(self.rows.len(), self.rhs.len() * nv);
+        let st = self.dense.solve(&DenseProblem {
+            q: &self.q,
+            lower: &self.lower,
+            upper: &self.upper,
+            rows: &self.rows,
+            rhs: &self.rhs,
+        });
+        let status = match st {
+            DenseStatus::Solved => QpStatus::Solved,
+            DenseStatus::AlmostSolved => QpStatus::AlmostSolved,
+            other => QpStatus::Failed(format!("{other:?}")),
+        };
+        (
+            status,
+            self.dense.solution().to_vec(),
+            self.dense.iterations(),
+        )
+    }
+
+    /// clarabel on the data written by [`SteeringQp::solve_with_rows`] (updated in place after
+    /// the first solve); `Err` is a setup failure's result.
+    fn solve_clarabel(
+        &mut self,
+        d: &QpData<'_>,
+        rows: &[LinearRow],
+    ) -> Result<(QpStatus, Vec<f64>, u32), QpSolution> {
         let solver = match &mut self.solver {
             Some(s) => {
                 let ok = s.update_q(&self.q).is_ok()
@@ -404,7 +580,7 @@ impl SteeringQp {
                     && s.update_A(&self.a.nzval).is_ok();
                 if !ok {
                     self.solver = None;
-                    return self.solve_with_rows(d, rows);
+                    return Err(self.solve_with_rows(d, rows));
                 }
                 s
             }
@@ -418,12 +594,12 @@ impl SteeringQp {
             ) {
                 Ok(s) => self.solver.insert(s),
                 Err(e) => {
-                    return QpSolution {
+                    return Err(QpSolution {
                         status: QpStatus::Failed(format!("setup: {e}")),
                         u: d.nominal.to_vec(),
                         slack: 0.0,
                         iterations: 0,
-                    };
+                    });
                 }
             },
         };
@@ -434,27 +610,7 @@ impl SteeringQp {
             SolverStatus::AlmostSolved => QpStatus::AlmostSolved,
             other => QpStatus::Failed(format!("{other:?}")),
         };
-        let ok = status.is_ok() && sol.x.iter().all(|x| x.is_finite());
-        let u = if ok {
-            (0..n)
-                .map(|t| PathControl {
-                    a_s: sol.x[2 * blk(t)],
-                    a_d: sol.x[2 * blk(t) + 1],
-                })
-                .collect()
-        } else {
-            d.nominal.to_vec()
-        };
-        QpSolution {
-            status: if ok || !status.is_ok() {
-                status
-            } else {
-                QpStatus::Failed("non-finite solution".into())
-            },
-            u,
-            slack: if ok { sol.x[2 * nb].max(0.0) } else { 0.0 },
-            iterations: sol.iterations,
-        }
+        Ok((status, sol.x.clone(), sol.iterations))
     }
 }
 
@@ -551,6 +707,183 @@ mod tests {
                 .iter()
                 .all(|c| c.a_s >= -6.0 - 1e-7 && c.a_s <= 3.0 + 1e-7 && c.a_d.abs() <= 3.0 + 1e-7)
         );
+    }
+
+    /// A deterministic stream of uniforms in [0, 1) for the random problems (splitmix64).
+    struct Uniforms(u64);
+
+    impl Uniforms {
+        fn next(&mut self) -> f64 {
+            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        }
+        fn range(&mut self, lo: f64, hi: f64) -> f64 {
+            lo + (hi - lo) * self.next()
+        }
+        fn controls(&mut self, n: usize, scale: f64) -> Vec<PathControl> {
+            (0..n)
+                .map(|_| PathControl {
+                    a_s: self.range(-scale, scale),
+                    a_d: self.range(-scale, scale),
+                })
+                .collect()
+        }
+    }
+
+    /// The dense solver against clarabel on random steering problems of the planners' shapes
+    /// (horizons, blocks, binding and slack CVaR rows, probing terms, tight and loose trust
+    /// regions, extra rows, sparse and dense): the same solutions and objectives.
+    #[test]
+    fn the_dense_solver_matches_clarabel() {
+        let mut r = Uniforms(2026);
+        let (mut worst_u, mut worst_j, mut binding) = (0.0f64, 0.0f64, 0);
+        for case in 0..400 {
+            let n = [10, 30, 30, 17][case % 4];
+            let block = [1, 3, 3, 5, 30][case % 5];
+            let extra = [0, 0, 1, 4, 12][(case / 5) % 5];
+            let w = QpWeights {
+                target_precision: [
+                    r.range(0.01, 1.0),
+                    r.range(0.1, 2.0),
+                    r.range(1.0, 20.0),
+                    4.0,
+                ],
+                rho_u: r.range(0.005, 0.1),
+                rho_du: r.range(0.05, 1.0),
+                beta: r.range(1.0, 10.0),
+            };
+            let nominal = r.controls(n, 2.0);
+            let grad = r.controls(n, if case % 3 == 0 { 0.0 } else { 5.0 });
+            let probe = r.controls(n, 0.3);
+            let used = (0..extra).filter(|_| r.next() < 0.7).count();
+            let rows: Vec<LinearRow> = (0..used)
+                .map(|_| LinearRow {
+                    coeffs: r.controls(n, 1.0),
+                    bound: r.range(-3.0, 3.0),
+                })
+                .collect();
+            let xi0 = PathState {
+                s: r.range(-20.0, 0.0),
+                s_dot: r.range(0.0, 14.0),
+                d: r.range(-0.5, 4.0),
+                d_dot: r.range(-0.5, 0.5),
+            };
+            let d = QpData {
+                xi0,
+                target: [
+                    r.range(10.0, 60.0),
+                    r.range(0.0, 14.0),
+                    r.range(0.0, 3.5),
+                    0.0,
+                ],
+                u_prev: PathControl {
+                    a_s: r.range(-2.0, 2.0),
+                    a_d: r.range(-1.0, 1.0),
+                },
+                nominal: &nominal,
+                cvar: (case % 3 != 0).then(|| (r.range(0.0, 30.0), grad.as_slice())),
+                cvar_limit: 10.0,
+                probe_grad: (case % 2 == 0).then_some(probe.as_slice()),
+                bounds: (-6.0, 3.0, 2.5),
+                trust_region: [0.05, 0.5, 1.5, 10.0][case % 4],
+            };
+            let mut dense = SteeringQp::with_rows(n, 0.1, w, block, extra);
+            let mut clar =
+                SteeringQp::with_rows(n, 0.1, w, block, extra).with_solver(QpSolver::Clarabel);
+            let a = dense.solve_with_rows(&d, &rows);
+            let b = clar.solve_with_rows(&d, &rows);
+            assert_eq!(a.status, QpStatus::Solved, "case {case}: {:?}", b.status);
+            assert_eq!(b.status, QpStatus::Solved, "case {case}");
+            binding += usize::from(a.slack > 1e-6);
+            let du =
+                a.u.iter()
+                    .zip(&b.u)
+                    .map(|(x, y)| (x.a_s - y.a_s).abs().max((x.a_d - y.a_d).abs()))
+                    .fold(a.slack - b.slack, |m: f64, v| m.abs().max(v));
+            // The objectives (the linear terms included) at both solutions.
+            let objective = |u: &[PathControl], slack: f64| {
+                let mut j = dense.influence_cost(&d.xi0, &d.target, &d.u_prev, u) + w.beta * slack;
+                if let Some(g) = d.probe_grad {
+                    j += u
+                        .iter()
+                        .zip(g)
+                        .map(|(c, g)| c.a_s * g.a_s + c.a_d * g.a_d)
+                        .sum::<f64>();
+                }
+                j
+            };
+            let (ja, jb) = (objective(&a.u, a.slack), objective(&b.u, b.slack));
+            let dj = (ja - jb).abs() / (1.0 + jb.abs());
+            worst_u = worst_u.max(du);
+            worst_j = worst_j.max(dj);
+            // The objective is determined to the tolerance (1e-8 relative), the solution only
+            // to what the curvature in its flattest direction (rho_u) makes of that.
+            assert!(du < 1e-3, "case {case}: solutions differ by {du}");
+            assert!(dj < 1e-7, "case {case}: objectives {ja} vs {jb}");
+            // Each is within the gap tolerance (1e-8, absolute or relative to the QP's own
+            // objective, which is J less its value at u = 0) of the optimum.
+            let zero = vec![PathControl::default(); n];
+            let qp_objective = jb - dense.influence_cost(&d.xi0, &d.target, &d.u_prev, &zero);
+            assert!(
+                ja <= jb + 2e-8 * (1.0 + qp_objective.abs()),
+                "case {case}: {ja} worse than {jb} (QP objective {qp_objective})"
+            );
+            // The dense solution is feasible: bounds, trust region, CVaR and extra rows.
+            let tol = 1e-7;
+            for (t, c) in a.u.iter().enumerate() {
+                let first = (t / block) * block;
+                let last = (first + block).min(n);
+                let mean = |f: fn(&PathControl) -> f64| {
+                    nominal[first..last].iter().map(f).sum::<f64>() / (last - first) as f64
+                };
+                let (ms, md) = (mean(|c| c.a_s), mean(|c| c.a_d));
+                let tr = d.trust_region;
+                let (s_hi, d_hi) = (3.0f64.min(ms + tr), 2.5f64.min(md + tr));
+                let (s_lo, d_lo) = (
+                    (-6.0f64).max(ms - tr).min(s_hi),
+                    (-2.5f64).max(md - tr).min(d_hi),
+                );
+                assert!(
+                    c.a_s >= s_lo - tol && c.a_s <= s_hi + tol,
+                    "case {case} t {t}"
+                );
+                assert!(
+                    c.a_d >= d_lo - tol && c.a_d <= d_hi + tol,
+                    "case {case} t {t}"
+                );
+            }
+            let row = |coeffs: &[PathControl]| -> f64 {
+                coeffs
+                    .iter()
+                    .zip(&a.u)
+                    .map(|(g, c)| g.a_s * c.a_s + g.a_d * c.a_d)
+                    .sum()
+            };
+            if let Some((v, g)) = d.cvar {
+                let lin = v + row(g)
+                    - g.iter()
+                        .zip(&nominal)
+                        .map(|(g, c)| g.a_s * c.a_s + g.a_d * c.a_d)
+                        .sum::<f64>();
+                assert!(
+                    lin <= d.cvar_limit + a.slack + 1e-6,
+                    "case {case}: CVaR row {lin}"
+                );
+            }
+            for lr in &rows {
+                assert!(
+                    row(&lr.coeffs) <= lr.bound + a.slack + 1e-6,
+                    "case {case}: extra row"
+                );
+            }
+            assert!(dj < 1e-7, "case {case}: objectives {ja} vs {jb}");
+        }
+        // The cases exercise the slack.
+        assert!(binding > 40, "{binding} cases with slack");
+        eprintln!("dense vs clarabel: controls within {worst_u:.1e}, objectives {worst_j:.1e}");
     }
 
     #[test]

@@ -16,6 +16,7 @@ use beliefsteer::experiment::sweep::Sweep;
 use beliefsteer::output;
 use beliefsteer::planner::PlannerKind;
 use beliefsteer::scenario::ScenarioKind;
+use beliefsteer::steering::qp::QpSolver;
 use clap::{Args, Subcommand};
 use std::path::PathBuf;
 
@@ -45,6 +46,32 @@ pub enum BenchCommand {
     /// and B as they would choose, on all threads), and the wall time of each at full size at
     /// the rate measured. Nothing is written; the table goes to standard output.
     Episodes(BenchEpisodesArgs),
+    /// Every benchmark above but `world` in one run, side by side, at sizes that take a few
+    /// minutes: the evaluators (S = 100, 1,000 and 10,000; 9 and 900 requests; fresh and cached
+    /// draws; each row's ratio to the reference), every planner's step time and its split on
+    /// both scenarios with each QP solver (and the ratios between them), and the episodes per
+    /// second of `reproduce` and of the shipped sweep with their projected wall times.
+    All(BenchAllArgs),
+}
+
+#[derive(Args)]
+pub struct BenchAllArgs {
+    /// Skip any evaluator cell estimated to take longer than this (seconds).
+    #[arg(long, default_value_t = 10.0, value_name = "SECONDS")]
+    budget_s: f64,
+    /// Episodes per planner, scenario and QP solver for the step times.
+    #[arg(long, default_value_t = 3)]
+    episodes: u32,
+    /// Trials per cell for the episodes' rates.
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    trials: u32,
+    /// Where the planners' evaluator runs (see `run --help`; the evaluator table shows every
+    /// backend whatever this says).
+    #[arg(long, value_parser = choice::<BackendChoice>(), value_name = "BACKEND")]
+    backend: Option<BackendChoice>,
+    /// A planner parameter file (see `run --help`).
+    #[arg(long, value_name = "FILE")]
+    planner_config: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -94,6 +121,11 @@ pub struct BenchPlannerArgs {
     /// `backend` key.
     #[arg(long, value_parser = choice::<BackendChoice>(), value_name = "BACKEND")]
     backend: Option<BackendChoice>,
+    /// The steering QPs' solvers, comma-separated: every planner with QPs is timed with each
+    /// in turn, and its median step time given as a ratio to the first solver's (default: the
+    /// planner file's `qp_solver`).
+    #[arg(long, value_parser = choice::<QpSolver>(), value_delimiter = ',', value_name = "SOLVER,...")]
+    qp_solver: Vec<QpSolver>,
 }
 
 #[derive(Args)]
@@ -164,7 +196,61 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Planner(args) => planner(args),
         BenchCommand::Evaluator(args) => evaluator(args),
         BenchCommand::Episodes(args) => episodes(args),
+        BenchCommand::All(args) => all(args),
     }
+}
+
+fn all(args: BenchAllArgs) -> anyhow::Result<()> {
+    // The files are read (and bad ones refused) before anything is timed.
+    load_planner_config(args.planner_config.as_ref())?;
+    let sweep = PathBuf::from("experiments/sweeps/alpha_lambda.toml");
+    Sweep::from_path(&sweep)?;
+    out!("## Evaluators");
+    out!("");
+    evaluator(BenchEvaluatorArgs {
+        samples: vec![100, 1000, 10000],
+        requests: vec![9, 900],
+        repeats: 3,
+        backend: None,
+        draws: vec![bench::Draws::Fresh, bench::Draws::Cached],
+        budget_s: args.budget_s,
+        json: false,
+    })?;
+    out!("");
+    out!("## Planner steps (one core)");
+    out!("");
+    let planners: Vec<PlannerKind> = std::iter::once(PlannerKind::Ours)
+        .chain(
+            REPRODUCE_PLANNERS
+                .iter()
+                .copied()
+                .filter(|&p| p != PlannerKind::Ours),
+        )
+        .chain([PlannerKind::Idm])
+        .collect();
+    planner(BenchPlannerArgs {
+        episodes: args.episodes,
+        scenario: vec![ScenarioKind::MERGE, ScenarioKind::INTERSECTION],
+        planner: planners,
+        planner_config: args.planner_config.clone(),
+        seed: 0,
+        repeats: 20,
+        backend: args.backend,
+        qp_solver: vec![QpSolver::Dense, QpSolver::Clarabel],
+    })?;
+    out!("");
+    out!("## Episodes (all threads)");
+    out!("");
+    episodes(BenchEpisodesArgs {
+        trials: args.trials,
+        planners: REPRODUCE_PLANNERS.to_vec(),
+        sweep,
+        no_sweep: false,
+        backend: args.backend,
+        jobs: None,
+        planner_config: args.planner_config,
+        json: None,
+    })
 }
 
 fn world(args: BenchWorldArgs) -> anyhow::Result<()> {
@@ -230,38 +316,72 @@ fn planner(args: BenchPlannerArgs) -> anyhow::Result<()> {
             }
         })
         .collect();
+    // Each planner with QPs once per solver asked for (once with the file's own when none is).
+    let solvers: Vec<Option<QpSolver>> = if args.qp_solver.is_empty() {
+        vec![None]
+    } else {
+        args.qp_solver.iter().copied().map(Some).collect()
+    };
     out!(
-        "| scenario | planner | episodes | steps | median ms | p95 ms | max ms | median eval ms | median QP ms | success | median / {}'s |",
-        args.planner[0]
+        "| scenario | planner | QP solver | episodes | steps | median ms | p95 ms | max ms | median eval ms | median QP ms | success | median / {}'s | median / {}'s |",
+        args.planner[0],
+        solvers[0].map_or("the file's solver", QpSolver::name)
     );
-    out!("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    out!("|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    // Times and ratios a planner does not have (no evaluator, no QP) print as "-".
+    let ms = |v: f64| {
+        if v.is_finite() {
+            format!("{v:.2}")
+        } else {
+            "-".into()
+        }
+    };
     for &scenario in &args.scenario {
-        let mut first = None;
+        // The first planner's median per solver, for the ratio column.
+        let mut first: Vec<Option<f64>> = vec![None; solvers.len()];
         for (&kind, backend) in args.planner.iter().zip(&backends) {
-            let b = bench::planner_on(scenario, kind, &config, backend, args.episodes, args.seed);
-            let base = *first.get_or_insert(b.median_ms);
-            // Times a planner does not have (no evaluator, no QP) print as "-".
-            let ms = |v: f64| {
-                if v.is_finite() {
-                    format!("{v:.2}")
+            let mut first_solver = None;
+            for (i, &solver) in solvers.iter().enumerate() {
+                if i > 0 && !kind.solves_qps() {
+                    continue;
+                }
+                let config = match solver {
+                    Some(s) => config.clone().with_qp_solver(s),
+                    None => config.clone(),
+                };
+                let b =
+                    bench::planner_on(scenario, kind, &config, backend, args.episodes, args.seed);
+                let base = *first[i].get_or_insert(b.median_ms);
+                let own = *first_solver.get_or_insert(b.median_ms);
+                let solver_name = if kind.solves_qps() {
+                    solver
+                        .unwrap_or_else(|| kind.qp_solver(&config))
+                        .name()
+                        .to_string()
                 } else {
                     "-".into()
-                }
-            };
-            out!(
-                "| {} | {} | {} | {} | {:.2} | {:.2} | {:.2} | {} | {} | {:.0}% | {} |",
-                b.scenario,
-                b.planner,
-                b.episodes,
-                b.steps,
-                b.median_ms,
-                b.p95_ms,
-                b.max_ms,
-                ms(b.median_eval_ms),
-                ms(b.median_qp_ms),
-                100.0 * b.success_rate,
-                ms(b.median_ms / base)
-            );
+                };
+                out!(
+                    "| {} | {} | {} | {} | {} | {:.2} | {:.2} | {:.2} | {} | {} | {:.0}% | {} | {} |",
+                    b.scenario,
+                    b.planner,
+                    solver_name,
+                    b.episodes,
+                    b.steps,
+                    b.median_ms,
+                    b.p95_ms,
+                    b.max_ms,
+                    ms(b.median_eval_ms),
+                    ms(b.median_qp_ms),
+                    100.0 * b.success_rate,
+                    ms(b.median_ms / base),
+                    if kind.solves_qps() {
+                        ms(b.median_ms / own)
+                    } else {
+                        "-".into()
+                    }
+                );
+            }
         }
     }
     for &scenario in &args.scenario {
