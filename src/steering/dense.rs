@@ -613,6 +613,24 @@ mod tests {
         (st, qp.solution().to_vec())
     }
 
+    /// Solves the problem and checks that it is solved to `want` within `tol`.
+    fn solves_to(
+        p: Vec<f64>,
+        q: &[f64],
+        bounds: (&[f64], &[f64]),
+        rows: (&[f64], &[f64]),
+        want: &[f64],
+        tol: f64,
+    ) {
+        let (st, x) = solve(p, q, bounds.0, bounds.1, rows.0, rows.1);
+        assert_eq!(st, DenseStatus::Solved);
+        let err = x
+            .iter()
+            .zip(want)
+            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        assert!(err < tol, "{x:?}, want {want:?}");
+    }
+
     #[test]
     fn cholesky_solves_a_known_system() {
         // A = [[4, 2], [2, 3]], b = [2, 1]: x = [0.5, 0].
@@ -625,74 +643,49 @@ mod tests {
         assert!(!cholesky(&mut not_pd, 2));
     }
 
+    const INF: f64 = f64::INFINITY;
+    const FREE: (&[f64], &[f64]) = (&[-INF, -INF], &[INF, INF]);
+
     /// min 1/2 |x|^2 - x0 - x1 s.t. x0 + x1 <= 1: x = (1/2, 1/2), by hand.
     #[test]
     fn one_binding_row() {
-        let inf = f64::INFINITY;
-        let (st, x) = solve(
-            vec![1.0, 0.0, 0.0, 1.0],
+        let p = vec![1.0, 0.0, 0.0, 1.0];
+        solves_to(
+            p,
             &[-1.0, -1.0],
-            &[-inf, -inf],
-            &[inf, inf],
-            &[1.0, 1.0],
-            &[1.0],
-        );
-        assert_eq!(st, DenseStatus::Solved);
-        assert!(
-            (x[0] - 0.5).abs() < 1e-7 && (x[1] - 0.5).abs() < 1e-7,
-            "{x:?}"
+            FREE,
+            (&[1.0, 1.0], &[1.0]),
+            &[0.5, 0.5],
+            1e-7,
         );
     }
 
     /// Bounds: min 1/2 (x - 3)^2 + 1/2 (y + 3)^2 on [-1, 1]^2 is the box's corner (1, -1).
     #[test]
     fn bounds_clip_the_minimiser() {
-        let (st, x) = solve(
-            vec![1.0, 0.0, 0.0, 1.0],
-            &[-3.0, 3.0],
-            &[-1.0, -1.0],
-            &[1.0, 1.0],
-            &[],
-            &[],
-        );
-        assert_eq!(st, DenseStatus::Solved);
-        assert!(
-            (x[0] - 1.0).abs() < 1e-7 && (x[1] + 1.0).abs() < 1e-7,
-            "{x:?}"
-        );
+        let p = vec![1.0, 0.0, 0.0, 1.0];
+        let boxed: (&[f64], &[f64]) = (&[-1.0, -1.0], &[1.0, 1.0]);
+        solves_to(p, &[-3.0, 3.0], boxed, (&[], &[]), &[1.0, -1.0], 1e-7);
     }
 
     /// A linear cost on a variable that only the constraints hold (the QP's slack):
     /// `min x0^2 / 2 + 5 s` s.t. `2 - x0 <= s` (i.e. `-x0 - s <= -2`), `s >= 0`. Stationarity:
-    /// `x0 = lambda`, `lambda <= 5`, and `x0 = 2` binds: `x = (2, 0)`.
+    /// `x0 = lambda`, `lambda <= 5`, and `x0 = 2` binds: `x = (2, 0)`. With the target beyond
+    /// what beta pays for (`x0 >= 8` would need `lambda = 8 > 5`): `x0 = 5`, `s = 3`.
     #[test]
     fn a_slack_with_a_linear_cost() {
-        let inf = f64::INFINITY;
-        let (st, x) = solve(
-            vec![1.0, 0.0, 0.0, 0.0],
-            &[0.0, 5.0],
-            &[-inf, 0.0],
-            &[inf, inf],
-            &[-1.0, -1.0],
-            &[-2.0],
-        );
-        assert_eq!(st, DenseStatus::Solved);
-        assert!((x[0] - 2.0).abs() < 1e-7 && x[1].abs() < 1e-7, "{x:?}");
-        // With the target beyond what beta pays for: x0 >= 8 would need lambda = 8 > 5, so
-        // x0 = 5 and s = 3.
-        let (st, x) = solve(
-            vec![1.0, 0.0, 0.0, 0.0],
-            &[0.0, 5.0],
-            &[-inf, 0.0],
-            &[inf, inf],
-            &[-1.0, -1.0],
-            &[-8.0],
-        );
-        assert_eq!(st, DenseStatus::Solved);
-        assert!(
-            (x[0] - 5.0).abs() < 1e-6 && (x[1] - 3.0).abs() < 1e-6,
-            "{x:?}"
-        );
+        let slack: (&[f64], &[f64]) = (&[-INF, 0.0], &[INF, INF]);
+        for (target, want) in [(2.0, [2.0, 0.0]), (8.0, [5.0, 3.0])] {
+            let p = vec![1.0, 0.0, 0.0, 0.0];
+            solves_to(
+                p,
+                &[0.0, 5.0],
+                slack,
+                (&[-1.0, -1.0], &[-target]),
+                &want,
+                1e-6,
+            );
+        }
     }
 
     #[test]
