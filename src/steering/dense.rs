@@ -152,11 +152,6 @@ impl DenseQp {
         }
     }
 
-    /// The number of variables.
-    pub fn dim(&self) -> usize {
-        self.n
-    }
-
     /// The last solve's solution (its last iterate when it failed).
     pub fn solution(&self) -> &[f64] {
         &self.x
@@ -165,16 +160,6 @@ impl DenseQp {
     /// The last solve's iterations.
     pub fn iterations(&self) -> u32 {
         self.iterations
-    }
-
-    /// The multipliers of the last solve's general rows (one per row, `>= 0`).
-    pub fn row_multipliers(&self) -> Vec<f64> {
-        self.rows
-            .iter()
-            .zip(&self.z)
-            .filter(|(r, _)| matches!(r, Row::General(_)))
-            .map(|(_, z)| *z)
-            .collect()
     }
 
     /// Solves one problem (module docs).
@@ -367,12 +352,11 @@ impl DenseQp {
             return false;
         }
         let mut rhs: Vec<f64> = d.q.iter().map(|q| -q).collect();
-        let h = self.h.clone();
-        self.gt_times_add(d, &h, 1.0, &mut rhs);
+        self.gt_times_add(d, &self.h, 1.0, &mut rhs);
         cholesky_solve(&self.k, self.n, &mut rhs);
         self.x.copy_from_slice(&rhs);
         let mut gx = vec![0.0; m];
-        self.g_times(d, &self.x.clone(), &mut gx);
+        self.g_times(d, &self.x, &mut gx);
         for ((z, s), (g, h)) in self
             .z
             .iter_mut()

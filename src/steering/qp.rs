@@ -329,11 +329,6 @@ impl SteeringQp {
         self
     }
 
-    /// The solver in use.
-    pub fn solver(&self) -> QpSolver {
-        self.kind
-    }
-
     /// How many extra rows the structure holds.
     pub fn extra_rows(&self) -> usize {
         self.extra
@@ -617,6 +612,7 @@ impl SteeringQp {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::rng::{CounterRng, Stream};
 
     fn weights() -> QpWeights {
         QpWeights {
@@ -709,28 +705,14 @@ mod tests {
         );
     }
 
-    /// A deterministic stream of uniforms in [0, 1) for the random problems (splitmix64).
-    struct Uniforms(u64);
-
-    impl Uniforms {
-        fn next(&mut self) -> f64 {
-            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = self.0;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-        }
-        fn range(&mut self, lo: f64, hi: f64) -> f64 {
-            lo + (hi - lo) * self.next()
-        }
-        fn controls(&mut self, n: usize, scale: f64) -> Vec<PathControl> {
-            (0..n)
-                .map(|_| PathControl {
-                    a_s: self.range(-scale, scale),
-                    a_d: self.range(-scale, scale),
-                })
-                .collect()
-        }
+    /// Random per-step controls in `[-scale, scale]`.
+    fn controls(r: &mut CounterRng, n: usize, scale: f64) -> Vec<PathControl> {
+        (0..n)
+            .map(|_| PathControl {
+                a_s: r.uniform_in(-scale, scale),
+                a_d: r.uniform_in(-scale, scale),
+            })
+            .collect()
     }
 
     /// The dense solver against clarabel on random steering problems of the planners' shapes
@@ -738,7 +720,7 @@ mod tests {
     /// regions, extra rows, sparse and dense): the same solutions and objectives.
     #[test]
     fn the_dense_solver_matches_clarabel() {
-        let mut r = Uniforms(2026);
+        let mut r = CounterRng::new(2026, 0, Stream::InitialCondition, 0);
         let (mut worst_u, mut worst_j, mut binding) = (0.0f64, 0.0f64, 0);
         for case in 0..400 {
             let n = [10, 30, 30, 17][case % 4];
@@ -746,45 +728,45 @@ mod tests {
             let extra = [0, 0, 1, 4, 12][(case / 5) % 5];
             let w = QpWeights {
                 target_precision: [
-                    r.range(0.01, 1.0),
-                    r.range(0.1, 2.0),
-                    r.range(1.0, 20.0),
+                    r.uniform_in(0.01, 1.0),
+                    r.uniform_in(0.1, 2.0),
+                    r.uniform_in(1.0, 20.0),
                     4.0,
                 ],
-                rho_u: r.range(0.005, 0.1),
-                rho_du: r.range(0.05, 1.0),
-                beta: r.range(1.0, 10.0),
+                rho_u: r.uniform_in(0.005, 0.1),
+                rho_du: r.uniform_in(0.05, 1.0),
+                beta: r.uniform_in(1.0, 10.0),
             };
-            let nominal = r.controls(n, 2.0);
-            let grad = r.controls(n, if case % 3 == 0 { 0.0 } else { 5.0 });
-            let probe = r.controls(n, 0.3);
-            let used = (0..extra).filter(|_| r.next() < 0.7).count();
+            let nominal = controls(&mut r, n, 2.0);
+            let grad = controls(&mut r, n, if case % 3 == 0 { 0.0 } else { 5.0 });
+            let probe = controls(&mut r, n, 0.3);
+            let used = (0..extra).filter(|_| r.uniform() < 0.7).count();
             let rows: Vec<LinearRow> = (0..used)
                 .map(|_| LinearRow {
-                    coeffs: r.controls(n, 1.0),
-                    bound: r.range(-3.0, 3.0),
+                    coeffs: controls(&mut r, n, 1.0),
+                    bound: r.uniform_in(-3.0, 3.0),
                 })
                 .collect();
             let xi0 = PathState {
-                s: r.range(-20.0, 0.0),
-                s_dot: r.range(0.0, 14.0),
-                d: r.range(-0.5, 4.0),
-                d_dot: r.range(-0.5, 0.5),
+                s: r.uniform_in(-20.0, 0.0),
+                s_dot: r.uniform_in(0.0, 14.0),
+                d: r.uniform_in(-0.5, 4.0),
+                d_dot: r.uniform_in(-0.5, 0.5),
             };
             let d = QpData {
                 xi0,
                 target: [
-                    r.range(10.0, 60.0),
-                    r.range(0.0, 14.0),
-                    r.range(0.0, 3.5),
+                    r.uniform_in(10.0, 60.0),
+                    r.uniform_in(0.0, 14.0),
+                    r.uniform_in(0.0, 3.5),
                     0.0,
                 ],
                 u_prev: PathControl {
-                    a_s: r.range(-2.0, 2.0),
-                    a_d: r.range(-1.0, 1.0),
+                    a_s: r.uniform_in(-2.0, 2.0),
+                    a_d: r.uniform_in(-1.0, 1.0),
                 },
                 nominal: &nominal,
-                cvar: (case % 3 != 0).then(|| (r.range(0.0, 30.0), grad.as_slice())),
+                cvar: (case % 3 != 0).then(|| (r.uniform_in(0.0, 30.0), grad.as_slice())),
                 cvar_limit: 10.0,
                 probe_grad: (case % 2 == 0).then_some(probe.as_slice()),
                 bounds: (-6.0, 3.0, 2.5),
