@@ -112,25 +112,59 @@ impl Model {
     /// The ego's pressure on the conflict (as [`crate::belief::modes::FeatureParams::pressure`]).
     #[inline(always)]
     pub fn pressure<const N: usize>(&self, x: &[D8<N>; 4], sh: D8<N>, vh: D8<N>) -> D8<N> {
+        self.pressure_at(&self.ego_pressure(x), self.human_gate(sh), sh, vh)
+    }
+
+    /// The pressure's factors that read only the ego's state: in the merge the lateral factor
+    /// and the ego's `s`, at a crossing the ego's time to its zone, the gate on that time and
+    /// the ego's gate on its zone (the same operations as [`Model::pressure`], so the same bits).
+    #[inline(always)]
+    pub fn ego_pressure<const N: usize>(&self, x: &[D8<N>; 4]) -> EgoPressure<N> {
         match self.geometry {
             Geometry::Merge { line_d } => {
                 let lat = ((x[2] + x[3] * self.lateral_lookahead - line_d)
                     * self.inv_lateral_scale)
                     .sigmoid();
-                let adv = ((x[0] - sh) * self.inv_longitudinal_scale).sigmoid();
-                lat * adv
+                EgoPressure([lat, x[0], D8::cst(0.0)])
             }
-            Geometry::Crossing {
-                ego_zone,
-                human_zone,
-            } => {
+            Geometry::Crossing { ego_zone, .. } => {
                 let te = (-x[0] + ego_zone.0) / (x[1] * x[1] + self.speed_floor2).sqrt();
-                let th = (-sh + human_zone.0) / (vh * vh + self.speed_floor2).sqrt();
-                let adv = ((th - te) * self.inv_time_scale).sigmoid();
                 let near = ((-te + self.near_time) * self.inv_near_scale).sigmoid();
                 let ego_in = (-x[0] + ego_zone.1).sigmoid();
-                let human_in = (-sh + human_zone.1).sigmoid();
-                adv * near * ego_in * human_in * self.crossing_scale
+                EgoPressure([te, near, ego_in])
+            }
+        }
+    }
+
+    /// At a crossing, the human's gate on its zone (it reads only `sh`); 1 in the merge.
+    #[inline(always)]
+    pub fn human_gate<const N: usize>(&self, sh: D8<N>) -> D8<N> {
+        match self.geometry {
+            Geometry::Merge { .. } => D8::cst(1.0),
+            Geometry::Crossing { human_zone, .. } => (-sh + human_zone.1).sigmoid(),
+        }
+    }
+
+    /// The pressure from its ego factors ([`Model::ego_pressure`]) and the human's gate
+    /// ([`Model::human_gate`]) at the human's `(sh, vh)`.
+    #[inline(always)]
+    pub fn pressure_at<const N: usize>(
+        &self,
+        e: &EgoPressure<N>,
+        gate: D8<N>,
+        sh: D8<N>,
+        vh: D8<N>,
+    ) -> D8<N> {
+        let [a, b, c] = e.0;
+        match self.geometry {
+            Geometry::Merge { .. } => {
+                let adv = ((b - sh) * self.inv_longitudinal_scale).sigmoid();
+                a * adv
+            }
+            Geometry::Crossing { human_zone, .. } => {
+                let th = (-sh + human_zone.0) / (vh * vh + self.speed_floor2).sqrt();
+                let adv = ((th - a) * self.inv_time_scale).sigmoid();
+                adv * b * c * gate * self.crossing_scale
             }
         }
     }
@@ -172,6 +206,10 @@ impl Model {
         weight * ((-gap + self.safe_gap) * self.inv_cost_scale).exp()
     }
 }
+
+/// The pressure's factors that read only the ego's state ([`Model::ego_pressure`]).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct EgoPressure<const N: usize>([D8<N>; 3]);
 
 /// A footprint's overlap with the conflict square: a smooth indicator of its centre within
 /// `half` of the square's centre, at logistic scale `1 / ks`.
@@ -318,6 +356,17 @@ pub(crate) fn draw(p: &Prepared, samples: U8, z: &mut [[F8; 3]]) -> F8 {
     target
 }
 
+/// The lanes' draws of the entropy lookahead's stream over `z.len()` steps: the three normals
+/// each lookahead step uses (the third of step 0 also draws the true target speed).
+#[inline(always)]
+pub(crate) fn draw_entropy(p: &Prepared, samples: U8, z: &mut [[F8; 3]]) -> F8 {
+    for (t, zt) in z.iter_mut().enumerate() {
+        let n = normals(p.counter, counter3(ENTROPY, samples, t), p.key, false);
+        *zt = [n[0], n[1], n[2]];
+    }
+    F8::zero()
+}
+
 /// The costs of the lanes' samples (forward rollouts) from their draws ([`draw`]).
 #[inline(always)]
 pub(crate) fn costs(
@@ -453,57 +502,75 @@ pub(crate) struct Lookahead {
     pub block: usize,
 }
 
+/// The pressure's ego factors at each step of a lookahead of `la.steps` steps: the ego's path
+/// under the plan is the same in every lane (the lookahead has no process noise), so it is
+/// computed once per request, with the controls of block `b` in derivative slots `2b, 2b + 1`.
+#[inline(always)]
+pub(crate) fn ego_lookahead<const N: usize>(
+    m: &Model,
+    p: &Prepared,
+    la: &Lookahead,
+) -> Vec<EgoPressure<N>> {
+    let dt = m.dt;
+    let h = 0.5 * dt * dt;
+    let mut x = start(p);
+    let mut out = Vec::with_capacity(la.steps);
+    for (t, c) in p.controls.iter().enumerate().take(la.steps) {
+        out.push(m.ego_pressure(&x));
+        let (a_s, a_d) = (
+            D8::<N>::var(c[0], 2 * (t / la.block)),
+            D8::<N>::var(c[1], 2 * (t / la.block) + 1),
+        );
+        x = [
+            x[0] + x[1] * dt + a_s * h,
+            x[1] + a_s * dt,
+            x[2] + x[3] * dt + a_d * h,
+            x[3] + a_d * dt,
+        ];
+    }
+    out
+}
+
 /// The lanes' final entropies of a lookahead of `la.steps` steps (as the reference's
 /// `expected_entropy_n`, with the belief update stabilised per intent: see
-/// [`update_lanes`]).
+/// [`update_lanes`]), from the lanes' draws `z` ([`draw_entropy`]) and the ego's pressure
+/// factors ([`ego_lookahead`]).
 #[inline(always)]
 pub(crate) fn lookahead_entropy<const N: usize>(
     m: &Model,
     p: &Prepared,
     la: &Lookahead,
     truth: &Truth,
-    samples: U8,
+    z: &[[F8; 3]],
+    ego: &[EgoPressure<N>],
 ) -> D8<N> {
     let nm = la.filters.len();
     let dt = m.dt;
-    let h = 0.5 * dt * dt;
     let mut pi: Vec<D8<N>> = la.pi0.iter().map(|&x| D8::cst(x)).collect();
     let mut w: Vec<D8<N>> = la.w0.iter().map(|&x| D8::cst(x)).collect();
     let mut fv: Vec<D8<N>> = la.filters.iter().map(|f| D8::cst(f[0])).collect();
     let mut fvt: Vec<D8<N>> = la.filters.iter().map(|f| D8::cst(f[1])).collect();
     let mut logl: Vec<D8<N>> = vec![D8::cst(0.0); nm];
     let mut sc = UpdateScratch::<N>::new(nm, la.shape.len());
-    let mut x = start(p);
     let mut sh = D8::<N>::cst(p.sh0);
     let mut vh = D8::<N>::cst(p.vh0);
     let mut v_obs_prev = vh;
     let mut vt = F8::zero();
-    for t in 0..la.steps {
-        let z = normals(p.counter, counter3(ENTROPY, samples, t), p.key, false);
+    for (t, (z, e)) in z.iter().zip(ego).enumerate().take(la.steps) {
         if t == 0 {
             vt = truth.mean + truth.sd * z[2];
         }
-        let c = p.controls[t];
-        let (a_s, a_d) = (
-            D8::<N>::var(c[0], 2 * (t / la.block)),
-            D8::<N>::var(c[1], 2 * (t / la.block) + 1),
-        );
         // The true human responds to the ego's current state.
-        let phi = m.pressure(&x, sh, vh);
+        let gate = m.human_gate(sh);
+        let phi = m.pressure_at(e, gate, sh, vh);
         let a = (-vh + vt) * truth.kv + phi * truth.kp + z[0] * truth.sa;
-        let xn = [
-            x[0] + x[1] * dt + a_s * h,
-            x[1] + a_s * dt,
-            x[2] + x[3] * dt + a_d * h,
-            x[3] + a_d * dt,
-        ];
         let v1 = vh + a * dt;
         let v1 = D8::select(v1.v.lt(F8::zero()), D8::cst(0.0), v1);
         let s1 = sh + (vh + v1) * (0.5 * dt);
         // The ego observes the new speed and updates its belief from the state it saw.
         let v_obs = v1 + z[1] * m.sensor_velocity_sd;
         let phi_f = if m.pressure_reads_speed() {
-            m.pressure(&x, sh, v_obs_prev)
+            m.pressure_at(e, gate, sh, v_obs_prev)
         } else {
             phi
         };
@@ -519,7 +586,7 @@ pub(crate) fn lookahead_entropy<const N: usize>(
         }
         update_lanes(&mut pi, &mut w, &la.shape, &logl, m.gamma, &mut sc);
         v_obs_prev = v_obs;
-        (x, sh, vh) = (xn, s1, v1);
+        (sh, vh) = (s1, v1);
     }
     let mut hsum = D8::<N>::cst(0.0);
     for q in pi.iter().chain(&w) {

@@ -97,7 +97,7 @@ impl Isa {
 /// The kernels' entry points, each compiled for the baseline and (on x86-64) with AVX2.
 mod dispatch {
     use super::Isa;
-    use super::kernel::{self, Feedback, Lookahead, Model, Prepared, Response, Truth};
+    use super::kernel::{self, EgoPressure, Feedback, Lookahead, Model, Prepared, Response, Truth};
     use super::lanes::{D8, F8, U8};
 
     macro_rules! entry {
@@ -123,6 +123,7 @@ mod dispatch {
     }
 
     entry!(draw(p: &Prepared, samples: U8, z: &mut [[F8; 3]]) -> F8);
+    entry!(draw_entropy(p: &Prepared, samples: U8, z: &mut [[F8; 3]]) -> F8);
     entry!(costs(
         m: &Model,
         p: &Prepared,
@@ -144,8 +145,10 @@ mod dispatch {
         p: &Prepared,
         la: &Lookahead,
         truth: &Truth,
-        samples: U8
+        z: &[[F8; 3]],
+        ego: &[EgoPressure<N>]
     ) -> D8<N>);
+    entry!(ego_lookahead<N>(m: &Model, p: &Prepared, la: &Lookahead) -> Vec<EgoPressure<N>>);
 }
 
 /// The fast CPU evaluator of a model (the reference's fields: [`CpuEvaluator`]).
@@ -297,7 +300,7 @@ impl FastEvaluator {
     ) -> Vec<f64> {
         let samples = self.reference.params.samples;
         let steps = p.controls.len();
-        let table = lane_table(self.isa, r, p, samples);
+        let table = lane_table(self.isa, Stream::Rollout, r, p, samples, steps);
         let mut costs = vec![0.0; samples];
         let group = |(g, out): (usize, &mut [f64])| {
             let c = match &table {
@@ -441,6 +444,8 @@ impl FastEvaluator {
         let posterior: Vec<(f64, f64)> = (0..nm)
             .map(|m| snap.target_posterior(&ev.library, m))
             .collect();
+        let table = lane_table(self.isa, Stream::Entropy, r, &p, samples, lookahead);
+        let ego = dispatch::ego_lookahead::<N>(self.isa, &self.model, &p, &la);
         let group = |g: usize| -> D8<N> {
             let lanes = group_lanes(g * W, samples);
             let mut truth = Truth {
@@ -458,7 +463,33 @@ impl FastEvaluator {
                 truth.mean.0[l] = posterior[m].0 as f32;
                 truth.sd.0[l] = posterior[m].1 as f32;
             }
-            dispatch::lookahead_entropy::<N>(self.isa, &self.model, &p, &la, &truth, lanes)
+            match &table {
+                Some(t) => {
+                    let z = t.group(g).1;
+                    dispatch::lookahead_entropy::<N>(
+                        self.isa,
+                        &self.model,
+                        &p,
+                        &la,
+                        &truth,
+                        z,
+                        &ego,
+                    )
+                }
+                None => {
+                    let mut z = vec![[F8::zero(); 3]; lookahead];
+                    dispatch::draw_entropy(self.isa, &p, lanes, &mut z);
+                    dispatch::lookahead_entropy::<N>(
+                        self.isa,
+                        &self.model,
+                        &p,
+                        &la,
+                        &truth,
+                        &z,
+                        &ego,
+                    )
+                }
+            }
         };
         let groups = samples.div_ceil(W);
         let per_group: Vec<D8<N>> = if super::rollout::parallel() && groups > 1 {
@@ -494,15 +525,17 @@ impl FastEvaluator {
     }
 }
 
-/// A request's rollout draws in lane groups (as the reference's noise table, in f32 and by
-/// groups of [`W`] samples): per group, the target speeds' normals and per step the three
-/// normals each step uses. The draws depend on the request's key and sizes only, so one table
-/// serves every request with the same key: the planner evaluates each mode's request once per
-/// SCP iteration within a step, with the same key.
+/// A request's draws of one stream in lane groups (as the reference's noise table, in f32 and by
+/// groups of [`W`] samples): per group, the target speeds' normals (rollouts only) and per step
+/// the three normals each step uses. The draws depend on the request's key, the stream and the
+/// sizes only, so one table serves every request with the same key: the planner evaluates each
+/// mode's request (its rollouts and its entropy lookahead) once per SCP iteration within a step,
+/// with the same key.
 struct LaneTable {
     /// The instruction set that drew it (the same bits on every one; kept apart so that a
     /// test comparing instruction sets compares their draws too).
     isa: Isa,
+    stream: Stream,
     key: RequestKey,
     samples: usize,
     steps: usize,
@@ -512,13 +545,23 @@ struct LaneTable {
 }
 
 impl LaneTable {
-    fn build(isa: Isa, p: &Prepared, key: RequestKey, samples: usize) -> Self {
-        let steps = p.controls.len();
+    fn build(
+        isa: Isa,
+        stream: Stream,
+        p: &Prepared,
+        key: RequestKey,
+        samples: usize,
+        steps: usize,
+    ) -> Self {
         let groups = samples.div_ceil(W);
         let mut target = vec![F8::zero(); groups];
         let mut z = vec![[F8::zero(); 3]; groups * steps.max(1)];
         let draw = |(g, (tg, zg)): (usize, (&mut F8, &mut [[F8; 3]]))| {
-            *tg = dispatch::draw(isa, p, group_lanes(g * W, samples), &mut zg[..steps]);
+            let (lanes, zg) = (group_lanes(g * W, samples), &mut zg[..steps]);
+            *tg = match stream {
+                Stream::Rollout => dispatch::draw(isa, p, lanes, zg),
+                Stream::Entropy => dispatch::draw_entropy(isa, p, lanes, zg),
+            };
         };
         let chunk = steps.max(1);
         if super::rollout::parallel() && groups > 4 {
@@ -536,6 +579,7 @@ impl LaneTable {
         }
         Self {
             isa,
+            stream,
             key,
             samples,
             steps,
@@ -544,8 +588,19 @@ impl LaneTable {
         }
     }
 
-    fn matches(&self, isa: Isa, key: &RequestKey, samples: usize, steps: usize) -> bool {
-        self.isa == isa && self.key == *key && self.samples == samples && self.steps == steps
+    fn matches(
+        &self,
+        isa: Isa,
+        stream: Stream,
+        key: &RequestKey,
+        samples: usize,
+        steps: usize,
+    ) -> bool {
+        self.isa == isa
+            && self.stream == stream
+            && self.key == *key
+            && self.samples == samples
+            && self.steps == steps
     }
 
     fn size(&self) -> usize {
@@ -556,6 +611,15 @@ impl LaneTable {
         let n = self.steps.max(1);
         (self.target[g], &self.z[g * n..g * n + self.steps])
     }
+}
+
+/// Which of a request's random streams a lane table holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Stream {
+    /// The rollouts' ([`kernel::draw`]): per step three normals, and the target speed's.
+    Rollout,
+    /// The entropy lookahead's ([`kernel::draw_entropy`]): per lookahead step three normals.
+    Entropy,
 }
 
 /// A table's size in the cache's budget, in lane vectors (32 bytes each).
@@ -580,11 +644,12 @@ static LANE_CACHE: std::sync::Mutex<Vec<std::sync::Arc<LaneTable>>> =
 /// request is too large to cache.
 fn lane_table(
     isa: Isa,
+    stream: Stream,
     r: &Request<'_>,
     p: &Prepared,
     samples: usize,
+    steps: usize,
 ) -> Option<std::sync::Arc<LaneTable>> {
-    let steps = p.controls.len();
     if lane_table_size(samples, steps) > LANE_CACHE_MAX_TABLE {
         return None;
     }
@@ -593,7 +658,7 @@ fn lane_table(
         let mut cache = lock();
         if let Some(i) = cache
             .iter()
-            .position(|t| t.matches(isa, &r.key, samples, steps))
+            .position(|t| t.matches(isa, stream, &r.key, samples, steps))
         {
             let t = cache.remove(i);
             cache.push(t.clone());
@@ -601,9 +666,12 @@ fn lane_table(
         }
     }
     // Built outside the lock (a table another thread built meanwhile holds the same numbers).
-    let table = std::sync::Arc::new(LaneTable::build(isa, p, r.key, samples));
+    let table = std::sync::Arc::new(LaneTable::build(isa, stream, p, r.key, samples, steps));
     let mut cache = lock();
-    if !cache.iter().any(|t| t.matches(isa, &r.key, samples, steps)) {
+    if !cache
+        .iter()
+        .any(|t| t.matches(isa, stream, &r.key, samples, steps))
+    {
         cache.push(table.clone());
         let mut total: usize = cache.iter().map(|t| t.size()).sum();
         while total > LANE_CACHE_BUDGET {
