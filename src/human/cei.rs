@@ -578,11 +578,19 @@ impl CeiAgent {
     }
 
     /// `(F(sd) + F(sigma_factor sd)) / 2`, `F(s)` the mass of `N(mu, s^2)` in `[lb, ub]`.
+    ///
+    /// An empty interval (`lb == ub`: the other car's band when the driver is away from the
+    /// conflict, most belief instants of most candidate plans) has mass 0 without evaluating
+    /// `erfc`: the difference of two equal values is exactly 0, so the result is the same bits.
     fn double_normal(&self, mu: f64, sd: f64, lb: f64, ub: f64) -> f64 {
         let mass = |s: f64| {
             let z = |x: f64| (x - mu) / (s * std::f64::consts::SQRT_2);
+            let (zl, zu) = (z(lb), z(ub));
+            if zl == zu {
+                return 0.0;
+            }
             // 0.5 (erf(z(ub)) - erf(z(lb))) = 0.5 (erfc(z(lb)) - erfc(z(ub)))
-            0.5 * (erfc(z(lb)) - erfc(z(ub)))
+            0.5 * (erfc(zl) - erfc(zu))
         };
         0.5 * (mass(sd) + mass(self.params.sigma_factor * sd))
     }
