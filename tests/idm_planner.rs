@@ -27,6 +27,7 @@ fn planner(sc: &Scenario) -> IdmPlanner {
         scenario: sc,
         seed: 0,
         trial: 0,
+        traced: false,
     });
     p
 }

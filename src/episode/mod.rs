@@ -66,6 +66,11 @@ pub struct FinalRecord<'a> {
 pub trait Recorder {
     fn on_step(&mut self, step: &StepRecord<'_>);
     fn on_finish(&mut self, _last: &FinalRecord<'_>, _summary: &EpisodeSummary) {}
+    /// Whether it keeps every step's diagnostics, those that cost the planner extra work
+    /// included ([`PlannerContext::traced`]).
+    fn traces(&self) -> bool {
+        false
+    }
 }
 
 /// What an episode produced.
@@ -94,6 +99,7 @@ pub fn run_episode(
         scenario,
         seed,
         trial,
+        traced: recorders.iter().any(|r| r.traces()),
     });
     let names: Vec<String> = planner.diagnostic_names();
     let mut diagnostics = vec![f64::NAN; names.len()];

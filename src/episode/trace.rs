@@ -50,6 +50,10 @@ pub struct TraceRecorder {
 }
 
 impl Recorder for TraceRecorder {
+    fn traces(&self) -> bool {
+        true
+    }
+
     fn on_step(&mut self, s: &StepRecord<'_>) {
         if self.trace.rows.is_empty() {
             self.trace.diagnostic_names = s.diagnostic_names.to_vec();

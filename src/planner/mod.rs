@@ -97,6 +97,11 @@ pub struct PlannerContext<'a> {
     /// Experiment seed and trial index (for planners with their own counter-based streams).
     pub seed: u64,
     pub trial: u32,
+    /// Whether the episode keeps every step's diagnostics (a trace is recorded). A diagnostic
+    /// that costs a planner extra work, and that nothing but a trace reads, is computed only
+    /// then (NaN otherwise): `ours`' `probe_du0`, which solves each mode's last QP a second time.
+    /// It never changes what the planner does.
+    pub traced: bool,
 }
 
 /// Another vehicle as the ego observes it.

@@ -30,10 +30,12 @@
 //!    20.5 ms at the intersection against about 17.5 ms (dev build, one core), over the 20 ms
 //!    budget; the plans move by at most the trust region between iterations.
 //!
-//!    The last QP of each mode is solved once more without the probing term, from the same
-//!    data, and the trace records what the term changed in the applied control (`probe_du0_s`,
-//!    `probe_du0_d`: the mixed weighted mean of the modes' `u_0` with the term less `u_0`
-//!    without it) and the same mean of `E[H]` at the final plans (`expected_entropy`). With the
+//!    When the episode is traced ([`PlannerContext::traced`]), the last QP of each mode is
+//!    solved once more without the probing term, from the same data, and the trace records what
+//!    the term changed in the applied control (`probe_du0_s`, `probe_du0_d`: the mixed weighted
+//!    mean of the modes' `u_0` with the term less `u_0` without it; NaN in untraced episodes,
+//!    which skip that solve and are otherwise the same). Every trace also records the same
+//!    mean of `E[H]` at the final plans (`expected_entropy`). With the
 //!    option `probe_manoeuvres` (off by default), discrete probes (hold, creep, press, brake)
 //!    are scored against the warm start and the best one starts every mode's SCP
 //!    ([`OursParams::probe_manoeuvres`]).
@@ -334,6 +336,9 @@ pub struct OursPlanner {
     limits: crate::vehicle::EgoLimits,
     seed: u64,
     trial: u32,
+    /// Whether the episode is traced ([`PlannerContext::traced`]): only then is each mode's
+    /// last QP solved a second time, without the probing term, for `probe_du0`.
+    traced: bool,
     /// Timing of the last step.
     pub timing: StepTiming,
     /// The feedback gains and the status of the SDP that gave them, per dt (cached: the
@@ -420,6 +425,7 @@ impl OursPlanner {
             },
             seed: 0,
             trial: 0,
+            traced: false,
             timing: StepTiming::default(),
             feedback: None,
         }
@@ -497,6 +503,7 @@ impl Planner for OursPlanner {
         self.limits = sc.limits;
         self.seed = ctx.seed;
         self.trial = ctx.trial;
+        self.traced = ctx.traced;
         let mut model = CpuEvaluator::for_scenario(sc, p.risk(), self.library.clone(), p.gamma);
         if p.feedback {
             if self.feedback.as_ref().is_none_or(|f| f.dt != sc.dt) {
@@ -1092,8 +1099,9 @@ impl OursPlanner {
     /// iteration evaluates CVaR and its gradient (and with probing `E[H]`) at every mode's plan
     /// in one batch, solves every QP, and accepts a mode's candidate when its merit does not
     /// increase (otherwise halves its trust region). `E[H]`'s gradient is evaluated once per
-    /// step, at each mode's warm start; its value at every candidate, for the merit. The last QP
-    /// of each mode is also solved without the probing term, from the same data, for the trace.
+    /// step, at each mode's warm start; its value at every candidate, for the merit. In a traced
+    /// episode the last QP of each mode is also solved without the probing term, from the same
+    /// data, for the trace.
     #[allow(clippy::too_many_arguments)]
     fn evaluate_and_solve(
         &mut self,
@@ -1180,7 +1188,7 @@ impl OursPlanner {
                 };
                 let sol = solve(&mut self.qps[m], grads[j].as_deref());
                 if sol.status.is_ok() {
-                    if last && grads[j].is_some() {
+                    if last && grads[j].is_some() && self.traced {
                         // What the probing term did to this QP's first control.
                         let without = solve(&mut self.qps[m], None);
                         if without.status.is_ok() {
@@ -1423,6 +1431,7 @@ mod tests {
             scenario: &sc,
             seed: 0,
             trial: 0,
+            traced: true,
         });
         let others: Vec<super::super::ObservedVehicle> = world
             .humans
