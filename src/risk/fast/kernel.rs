@@ -176,6 +176,14 @@ impl Model {
         matches!(self.geometry, Geometry::Crossing { .. })
     }
 
+    /// Whether the pressure depends on the ego's lateral state (in the merge, through its
+    /// progress into the lane; at a crossing it does not, so nothing in the entropy lookahead
+    /// depends on the lateral controls and their derivatives are exactly 0).
+    #[inline(always)]
+    pub fn pressure_reads_lateral(&self) -> bool {
+        matches!(self.geometry, Geometry::Merge { .. })
+    }
+
     /// One step's cost at the state after it (as [`crate::risk::CostParams::step_cost`]).
     #[inline(always)]
     pub fn step_cost<const N: usize>(&self, x: &[D8<N>; 4], sh: D8<N>) -> D8<N> {
@@ -500,11 +508,17 @@ pub(crate) struct Lookahead {
     pub gains: Vec<[f32; 4]>,
     pub steps: usize,
     pub block: usize,
+    /// Derivative slots for the lateral controls too (`2b, 2b + 1` for block `b`'s `a_s, a_d`),
+    /// or for the longitudinal ones alone (`b` for block `b`'s `a_s`; see
+    /// [`Model::pressure_reads_lateral`]).
+    pub lateral: bool,
 }
 
 /// The pressure's ego factors at each step of a lookahead of `la.steps` steps: the ego's path
 /// under the plan is the same in every lane (the lookahead has no process noise), so it is
-/// computed once per request, with the controls of block `b` in derivative slots `2b, 2b + 1`.
+/// computed once per request, with the controls of block `b` in the derivative slots that
+/// [`Lookahead::lateral`] gives them. A slot's derivatives are computed from the same slot
+/// alone, so the longitudinal slots hold the same bits either way.
 #[inline(always)]
 pub(crate) fn ego_lookahead<const N: usize>(
     m: &Model,
@@ -517,10 +531,12 @@ pub(crate) fn ego_lookahead<const N: usize>(
     let mut out = Vec::with_capacity(la.steps);
     for (t, c) in p.controls.iter().enumerate().take(la.steps) {
         out.push(m.ego_pressure(&x));
-        let (a_s, a_d) = (
-            D8::<N>::var(c[0], 2 * (t / la.block)),
-            D8::<N>::var(c[1], 2 * (t / la.block) + 1),
-        );
+        let b = t / la.block;
+        let (a_s, a_d) = if la.lateral {
+            (D8::<N>::var(c[0], 2 * b), D8::<N>::var(c[1], 2 * b + 1))
+        } else {
+            (D8::<N>::var(c[0], b), D8::<N>::cst(c[1]))
+        };
         x = [
             x[0] + x[1] * dt + a_s * h,
             x[1] + a_s * dt,

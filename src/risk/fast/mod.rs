@@ -375,7 +375,15 @@ impl FastEvaluator {
         if r.entropy == Entropy::Value {
             return (self.entropy_n::<0>(r, lookahead, block).0, Vec::new());
         }
-        match lookahead.div_ceil(block) {
+        // Two slots per block (a_s, a_d), or one (a_s) where the lookahead does not read the
+        // lateral controls.
+        let blocks = lookahead.div_ceil(block);
+        let slots = if self.model.pressure_reads_lateral() {
+            2 * blocks
+        } else {
+            blocks
+        };
+        match slots.div_ceil(2) {
             0 | 1 => self.entropy_n::<2>(r, lookahead, block),
             2 => self.entropy_n::<4>(r, lookahead, block),
             3 => self.entropy_n::<6>(r, lookahead, block),
@@ -387,8 +395,9 @@ impl FastEvaluator {
         }
     }
 
-    /// `E[H]` with `N >= 2 ceil(lookahead / block)` derivative slots (as the reference's
-    /// `expected_entropy_n`).
+    /// `E[H]` with `N` derivative slots, at least two per block of the lookahead, or one where
+    /// it does not read the lateral controls (as the reference's `expected_entropy_n`, which has
+    /// two per block always).
     fn entropy_n<const N: usize>(
         &self,
         r: &Request<'_>,
@@ -438,6 +447,7 @@ impl FastEvaluator {
             gains,
             steps: lookahead,
             block,
+            lateral: self.model.pressure_reads_lateral(),
         };
         let p = self.prepare(r);
         let samples = ev.params.entropy_samples;
@@ -513,6 +523,15 @@ impl FastEvaluator {
             return (total / n, Vec::new());
         }
         let d = dtotal.map(|x| x / n);
+        // In the two-slot layout of every other evaluator.
+        let d: Vec<f64> = if la.lateral {
+            d.to_vec()
+        } else {
+            let blocks = lookahead.div_ceil(block);
+            (0..2 * blocks)
+                .map(|i| if i % 2 == 0 { d[i / 2] } else { 0.0 })
+                .collect()
+        };
         (
             total / n,
             super::entropy::spread_gradient(&d, r.controls.len(), lookahead, block),
