@@ -14,11 +14,17 @@
 //!   dual numbers in f32 lanes for the derivatives, the filters' gains computed once per step in
 //!   f64 (they depend on neither the sample nor the plan). The belief update scales the
 //!   likelihoods per intent rather than by the overall largest (`kernel::update_lanes`), which
-//!   keeps it exact in f32 where the reference falls back on logarithms.
+//!   keeps it exact in f32 where the reference falls back on logarithms. The lookahead's ego
+//!   follows the plan without noise, so its path and the pressure's factors that read only the
+//!   ego are computed once per request (`kernel::ego_lookahead`), and where the pressure reads no
+//!   lateral state (a crossing) the gradient has one derivative slot per block instead of two.
+//!   Both give the bits that computing everything per lane with two slots per block gives (a
+//!   slot's derivatives are computed from the same slot alone).
 //!
-//! **Draws kept.** A request's rollout draws depend on its key and sizes only, and the planner
-//! evaluates each key once per SCP iteration within a step: the evaluator keeps the f32 normals
-//! of its most recent keys in lane order (about 4 MiB), as the reference keeps its f64 ones.
+//! **Draws kept.** A request's draws depend on its key, the stream (rollouts or lookahead) and
+//! the sizes only, and the planner evaluates each key once per SCP iteration within a step: the
+//! evaluator keeps the f32 normals of its most recent keys in lane order (about 4 MiB), as the
+//! reference keeps its f64 ones.
 //!
 //! A request whose belief has fewer filters than the library has modes (before the first
 //! observation, or a caller without a belief) has its `E[H]` computed by the reference: its
@@ -473,33 +479,18 @@ impl FastEvaluator {
                 truth.mean.0[l] = posterior[m].0 as f32;
                 truth.sd.0[l] = posterior[m].1 as f32;
             }
-            match &table {
-                Some(t) => {
-                    let z = t.group(g).1;
-                    dispatch::lookahead_entropy::<N>(
-                        self.isa,
-                        &self.model,
-                        &p,
-                        &la,
-                        &truth,
-                        z,
-                        &ego,
-                    )
-                }
+            // The group's draws, from the cached table or drawn here.
+            let drawn;
+            let z: &[[F8; 3]] = match &table {
+                Some(t) => t.group(g).1,
                 None => {
                     let mut z = vec![[F8::zero(); 3]; lookahead];
                     dispatch::draw_entropy(self.isa, &p, lanes, &mut z);
-                    dispatch::lookahead_entropy::<N>(
-                        self.isa,
-                        &self.model,
-                        &p,
-                        &la,
-                        &truth,
-                        &z,
-                        &ego,
-                    )
+                    drawn = z;
+                    &drawn
                 }
-            }
+            };
+            dispatch::lookahead_entropy::<N>(self.isa, &self.model, &p, &la, &truth, z, &ego)
         };
         let groups = samples.div_ceil(W);
         let per_group: Vec<D8<N>> = if super::rollout::parallel() && groups > 1 {
