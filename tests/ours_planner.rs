@@ -6,7 +6,7 @@
 //! mean entropy, that every step where the CVaR of the mixed plans exceeds J_bar records the
 //! excess, and that the trace records what probing changed in the applied control.
 
-use beliefsteer::episode::{TraceRecorder, run_episode};
+use beliefsteer::episode::{Recorder, StepRecord, TraceRecorder, run_episode};
 use beliefsteer::planner::PlannerKind;
 use beliefsteer::scenario::{Scenario, ScenarioKind};
 use beliefsteer::sim::Outcome;
@@ -338,4 +338,86 @@ fn both_qp_solvers_steer_the_same_episodes() {
         "dense vs clarabel: paths within {worst:.1e} m before a choice tipped; {flips} of {episodes} episodes tipped one"
     );
     assert!(flips * 2 <= episodes, "{flips} of {episodes} episodes");
+}
+
+/// Every step's control, state and diagnostics (timings aside) as one episode saw them, without
+/// keeping a trace.
+#[derive(Default)]
+struct Steps {
+    names: Vec<String>,
+    rows: Vec<(Vec<f64>, Vec<f64>)>,
+}
+
+impl Recorder for Steps {
+    fn on_step(&mut self, s: &StepRecord<'_>) {
+        self.names = s.diagnostic_names.to_vec();
+        let state = vec![
+            s.control.a_s,
+            s.control.a_d,
+            s.ego_path.s,
+            s.ego_path.s_dot,
+            s.ego_path.d,
+            s.humans[0].s,
+            s.humans[0].v,
+        ];
+        self.rows.push((state, s.diagnostics.to_vec()));
+    }
+}
+
+/// An untraced episode skips the second solve of each mode's last QP (only the trace's
+/// `probe_du0` reads it): it is the traced episode, step by step and bit for bit, with
+/// `probe_du0` NaN.
+#[test]
+fn untraced_episodes_are_the_traced_ones_without_probe_du0() {
+    for kind in [ScenarioKind::MERGE, ScenarioKind::INTERSECTION] {
+        let sc = Scenario::builtin(kind);
+        let run = |traced: bool| {
+            let mut p = PlannerKind::Ours.build();
+            let mut steps = Steps::default();
+            let mut trace = TraceRecorder::default();
+            let summary = if traced {
+                run_episode(&sc, p.as_mut(), 0, 2, &mut [&mut steps, &mut trace])
+            } else {
+                run_episode(&sc, p.as_mut(), 0, 2, &mut [&mut steps])
+            };
+            (summary, steps)
+        };
+        let (s_traced, traced) = run(true);
+        let (s_untraced, untraced) = run(false);
+        assert_eq!(s_traced.metrics.outcome, s_untraced.metrics.outcome);
+        assert_eq!(s_traced.metrics.steps, s_untraced.metrics.steps);
+        assert_eq!(traced.rows.len(), untraced.rows.len());
+        let skip = |n: &str| n.ends_with("_ms") || n.starts_with("probe_du0");
+        let du0: Vec<usize> = (0..traced.names.len())
+            .filter(|&i| traced.names[i].starts_with("probe_du0"))
+            .collect();
+        assert_eq!(du0.len(), 2, "{:?}", traced.names);
+        let mut finite = 0;
+        for (step, (a, b)) in traced.rows.iter().zip(&untraced.rows).enumerate() {
+            assert_eq!(a.0, b.0, "{kind:?} step {step}: control or state");
+            for (i, name) in traced.names.iter().enumerate() {
+                if !skip(name) {
+                    assert!(
+                        a.1[i].to_bits() == b.1[i].to_bits(),
+                        "{kind:?} step {step}: {name} {} against {}",
+                        a.1[i],
+                        b.1[i]
+                    );
+                }
+            }
+            for &i in &du0 {
+                assert!(
+                    b.1[i].is_nan(),
+                    "{kind:?} step {step}: untraced probe_du0 {}",
+                    b.1[i]
+                );
+                finite += usize::from(a.1[i].is_finite());
+            }
+        }
+        assert!(
+            finite > traced.rows.len(),
+            "{kind:?}: the traced episode records probe_du0 at most steps ({finite} finite of {})",
+            2 * traced.rows.len()
+        );
+    }
 }
