@@ -4,7 +4,8 @@
 //! success rates of `ours`, `ours-noprobe` and `idm` side by side and checks that `ours`
 //! succeeds in at least 90% (all three succeed in all 30), that probing lowers the belief's
 //! mean entropy, that every step where the CVaR of the mixed plans exceeds J_bar records the
-//! excess, and that the trace records what probing changed in the applied control.
+//! excess, and that the trace records what probing changed in the applied control. An untraced
+//! episode is checked to be the traced one, step by step, without that record.
 
 use beliefsteer::episode::{Recorder, StepRecord, TraceRecorder, run_episode};
 use beliefsteer::planner::PlannerKind;
