@@ -514,18 +514,20 @@ impl FastEvaluator {
             return (total / n, Vec::new());
         }
         let d = dtotal.map(|x| x / n);
-        // In the two-slot layout of every other evaluator.
-        let d: Vec<f64> = if la.lateral {
-            d.to_vec()
+        // In the two-slot layout of every other evaluator (the lateral slots 0).
+        let two_slot: Vec<f64>;
+        let d: &[f64] = if la.lateral {
+            &d
         } else {
-            let blocks = lookahead.div_ceil(block);
-            (0..2 * blocks)
-                .map(|i| if i % 2 == 0 { d[i / 2] } else { 0.0 })
-                .collect()
+            two_slot = d[..lookahead.div_ceil(block)]
+                .iter()
+                .flat_map(|&g| [g, 0.0])
+                .collect();
+            &two_slot
         };
         (
             total / n,
-            super::entropy::spread_gradient(&d, r.controls.len(), lookahead, block),
+            super::entropy::spread_gradient(d, r.controls.len(), lookahead, block),
         )
     }
 
