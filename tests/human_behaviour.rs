@@ -27,8 +27,7 @@
 //! in at least 95 of 100 starts unless aggressive. What they check now is the ordering by
 //! setting, with margins.
 
-mod common;
-
+use crate::common;
 use beliefsteer::episode::{Trace, TraceRecorder, run_episode};
 use beliefsteer::human::HumanType;
 use beliefsteer::scenario::{Scenario, ScenarioKind};
