@@ -237,6 +237,7 @@ fn probe_manoeuvres_are_recorded_and_break_two_stand_offs() {
 #[test]
 fn a_heavy_probing_weight_keeps_plans_of_lower_expected_entropy() {
     use beliefsteer::planner::{OursParams, PlannerConfig};
+    const STEPS: usize = 10;
     let config = |lambda_h: f64| PlannerConfig {
         ours: OursParams {
             lambda_h,
@@ -245,7 +246,11 @@ fn a_heavy_probing_weight_keeps_plans_of_lower_expected_entropy() {
         ..PlannerConfig::default()
     };
     let mean_h = |config: &PlannerConfig, kind: ScenarioKind| -> (f64, usize) {
-        let sc = Scenario::builtin(kind);
+        // Only the first STEPS steps are read, so the episode ends just after them: the time
+        // limit is read by the episode loop alone, so those steps are the same as in the full
+        // episode, which would take up to fifteen times as long.
+        let mut sc = Scenario::builtin(kind);
+        sc.common.sim.time_limit = (STEPS + 1) as f64 * sc.dt;
         let (mut sum, mut n) = (0.0, 0);
         for trial in 0..8 {
             let mut p = PlannerKind::Ours.build_with(config);
@@ -257,7 +262,12 @@ fn a_heavy_probing_weight_keeps_plans_of_lower_expected_entropy() {
                 .iter()
                 .position(|n| n == "expected_entropy")
                 .expect("an expected_entropy column");
-            for r in rec.trace.rows.iter().take(10) {
+            assert!(
+                rec.trace.rows.len() > STEPS,
+                "{} rows",
+                rec.trace.rows.len()
+            );
+            for r in rec.trace.rows.iter().take(STEPS) {
                 // A fallback step (no mode's plan accepted) has no mixed plan and no E[H].
                 if let Some(a) = r.action.as_ref().filter(|a| a.fallback.is_none()) {
                     let h = a.diagnostics[col];
