@@ -8,8 +8,8 @@
 //! cores):
 //!
 //! ```sh
-//! cargo test --release --test integration -- --ignored --nocapture baselines::tune
-//! BASELINE=cc-mpc cargo test --release --test integration -- --ignored --nocapture baselines::tune   # one planner
+//! cargo test --release -p beliefsteer --test integration -- --ignored --nocapture baselines::tune
+//! BASELINE=cc-mpc cargo test --release -p beliefsteer --test integration -- --ignored --nocapture baselines::tune   # one planner
 //! ```
 //!
 //! It runs every configuration of each planner's grid (at most 8) on the tuning seeds, experiment

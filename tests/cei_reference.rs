@@ -9,7 +9,8 @@
 //! reference grid; on the held-out grid, `heldout.csv`, only the order and the mirroring are
 //! required). Exactly
 //! symmetric starts with equal settings (no tie-breaker) are reported separately. The test prints
-//! the figures and every disagreement (`cargo test --test integration cei_reference:: -- --nocapture`).
+//! the figures and every disagreement
+//! (`cargo test -p beliefsteer --test integration cei_reference:: -- --nocapture`).
 
 use beliefsteer::scenario::cei_merge::{First, PairCar, Track, run_pair};
 use std::collections::HashMap;

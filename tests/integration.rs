@@ -3,7 +3,7 @@
 //! One binary rather than one per file: the engine and its dependencies are linked once instead
 //! of nineteen times, and the test harness shares its threads among every test of the suite, so
 //! a file of a few long tests no longer leaves a core idle while it runs. A file's tests are
-//! selected by their module: `cargo test --test integration ours_planner::`.
+//! selected by their module: `cargo test -p beliefsteer --test integration ours_planner::`.
 
 mod common;
 
