@@ -9,7 +9,7 @@
 
 use beliefsteer::belief::modes::ModeLibrary;
 use beliefsteer::risk::{
-    CpuEvaluator, Entropy, Evaluator, Request, RequestKey, RiskParams, Snapshot,
+    CpuEvaluator, Cvar, Entropy, Evaluator, Request, RequestKey, RiskParams, Snapshot,
 };
 use beliefsteer::scenario::{Interaction, Scenario, ScenarioKind};
 use beliefsteer::vehicle::{PathControl, PathState};
@@ -79,7 +79,7 @@ fn requests<'a>(
                 step,
                 request: m as u32,
             },
-            cvar: true,
+            cvar: Cvar::Gradient,
             entropy: Entropy::Off,
         })
         .collect()
@@ -115,7 +115,7 @@ fn evaluator(c: &mut Criterion) {
                 step: 0,
                 request: ev.library.num_modes() as u32,
             },
-            cvar: false,
+            cvar: Cvar::Off,
             entropy: Entropy::Gradient,
         };
         c.bench_function(&format!("expected_entropy/{kind}"), |b| {

@@ -4,7 +4,7 @@
 use beliefsteer::belief::modes::ModeLibrary;
 use beliefsteer::risk::rollout::worst_indices;
 use beliefsteer::risk::{
-    CpuEvaluator, Entropy, Evaluation, Evaluator, Request, RequestKey, RiskParams, Snapshot,
+    CpuEvaluator, Cvar, Entropy, Evaluation, Evaluator, Request, RequestKey, RiskParams, Snapshot,
     tail_size,
 };
 use beliefsteer::scenario::{Interaction, Scenario, ScenarioKind};
@@ -86,7 +86,7 @@ fn eval(
         mode,
         controls: u,
         key: key(mode as u32),
-        cvar: true,
+        cvar: Cvar::Gradient,
         entropy: if entropy {
             Entropy::Gradient
         } else {
@@ -173,7 +173,7 @@ fn cvar_var_and_mean_against_brute_force() {
                         mode,
                         controls: &u,
                         key: key(mode as u32),
-                        cvar: true,
+                        cvar: Cvar::Gradient,
                         entropy: Entropy::Off,
                     },
                 );
@@ -256,7 +256,7 @@ fn expected_entropy_and_its_gradient() {
             mode: 0,
             controls: &u,
             key: key(0),
-            cvar: false,
+            cvar: Cvar::Off,
             entropy: Entropy::Value,
         });
         assert_eq!(
@@ -327,7 +327,11 @@ fn results_do_not_depend_on_batching_or_threads() {
                 step: 3,
                 request: (i % 9) as u32,
             },
-            cvar: i % 5 != 1,
+            cvar: if i % 5 != 1 {
+                Cvar::Gradient
+            } else {
+                Cvar::Off
+            },
             entropy: match i % 8 {
                 0 => Entropy::Gradient,
                 4 => Entropy::Value,

@@ -19,7 +19,7 @@ use beliefsteer::experiment::runner::{Job, RunOptions, run_jobs};
 use beliefsteer::experiment::sweep::Sweep;
 use beliefsteer::planner::PlannerKind;
 use beliefsteer::risk::{
-    CpuEvaluator, Entropy, Evaluator, Request, RequestKey, RiskParams, Snapshot,
+    CpuEvaluator, Cvar, Entropy, Evaluator, Request, RequestKey, RiskParams, Snapshot,
 };
 use beliefsteer::scenario::{Scenario, ScenarioKind};
 use beliefsteer::vehicle::{PathControl, PathState};
@@ -281,7 +281,7 @@ fn mode_requests<'a>(
                 step: 0,
                 request: m as u32,
             },
-            cvar: true,
+            cvar: Cvar::Gradient,
             entropy: Entropy::Off,
         })
         .collect()
@@ -513,7 +513,7 @@ impl Workload {
                     step: batch,
                     request: j as u32,
                 },
-                cvar: true,
+                cvar: Cvar::Gradient,
                 entropy: Entropy::Off,
             })
             .collect()

@@ -12,7 +12,9 @@
 //! ([`crate::experiment::runner`]) drives it.
 
 use super::{Backend, BackendError};
-use crate::risk::{CpuEvaluator, Entropy, Evaluation, Evaluator, Request, RequestKey, Snapshot};
+use crate::risk::{
+    CpuEvaluator, Cvar, Entropy, Evaluation, Evaluator, Request, RequestKey, Snapshot,
+};
 use crate::vehicle::PathControl;
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 
@@ -22,7 +24,7 @@ struct Owned {
     mode: usize,
     controls: Vec<PathControl>,
     key: RequestKey,
-    cvar: bool,
+    cvar: Cvar,
     entropy: Entropy,
 }
 

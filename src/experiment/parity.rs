@@ -34,7 +34,7 @@ use crate::gpu::{GpuContext, GpuEvaluator};
 use crate::planner::{PlannerConfig, PlannerKind};
 use crate::risk::rollout::sample_costs;
 use crate::risk::{
-    CpuEvaluator, Entropy, Evaluation, Evaluator, Request, RequestKey, RiskParams, Snapshot,
+    CpuEvaluator, Cvar, Entropy, Evaluation, Evaluator, Request, RequestKey, RiskParams, Snapshot,
 };
 use crate::rng::{CounterRng, Stream, box_muller, philox4x32_10, u01};
 use crate::scenario::{Interaction, Scenario, ScenarioKind};
@@ -159,7 +159,7 @@ pub struct Case {
     pub mode: usize,
     pub controls: Vec<PathControl>,
     pub key: RequestKey,
-    pub cvar: bool,
+    pub cvar: Cvar,
     pub entropy: Entropy,
 }
 
@@ -286,7 +286,7 @@ pub fn random_cases(
                 step: r.next_u32() % 150,
                 request: i as u32 % 10,
             },
-            cvar: true,
+            cvar: Cvar::Gradient,
             entropy: match entropy_every {
                 0 => Entropy::Off,
                 e if i % e != 0 => Entropy::Off,
@@ -356,7 +356,7 @@ pub fn compare(
             "{label} request {i} (mode {}, S {})",
             r.mode, reference.params.samples
         );
-        if r.cvar {
+        if r.cvar.is_on() {
             for (name, a, b) in [
                 ("mean", g.mean, w.mean),
                 ("var", g.var, w.var),
@@ -724,8 +724,12 @@ pub fn split_invariance(ctx: &Arc<GpuContext>) -> Result<Measured, String> {
     let cpu = reference(ScenarioKind::MERGE, RiskParams::default());
     let mut cases = random_cases(ScenarioKind::MERGE, 61, 30, 1000, 3);
     for (i, c) in cases.iter_mut().enumerate() {
-        c.cvar = i % 5 != 1;
-        if !c.cvar && c.entropy == Entropy::Off {
+        c.cvar = if i % 5 != 1 {
+            Cvar::Gradient
+        } else {
+            Cvar::Off
+        };
+        if !c.cvar.is_on() && c.entropy == Entropy::Off {
             c.entropy = Entropy::Gradient;
         }
     }
@@ -802,7 +806,7 @@ pub fn large_batch(candidate: &MakeCandidate<'_>, tol: &Tolerances) -> Result<Me
                 step: (i / 9 % 100) as u32,
                 request: (i % 9) as u32,
             },
-            cvar: true,
+            cvar: Cvar::Gradient,
             entropy: Entropy::Off,
         })
         .collect();

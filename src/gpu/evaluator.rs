@@ -26,7 +26,7 @@ use super::context::GpuContext;
 use super::layout::{
     GpuChunk, GpuDrawParams, GpuMode, GpuParams, GpuRequest, MAX_HORIZON, MAX_INTENTS, MAX_MODES,
 };
-use crate::risk::{CpuEvaluator, Entropy, Evaluation, Evaluator, Request};
+use crate::risk::{CpuEvaluator, Cvar, Entropy, Evaluation, Evaluator, Request};
 use crate::vehicle::PathControl;
 use std::num::NonZeroU64;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -351,7 +351,7 @@ impl GpuEvaluator {
                 };
                 entropy_list.push(i as u32);
             }
-            if r.cvar {
+            if r.cvar.is_on() {
                 cvar_list.push(i as u32);
             }
             reqs.push(GpuRequest {
@@ -540,10 +540,13 @@ impl GpuEvaluator {
                     expected_entropy: f64::NAN,
                     entropy_grad: Vec::new(),
                 };
-                if r.cvar {
+                // The shader always differentiates; a request of the values alone gets none.
+                if r.cvar.is_on() {
                     o.mean = f64::from(v[0]);
                     o.var = f64::from(v[1]);
                     o.cvar = f64::from(v[2]);
+                }
+                if r.cvar == Cvar::Gradient {
                     o.cvar_grad = grad(4);
                 }
                 if r.entropy.is_on() {
@@ -573,14 +576,14 @@ impl Evaluator for GpuEvaluator {
         out.resize(requests.len(), Evaluation::default());
         let horizon = requests
             .iter()
-            .find(|r| r.cvar || r.entropy.is_on())
+            .find(|r| r.cvar.is_on() || r.entropy.is_on())
             .map_or(0, |r| r.controls.len());
         let (gpu, cpu): (Vec<usize>, Vec<usize>) = (0..requests.len()).partition(|&i| {
             let r = &requests[i];
             horizon > 0
                 && r.controls.len() == horizon
                 && r.mode < self.model.library.num_modes()
-                && (r.cvar || r.entropy.is_on())
+                && (r.cvar.is_on() || r.entropy.is_on())
         });
         let on_gpu: Vec<&Request<'_>> = gpu.iter().map(|&i| &requests[i]).collect();
         let mut results = vec![Evaluation::default(); on_gpu.len()];

@@ -49,7 +49,9 @@ use super::{Observation, Plan, PlanStatus, Planner, PlannerContext};
 use crate::backend::Backend;
 use crate::belief::BeliefTracker;
 use crate::belief::modes::{Interaction, ModeLibrary};
-use crate::risk::{CpuEvaluator, Entropy, Evaluator, Request, RequestKey, RiskParams, Snapshot};
+use crate::risk::{
+    CpuEvaluator, Cvar, Entropy, Evaluator, Request, RequestKey, RiskParams, Snapshot,
+};
 use crate::steering::qp::{LinearRow, SteeringQp};
 use crate::vehicle::{PathControl, PathState};
 use serde::{Deserialize, Serialize};
@@ -614,7 +616,7 @@ impl Planner for ApMpPlanner {
                         step: obs.step,
                         request: self.library.num_modes() as u32,
                     },
-                    cvar: false,
+                    cvar: Cvar::Off,
                     entropy: Entropy::Gradient,
                 };
                 let mut out = Vec::with_capacity(1);

@@ -75,8 +75,8 @@ use crate::belief::modes::{ModeLibrary, Place};
 use crate::belief::{BeliefTracker, HierarchicalBelief};
 use crate::config::FieldError;
 use crate::risk::{
-    CostParams, CpuEvaluator, Entropy, Evaluation, Evaluator, Request, RequestKey, RiskParams,
-    Snapshot,
+    CostParams, CpuEvaluator, Cvar, Entropy, Evaluation, Evaluator, Request, RequestKey,
+    RiskParams, Snapshot,
 };
 use crate::steering::qp::{QpData, QpSolver, SteeringQp};
 use crate::vehicle::{PathControl, PathState};
@@ -1052,7 +1052,8 @@ impl OursPlanner {
                     mode: m,
                     controls: u,
                     key: key(id(c, m as u32)),
-                    cvar: p.use_cvar,
+                    // The probes are scored, never differentiated.
+                    cvar: if p.use_cvar { Cvar::Value } else { Cvar::Off },
                     entropy: Entropy::Off,
                 });
             }
@@ -1061,7 +1062,7 @@ impl OursPlanner {
                 mode: 0,
                 controls: u,
                 key: key(id(c, nm)),
-                cvar: false,
+                cvar: Cvar::Off,
                 entropy: Entropy::Value,
             });
         }
@@ -1099,7 +1100,9 @@ impl OursPlanner {
     /// iteration evaluates CVaR and its gradient (and with probing `E[H]`) at every mode's plan
     /// in one batch, solves every QP, and accepts a mode's candidate when its merit does not
     /// increase (otherwise halves its trust region). `E[H]`'s gradient is evaluated once per
-    /// step, at each mode's warm start; its value at every candidate, for the merit. In a traced
+    /// step, at each mode's warm start; its value at every candidate, for the merit. The last
+    /// iteration's candidates are evaluated without the CVaR gradient, which no QP reads (the
+    /// same values, bit for bit). In a traced
     /// episode the last QP of each mode is also solved without the probing term, from the same
     /// data, for the trace.
     #[allow(clippy::too_many_arguments)]
@@ -1117,8 +1120,12 @@ impl OursPlanner {
         let xi = obs.ego_path;
         let active = &weighted.active;
         let probing = p.lambda_h > 0.0;
-        // CVaR (with its gradient) at every active mode's plan, and `E[H]` as asked with probing.
-        let evaluate = |plans: &[Vec<PathControl>], entropy: Entropy, out: &mut Vec<Evaluation>| {
+        // CVaR at every active mode's plan (with its gradient where a QP will read it), and `E[H]`
+        // as asked with probing.
+        let evaluate = |plans: &[Vec<PathControl>],
+                        cvar: Cvar,
+                        entropy: Entropy,
+                        out: &mut Vec<Evaluation>| {
             let entropy = if probing { entropy } else { Entropy::Off };
             let reqs: Vec<Request<'_>> = active
                 .iter()
@@ -1127,7 +1134,7 @@ impl OursPlanner {
                     mode: m,
                     controls: &plans[m],
                     key: key(m as u32),
-                    cvar: true,
+                    cvar,
                     entropy,
                 })
                 .collect();
@@ -1158,7 +1165,7 @@ impl OursPlanner {
         let n = weighted.omega.len();
         let mut evals: Vec<Evaluation> = Vec::new();
         let t0 = std::time::Instant::now();
-        evaluate(&self.plans, Entropy::Gradient, &mut evals);
+        evaluate(&self.plans, Cvar::Gradient, Entropy::Gradient, &mut evals);
         // Each mode's probing term, at its warm start.
         let grads: Vec<Option<Vec<PathControl>>> = evals.iter().map(probe_grad).collect();
         clock.eval += t0.elapsed().as_secs_f64();
@@ -1226,7 +1233,9 @@ impl OursPlanner {
             }
             let t2 = std::time::Instant::now();
             let mut cand_evals = Vec::new();
-            evaluate(&trial_plans, Entropy::Value, &mut cand_evals);
+            // The last iteration's candidates are only scored: no QP reads their gradient.
+            let cvar = if last { Cvar::Value } else { Cvar::Gradient };
+            evaluate(&trial_plans, cvar, Entropy::Value, &mut cand_evals);
             clock.eval += t2.elapsed().as_secs_f64();
             for (j, &m) in active.iter().enumerate() {
                 let Some((u, slack)) = &candidates[j] else {
@@ -1250,7 +1259,7 @@ impl OursPlanner {
         if !p.use_cvar {
             // CVaR is not used, but it is recorded (and E[H] at the final plans).
             let t3 = std::time::Instant::now();
-            evaluate(&self.plans, Entropy::Value, &mut evals);
+            evaluate(&self.plans, Cvar::Value, Entropy::Value, &mut evals);
             clock.eval += t3.elapsed().as_secs_f64();
         }
         for m in active {

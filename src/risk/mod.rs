@@ -206,15 +206,15 @@ impl RiskParams {
     }
 }
 
-/// A request's evaluation from its parts as asked for: `cvar` (CVaR, VaR, the mean and the
-/// gradient; NaN and empty when not asked for) and `entropy` (`E[H]` and its gradient; NaN and
+/// A request's evaluation from its parts as asked for: `cvar` (CVaR, VaR, the mean and, when
+/// asked for, the gradient; NaN and empty when off) and `entropy` (`E[H]` and its gradient; NaN and
 /// empty when off).
 pub(crate) fn assemble(
     r: &Request<'_>,
     cvar: impl FnOnce() -> Evaluation,
     entropy: impl FnOnce() -> (f64, Vec<PathControl>),
 ) -> Evaluation {
-    let mut ev = if r.cvar {
+    let mut ev = if r.cvar.is_on() {
         cvar()
     } else {
         Evaluation {
@@ -266,10 +266,30 @@ pub struct Request<'a> {
     /// `u_0..u_{N-1}`.
     pub controls: &'a [PathControl],
     pub key: RequestKey,
-    /// Estimate CVaR, VaR, the mean and the CVaR gradient (NaN and empty otherwise).
-    pub cvar: bool,
+    /// What of CVaR to estimate: CVaR, VaR and the mean, with or without the CVaR gradient
+    /// (NaN and empty when off; the gradient empty when not asked for).
+    pub cvar: Cvar,
     /// Estimate `E[H]`, with or without its gradient (NaN and empty when off or not asked for).
     pub entropy: Entropy,
+}
+
+/// What of CVaR a request asks for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Cvar {
+    Off,
+    /// CVaR, VaR and the mean (the gradient comes back empty): for a plan that is only scored,
+    /// as the planner's candidates of its last sequential-convex iteration. The values are the
+    /// same as with the gradient, bit for bit.
+    Value,
+    /// CVaR, VaR, the mean and the CVaR gradient.
+    Gradient,
+}
+
+impl Cvar {
+    /// Whether CVaR is estimated at all.
+    pub fn is_on(self) -> bool {
+        self != Self::Off
+    }
 }
 
 /// What of `E[H]` a request asks for.

@@ -699,7 +699,7 @@ pub(crate) fn sample_gradient(
     }
 }
 
-/// CVaR, VaR, mean and the CVaR gradient of a request.
+/// CVaR, VaR, mean and (when asked for) the CVaR gradient of a request.
 pub(crate) fn evaluate_cvar(ev: &CpuEvaluator, r: &Request<'_>) -> Evaluation {
     let mode = ev
         .library
@@ -715,6 +715,16 @@ pub(crate) fn evaluate_cvar(ev: &CpuEvaluator, r: &Request<'_>) -> Evaluation {
         cvar,
         var,
     } = Tail::of(&costs, ev.params.alpha);
+    if r.cvar != super::Cvar::Gradient {
+        return Evaluation {
+            mean,
+            var,
+            cvar,
+            cvar_grad: Vec::new(),
+            expected_entropy: f64::NAN,
+            entropy_grad: Vec::new(),
+        };
+    }
     let m = worst.len();
     let n = r.controls.len();
     let mut grad = vec![PathControl::default(); n];

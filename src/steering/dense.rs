@@ -541,16 +541,46 @@ fn cholesky(a: &mut [f64], n: usize) -> bool {
         }
         let diag = diag.sqrt();
         row_j[j] = diag;
-        for i in j + 1..n {
-            let (upper, lower) = a.split_at_mut(i * n);
-            let lj = &upper[j * n..j * n + j];
-            let li = &mut lower[..n];
-            let mut v = li[j] - dot(&li[..j], lj);
-            v /= diag;
-            li[j] = v;
+        // The rows below, four at a time: their dot products with row j are independent, and
+        // run side by side they overlap the additions' latency. Each is still summed in its own
+        // order, as `dot`, so the factor has the same bits as one row at a time.
+        let (upper, lower) = a.split_at_mut((j + 1) * n);
+        let lj = &upper[j * n..j * n + j];
+        let mut groups = lower.chunks_exact_mut(4 * n);
+        for g in groups.by_ref() {
+            let (r0, rest) = g.split_at_mut(n);
+            let (r1, rest) = rest.split_at_mut(n);
+            let (r2, r3) = rest.split_at_mut(n);
+            let acc = dot4([&r0[..j], &r1[..j], &r2[..j], &r3[..j]], lj);
+            for (li, acc) in [r0, r1, r2, r3].into_iter().zip(acc) {
+                li[j] = (li[j] - acc) / diag;
+            }
+        }
+        for li in groups.into_remainder().chunks_exact_mut(n) {
+            li[j] = (li[j] - dot(&li[..j], lj)) / diag;
         }
     }
     true
+}
+
+/// Four dot products with one vector, each summed in order from `-0.0` (as [`dot`]).
+#[inline(always)]
+fn dot4(rows: [&[f64]; 4], b: &[f64]) -> [f64; 4] {
+    let [r0, r1, r2, r3] = rows;
+    let (r0, r1, r2, r3) = (
+        &r0[..b.len()],
+        &r1[..b.len()],
+        &r2[..b.len()],
+        &r3[..b.len()],
+    );
+    let mut acc = [-0.0f64; 4];
+    for (k, &bk) in b.iter().enumerate() {
+        acc[0] += r0[k] * bk;
+        acc[1] += r1[k] * bk;
+        acc[2] += r2[k] * bk;
+        acc[3] += r3[k] * bk;
+    }
+    acc
 }
 
 /// `v > 0` and finite (false for NaN).
@@ -560,7 +590,25 @@ fn positive_finite(v: f64) -> bool {
 
 /// Solves `L L^T x = b` in place with the factor of [`cholesky`].
 fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64]) {
-    for i in 0..n {
+    // Forward, four rows at a time: their dot products with `b[..i]` run side by side, then
+    // each row takes the terms of the rows solved before it within the four. Every row sums
+    // its terms in the same order as one row at a time (`dot`), so the same bits.
+    let mut i = 0;
+    while i + 4 <= n {
+        let row = |r: usize| &l[(i + r) * n..(i + r) * n + i + r];
+        let mut acc = dot4(
+            [&row(0)[..i], &row(1)[..i], &row(2)[..i], &row(3)[..i]],
+            &b[..i],
+        );
+        for r in 0..4 {
+            for (q, &lq) in row(r)[i..].iter().enumerate() {
+                acc[r] += lq * b[i + q];
+            }
+            b[i + r] = (b[i + r] - acc[r]) / l[(i + r) * n + i + r];
+        }
+        i += 4;
+    }
+    for i in i..n {
         let v = b[i] - dot(&l[i * n..i * n + i], &b[..i]);
         b[i] = v / l[i * n + i];
     }

@@ -409,12 +409,14 @@ pub(crate) fn gradient(
     fb: Option<&Feedback>,
     samples: U8,
     grad: &mut Vec<[F8; 2]>,
+    scratch: &mut GradientScratch,
 ) {
     let n = p.controls.len();
     let dt = m.dt;
     let h = 0.5 * dt * dt;
-    let mut states: Vec<([F8; 4], F8, F8)> = Vec::with_capacity(n + 1);
-    let mut clipped: Vec<M8> = Vec::with_capacity(n);
+    let GradientScratch { states, clipped } = scratch;
+    states.clear();
+    clipped.clear();
     let mut x = start(p);
     let mut sh = D8::cst(p.sh0);
     let mut vh = D8::cst(p.vh0);
@@ -559,15 +561,28 @@ pub(crate) fn lookahead_entropy<const N: usize>(
     truth: &Truth,
     z: &[[F8; 3]],
     ego: &[EgoPressure<N>],
+    scratch: &mut LookaheadScratch<N>,
 ) -> D8<N> {
     let nm = la.filters.len();
     let dt = m.dt;
-    let mut pi: Vec<D8<N>> = la.pi0.iter().map(|&x| D8::cst(x)).collect();
-    let mut w: Vec<D8<N>> = la.w0.iter().map(|&x| D8::cst(x)).collect();
-    let mut fv: Vec<D8<N>> = la.filters.iter().map(|f| D8::cst(f[0])).collect();
-    let mut fvt: Vec<D8<N>> = la.filters.iter().map(|f| D8::cst(f[1])).collect();
-    let mut logl: Vec<D8<N>> = vec![D8::cst(0.0); nm];
-    let mut sc = UpdateScratch::<N>::new(nm, la.shape.len());
+    let LookaheadScratch {
+        pi,
+        w,
+        fv,
+        fvt,
+        logl,
+        update: sc,
+    } = scratch;
+    let reset = |v: &mut Vec<D8<N>>, x: &mut dyn Iterator<Item = f32>| {
+        v.clear();
+        v.extend(x.map(D8::cst));
+    };
+    reset(pi, &mut la.pi0.iter().copied());
+    reset(w, &mut la.w0.iter().copied());
+    reset(fv, &mut la.filters.iter().map(|f| f[0]));
+    reset(fvt, &mut la.filters.iter().map(|f| f[1]));
+    reset(logl, &mut std::iter::repeat_n(0.0, nm));
+    sc.resize(nm, la.shape.len());
     let mut sh = D8::<N>::cst(p.sh0);
     let mut vh = D8::<N>::cst(p.vh0);
     let mut v_obs_prev = vh;
@@ -600,12 +615,12 @@ pub(crate) fn lookahead_entropy<const N: usize>(
             fv[k] = v + y * k0;
             fvt[k] = fvt[k] + y * k1;
         }
-        update_lanes(&mut pi, &mut w, &la.shape, &logl, m.gamma, &mut sc);
+        update_lanes(pi, w, &la.shape, logl, m.gamma, sc);
         v_obs_prev = v_obs;
         (sh, vh) = (s1, v1);
     }
     let mut hsum = D8::<N>::cst(0.0);
-    for q in pi.iter().chain(&w) {
+    for q in pi.iter().chain(w.iter()) {
         hsum = hsum + neg_x_ln_x(*q);
     }
     hsum
@@ -643,6 +658,46 @@ impl<const N: usize> UpdateScratch<N> {
             lik: vec![D8::cst(0.0); intents],
         }
     }
+
+    /// Sized for `modes` and `intents` (every value is written before it is read).
+    fn resize(&mut self, modes: usize, intents: usize) {
+        self.s.resize(modes, D8::cst(0.0));
+        self.mx.resize(intents, F8::zero());
+        self.lik.resize(intents, D8::cst(0.0));
+    }
+}
+
+/// What [`lookahead_entropy`] works in, kept between the groups of lanes that one thread runs
+/// (it allocated these per group before: a tenth of the lookahead's time went to the allocator).
+/// Every value is set from the request before it is read, so reuse changes no result.
+pub(crate) struct LookaheadScratch<const N: usize> {
+    pi: Vec<D8<N>>,
+    w: Vec<D8<N>>,
+    fv: Vec<D8<N>>,
+    fvt: Vec<D8<N>>,
+    logl: Vec<D8<N>>,
+    update: UpdateScratch<N>,
+}
+
+impl<const N: usize> Default for LookaheadScratch<N> {
+    fn default() -> Self {
+        Self {
+            pi: Vec::new(),
+            w: Vec::new(),
+            fv: Vec::new(),
+            fvt: Vec::new(),
+            logl: Vec::new(),
+            update: UpdateScratch::new(0, 0),
+        }
+    }
+}
+
+/// What [`gradient`] works in: the forward pass's states and clipping masks, kept between the
+/// groups of one request (every entry is written before it is read).
+#[derive(Default)]
+pub(crate) struct GradientScratch {
+    states: Vec<([F8; 4], F8, F8)>,
+    clipped: Vec<M8>,
 }
 
 /// One step of Algorithm 1 on probabilities, lane by lane (the reference's `update_lin`), with
@@ -684,9 +739,13 @@ pub(crate) fn update_lanes<const N: usize>(
             li = li + sc.s[j];
         }
         let alive = li.v.gt(F8::zero());
+        // Selected into the scratch and then copied: `w[j] = select(alive, _, w[j])` compiles to
+        // masked stores (`vpmaskmovd`), which some processors (AMD's Zen) retire one per many
+        // cycles. The same values either way.
         for j in off..off + k {
-            w[j] = D8::select(alive, sc.s[j] / li, w[j]);
+            sc.s[j] = D8::select(alive, sc.s[j] / li, w[j]);
         }
+        w[off..off + k].copy_from_slice(&sc.s[off..off + k]);
         top = top.max(mi);
         sc.mx[i] = mi;
         sc.lik[i] = li;
@@ -699,8 +758,9 @@ pub(crate) fn update_lanes<const N: usize>(
     }
     let ok = z.v.gt(F8::zero());
     for i in 0..shape.len() {
-        pi[i] = D8::select(ok, pi[i] * sc.lik[i] / z, pi[i]);
+        sc.lik[i] = D8::select(ok, pi[i] * sc.lik[i] / z, pi[i]);
     }
+    pi.copy_from_slice(&sc.lik[..shape.len()]);
 }
 
 #[cfg(test)]

@@ -274,8 +274,11 @@ impl F8 {
     /// `(cos 2 pi u, sin 2 pi u)` (module docs for the error bound).
     #[inline(always)]
     pub fn cos_sin_tau(self) -> (Self, Self) {
+        const MAGIC: f32 = 12_582_912.0; // as in round_small
         let r = self - self.round_small();
-        let q = (r * 4.0).round_small();
+        // q = round(4 r), with its integer in t's low mantissa bits (t = 1.5 * 2^23 + q).
+        let t = r * 4.0 + MAGIC;
+        let q = t - MAGIC;
         let f = r - q * 0.25;
         let x = f * std::f32::consts::TAU;
         let x2 = x * x;
@@ -290,7 +293,10 @@ impl F8 {
         s = s * x2 + 1.0;
         s = s * x;
         // Rotate by q quarter turns, q in {-2, -1, 0, 1, 2}.
-        let qi = lanes!(U8, u32, |i| (q.0[i] as i32 & 3) as u32);
+        // q mod 4 from the bits (a float-to-integer cast here would run lane by lane on AVX2:
+        // Rust's saturating `as` has no vector instruction there).
+        let tb = t.bits();
+        let qi = lanes!(U8, u32, |i| tb.0[i] & 3);
         let odd = lanes!(M8, u32, |i| mask(qi.0[i] & 1 == 1));
         let neg_c = lanes!(M8, u32, |i| mask(qi.0[i] == 1 || qi.0[i] == 2));
         let neg_s = lanes!(M8, u32, |i| mask(qi.0[i] >= 2));
@@ -657,9 +663,27 @@ mod tests {
             );
             assert!(u > 0.0 && u <= 1.0);
         }
-        let (hi, lo) = U8([0xFFFF_FFFF; W]).mul_hi_lo(0xD251_1F53);
-        let p = 0xFFFF_FFFFu64 * 0xD251_1F53;
-        assert_eq!((hi.0[3], lo.0[3]), ((p >> 32) as u32, p as u32));
+        let words = U8([
+            0xFFFF_FFFF,
+            0,
+            1,
+            0x8000_0001,
+            0x1234_5678,
+            0xDEAD_BEEF,
+            0x7FFF_FFFF,
+            0xFFFF_FFFE,
+        ]);
+        for m in [0xD251_1F53u32, 0xCD9E_8D57, 1, u32::MAX] {
+            let (hi, lo) = words.mul_hi_lo(m);
+            for l in 0..W {
+                let p = u64::from(words.0[l]) * u64::from(m);
+                assert_eq!(
+                    (hi.0[l], lo.0[l]),
+                    ((p >> 32) as u32, p as u32),
+                    "lane {l}, m {m:#x}"
+                );
+            }
+        }
     }
 
     /// The duals' derivatives are the functions' derivatives.

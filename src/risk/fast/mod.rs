@@ -103,7 +103,10 @@ impl Isa {
 /// The kernels' entry points, each compiled for the baseline and (on x86-64) with AVX2.
 mod dispatch {
     use super::Isa;
-    use super::kernel::{self, EgoPressure, Feedback, Lookahead, Model, Prepared, Response, Truth};
+    use super::kernel::{
+        self, EgoPressure, Feedback, GradientScratch, Lookahead, LookaheadScratch, Model, Prepared,
+        Response, Truth,
+    };
     use super::lanes::{D8, F8, U8};
 
     macro_rules! entry {
@@ -144,7 +147,8 @@ mod dispatch {
         r: &Response,
         fb: Option<&Feedback>,
         samples: U8,
-        grad: &mut Vec<[F8; 2]>
+        grad: &mut Vec<[F8; 2]>,
+        scratch: &mut GradientScratch
     ) -> ());
     entry!(lookahead_entropy<N>(
         m: &Model,
@@ -152,7 +156,8 @@ mod dispatch {
         la: &Lookahead,
         truth: &Truth,
         z: &[[F8; 3]],
-        ego: &[EgoPressure<N>]
+        ego: &[EgoPressure<N>],
+        scratch: &mut LookaheadScratch<N>
     ) -> D8<N>);
     entry!(ego_lookahead<N>(m: &Model, p: &Prepared, la: &Lookahead) -> Vec<EgoPressure<N>>);
 }
@@ -343,16 +348,36 @@ impl FastEvaluator {
             cvar,
             var,
         } = super::rollout::Tail::of(&costs, self.reference.params.alpha);
+        if r.cvar != super::Cvar::Gradient {
+            return Evaluation {
+                mean,
+                var,
+                cvar,
+                cvar_grad: Vec::new(),
+                expected_entropy: f64::NAN,
+                entropy_grad: Vec::new(),
+            };
+        }
         let m = worst.len();
         let n = r.controls.len();
         let mut grad = vec![PathControl::default(); n];
         let mut g = Vec::new();
+        let mut scratch = kernel::GradientScratch::default();
         for chunk in worst.chunks(W) {
             let mut lanes = U8::splat(chunk[chunk.len() - 1] as u32);
             for (l, &k) in chunk.iter().enumerate() {
                 lanes.0[l] = k as u32;
             }
-            dispatch::gradient(self.isa, &self.model, &p, &resp, fb.as_ref(), lanes, &mut g);
+            dispatch::gradient(
+                self.isa,
+                &self.model,
+                &p,
+                &resp,
+                fb.as_ref(),
+                lanes,
+                &mut g,
+                &mut scratch,
+            );
             // Summed in the tail's order, as the reference.
             for l in 0..chunk.len() {
                 for (a, b) in grad.iter_mut().zip(&g) {
@@ -462,7 +487,7 @@ impl FastEvaluator {
             .collect();
         let table = lane_table(self.isa, Stream::Entropy, r, &p, samples, lookahead);
         let ego = dispatch::ego_lookahead::<N>(self.isa, &self.model, &p, &la);
-        let group = |g: usize| -> D8<N> {
+        let group = |scratch: &mut kernel::LookaheadScratch<N>, g: usize| -> D8<N> {
             let lanes = group_lanes(g * W, samples);
             let mut truth = Truth {
                 kv: F8::zero(),
@@ -490,13 +515,26 @@ impl FastEvaluator {
                     &drawn
                 }
             };
-            dispatch::lookahead_entropy::<N>(self.isa, &self.model, &p, &la, &truth, z, &ego)
+            dispatch::lookahead_entropy::<N>(
+                self.isa,
+                &self.model,
+                &p,
+                &la,
+                &truth,
+                z,
+                &ego,
+                scratch,
+            )
         };
         let groups = samples.div_ceil(W);
         let per_group: Vec<D8<N>> = if super::rollout::parallel() && groups > 1 {
-            (0..groups).into_par_iter().map(group).collect()
+            (0..groups)
+                .into_par_iter()
+                .map_init(kernel::LookaheadScratch::default, group)
+                .collect()
         } else {
-            (0..groups).map(group).collect()
+            let mut scratch = kernel::LookaheadScratch::default();
+            (0..groups).map(|g| group(&mut scratch, g)).collect()
         };
         // Summed in sample order, in f64.
         let mut total = 0.0;
@@ -668,9 +706,10 @@ fn lane_table(
     let lock = || LANE_CACHE.lock().unwrap_or_else(|e| e.into_inner());
     {
         let mut cache = lock();
+        // Newest first: a step's requests find the tables its earlier batches drew.
         if let Some(i) = cache
             .iter()
-            .position(|t| t.matches(isa, stream, &r.key, samples, steps))
+            .rposition(|t| t.matches(isa, stream, &r.key, samples, steps))
         {
             let t = cache.remove(i);
             cache.push(t.clone());
@@ -682,6 +721,7 @@ fn lane_table(
     let mut cache = lock();
     if !cache
         .iter()
+        .rev()
         .any(|t| t.matches(isa, stream, &r.key, samples, steps))
     {
         cache.push(table.clone());
