@@ -595,6 +595,27 @@ impl CeiAgent {
         0.5 * (mass(sd) + mass(self.params.sigma_factor * sd))
     }
 
+    /// The optimisation's cost at input `u` alone: the same operations as [`CeiAgent::evaluate`]'s
+    /// cost, so the same bits, without the risk estimate (the cost does not read it), which is
+    /// nearly all of `evaluate`'s time.
+    /// (The distance does not enter the cost.)
+    fn cost(&self, v0: f64, u: f64) -> f64 {
+        let p = &self.params;
+        let tau = 1.0 / p.belief_frequency;
+        let a_cmd = p.vehicle.max_accel * u;
+        let mut v = v0;
+        let mut cost = 0.0;
+        for k in 0..=self.belief.len() {
+            let a = p.vehicle.net(a_cmd, v);
+            cost += (v - p.preferred_speed).powi(2) + a * a;
+            if k == self.belief.len() {
+                break;
+            }
+            v += a * tau;
+        }
+        cost
+    }
+
     /// The optimisation's cost, its largest constraint value (risk - r) and the sum of the
     /// constraint violations at input `u`.
     fn evaluate(&self, d0: f64, v0: f64, u: f64, r: f64) -> (f64, f64, f64) {
@@ -644,7 +665,8 @@ impl CeiAgent {
     /// the current input (module docs).
     fn solve(&self, d: f64, v: f64, r: f64) -> Option<f64> {
         let g = |u: f64| self.evaluate(d, v, u, r).1;
-        let j = |u: f64| self.evaluate(d, v, u, r).0;
+        // The cost alone where the constraints are not read (the same values as `evaluate`'s).
+        let j = |u: f64| self.cost(v, u);
         let grid: Vec<f64> = (0..=SCAN)
             .map(|i| -1.0 + 2.0 * i as f64 / SCAN as f64)
             .collect();
@@ -750,15 +772,20 @@ impl CeiAgent {
         } else {
             1.0
         };
-        // The cost on [a, b]: the best grid point, then golden-section search around it.
+        // The cost on [a, b]: the best grid point, then golden-section search around it. The grid
+        // points' costs are the scan's.
         let mut best = a;
         let mut best_j = j(a);
-        for &u in grid[lo..=hi].iter().chain([b].iter()) {
-            let ju = j(u);
-            if ju < best_j {
+        for (&u, e) in grid[lo..=hi].iter().zip(&evals[lo..=hi]) {
+            if e.0 < best_j {
                 best = u;
-                best_j = ju;
+                best_j = e.0;
             }
+        }
+        let jb = j(b);
+        if jb < best_j {
+            best = b;
+            best_j = jb;
         }
         let h = 2.0 / SCAN as f64;
         let (mut x0, mut x1) = ((best - h).max(a), (best + h).min(b));
