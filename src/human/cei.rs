@@ -596,9 +596,8 @@ impl CeiAgent {
     }
 
     /// The optimisation's cost at input `u` alone: the same operations as [`CeiAgent::evaluate`]'s
-    /// cost, so the same bits, without the risk estimate (the cost does not read it), which is
-    /// nearly all of `evaluate`'s time.
-    /// (The distance does not enter the cost.)
+    /// cost, so the same bits, without the distance and the risk estimate (the cost reads
+    /// neither), which are nearly all of `evaluate`'s time.
     fn cost(&self, v0: f64, u: f64) -> f64 {
         let p = &self.params;
         let tau = 1.0 / p.belief_frequency;
@@ -614,6 +613,26 @@ impl CeiAgent {
             v += a * tau;
         }
         cost
+    }
+
+    /// Whether input `u` meets every risk constraint (`evaluate`'s largest constraint value is
+    /// at most 0), stopping at the first instant that does not: the same answer as `evaluate`
+    /// (whose maximum skips NaN, as the comparison here does), from fewer risk estimates.
+    fn feasible(&self, d0: f64, v0: f64, u: f64, r: f64) -> bool {
+        let p = &self.params;
+        let tau = 1.0 / p.belief_frequency;
+        let a_cmd = p.vehicle.max_accel * u;
+        let (mut d, mut v) = (d0, v0);
+        for &(mu, sd, present) in &self.belief {
+            let a = p.vehicle.net(a_cmd, v);
+            d += v * tau + 0.5 * a * tau * tau;
+            v += a * tau;
+            let (lb, ub) = p.bounds.smooth(d);
+            if present * self.double_normal(mu, sd, lb, ub) - r > 0.0 {
+                return false;
+            }
+        }
+        true
     }
 
     /// The optimisation's cost, its largest constraint value (risk - r) and the sum of the
@@ -664,7 +683,7 @@ impl CeiAgent {
     /// The input that minimises the cost subject to the risk constraints, searched locally from
     /// the current input (module docs).
     fn solve(&self, d: f64, v: f64, r: f64) -> Option<f64> {
-        let g = |u: f64| self.evaluate(d, v, u, r).1;
+        let meets = |u: f64| self.feasible(d, v, u, r);
         // The cost alone where the constraints are not read (the same values as `evaluate`'s).
         let j = |u: f64| self.cost(v, u);
         let grid: Vec<f64> = (0..=SCAN)
@@ -754,7 +773,7 @@ impl CeiAgent {
             let (mut a, mut b) = (feasible, infeasible);
             for _ in 0..40 {
                 let m = 0.5 * (a + b);
-                if g(m) <= 0.0 {
+                if meets(m) {
                     a = m;
                 } else {
                     b = m;

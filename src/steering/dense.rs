@@ -375,7 +375,15 @@ impl DenseQp {
     fn residuals(&mut self, d: &DenseProblem<'_>) -> Check {
         let n = self.n;
         let mut sc = std::mem::take(&mut self.scratch);
-        for i in 0..n {
+        // P x, four rows at a time (each row summed in order, as `dot`: the same bits).
+        let mut i = 0;
+        while i + 4 <= n {
+            let row = |r: usize| &self.p[(i + r) * n..(i + r + 1) * n];
+            let px = dot4([row(0), row(1), row(2), row(3)], &self.x);
+            sc.px[i..i + 4].copy_from_slice(&px);
+            i += 4;
+        }
+        for i in i..n {
             sc.px[i] = dot(&self.p[i * n..(i + 1) * n], &self.x);
         }
         self.g_times(d, &self.x, &mut sc.gx);

@@ -400,14 +400,16 @@ pub(crate) fn costs(
 }
 
 /// The lanes' `dJ/du_t` by the adjoint recursion (as the reference's `sample_gradient`):
-/// `grad[t] = (dJ/da_s, dJ/da_d)` per lane.
+/// `grad[t] = (dJ/da_s, dJ/da_d)` per lane, from the lanes' draws (`target` and `z`, as
+/// [`draw`] gives them).
 #[inline(always)]
 pub(crate) fn gradient(
     m: &Model,
     p: &Prepared,
     r: &Response,
     fb: Option<&Feedback>,
-    samples: U8,
+    target: F8,
+    z: &[[F8; 3]],
     grad: &mut Vec<[F8; 2]>,
     scratch: &mut GradientScratch,
 ) {
@@ -420,13 +422,10 @@ pub(crate) fn gradient(
     let mut x = start(p);
     let mut sh = D8::cst(p.sh0);
     let mut vh = D8::cst(p.vh0);
-    let mut vt = F8::zero();
+    let vt = target * r.target.1 + r.target.0;
     states.push((values(&x), sh.v, vh.v));
-    for (t, &u) in p.controls.iter().enumerate() {
-        let z = rollout_normals(p, samples, t);
-        if t == 0 {
-            vt = z[3] * r.target.1 + r.target.0;
-        }
+    for (t, (&u, zt)) in p.controls.iter().zip(z).enumerate() {
+        let z = [zt[0], zt[1], zt[2], F8::zero()];
         let (xn, s1, v1, c) = rollout_step(m, r, fb, t, &x, sh, vh, u, &z, vt);
         (x, sh, vh) = (xn, s1, v1);
         states.push((values(&x), sh.v, vh.v));

@@ -146,7 +146,8 @@ mod dispatch {
         p: &Prepared,
         r: &Response,
         fb: Option<&Feedback>,
-        samples: U8,
+        target: F8,
+        z: &[[F8; 3]],
         grad: &mut Vec<[F8; 2]>,
         scratch: &mut GradientScratch
     ) -> ());
@@ -363,18 +364,29 @@ impl FastEvaluator {
         let mut grad = vec![PathControl::default(); n];
         let mut g = Vec::new();
         let mut scratch = kernel::GradientScratch::default();
+        // The tail's draws from the table the costs were rolled out from (the same numbers as
+        // drawing them again: a lane's draws depend on its sample alone).
+        let steps = p.controls.len();
+        let samples = self.reference.params.samples;
+        let table = lane_table(self.isa, Stream::Rollout, r, &p, samples, steps);
+        let mut z = vec![[F8::zero(); 3]; steps];
         for chunk in worst.chunks(W) {
             let mut lanes = U8::splat(chunk[chunk.len() - 1] as u32);
             for (l, &k) in chunk.iter().enumerate() {
                 lanes.0[l] = k as u32;
             }
+            let target = match &table {
+                Some(t) => t.gather(lanes, &mut z),
+                None => dispatch::draw(self.isa, &p, lanes, &mut z),
+            };
             dispatch::gradient(
                 self.isa,
                 &self.model,
                 &p,
                 &resp,
                 fb.as_ref(),
-                lanes,
+                target,
+                &z,
                 &mut g,
                 &mut scratch,
             );
@@ -655,6 +667,23 @@ impl LaneTable {
 
     fn size(&self) -> usize {
         lane_table_size(self.samples, self.steps)
+    }
+
+    /// The draws of arbitrary samples, one per lane, into `z` (per step); returns their target
+    /// speeds' normals.
+    fn gather(&self, lanes: U8, z: &mut [[F8; 3]]) -> F8 {
+        let n = self.steps.max(1);
+        let mut target = F8::zero();
+        for (l, &k) in lanes.0.iter().enumerate() {
+            let (g, i) = (k as usize / W, k as usize % W);
+            target.0[l] = self.target[g].0[i];
+            for (zt, src) in z.iter_mut().zip(&self.z[g * n..g * n + self.steps]) {
+                for c in 0..3 {
+                    zt[c].0[l] = src[c].0[i];
+                }
+            }
+        }
+        target
     }
 
     fn group(&self, g: usize) -> (F8, &[[F8; 3]]) {
