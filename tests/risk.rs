@@ -4,8 +4,8 @@
 use beliefsteer::belief::modes::ModeLibrary;
 use beliefsteer::risk::rollout::worst_indices;
 use beliefsteer::risk::{
-    CpuEvaluator, Cvar, Entropy, Evaluation, Evaluator, Request, RequestKey, RiskParams, Snapshot,
-    tail_size,
+    CpuEvaluator, Cvar, Entropy, Evaluation, Evaluator, FastEvaluator, Request, RequestKey,
+    RiskParams, Snapshot, tail_size,
 };
 use beliefsteer::scenario::{Interaction, Scenario, ScenarioKind};
 use beliefsteer::vehicle::{PathControl, PathState};
@@ -568,6 +568,49 @@ fn the_blocked_entropy_gradient_is_exact_along_each_block() {
                     (g - fd).abs() <= 1e-6 * scale.max(1e-3) + 1e-6 * fd.abs(),
                     "{kind} block {b} lateral {lateral}: {g} vs {fd}"
                 );
+            }
+        }
+    }
+}
+
+/// `Cvar::Value` gives the same CVaR, VaR and mean as `Cvar::Gradient`, bit for bit, and no
+/// gradient, on both CPU evaluators (the planner asks for the values alone where it only scores a
+/// plan).
+#[test]
+fn cvar_values_alone_are_those_with_the_gradient() {
+    for kind in [ScenarioKind::MERGE, ScenarioKind::INTERSECTION] {
+        let reference = evaluator(kind, RiskParams::default());
+        let fast = FastEvaluator::new(reference.clone());
+        let snap = snapshot(kind);
+        let u = plan(30, 0.8, 0.2);
+        for mode in [0, 4, 8] {
+            let request = |cvar| Request {
+                snapshot: &snap,
+                mode,
+                controls: &u,
+                key: key(mode as u32),
+                cvar,
+                entropy: Entropy::Off,
+            };
+            let both = [
+                (
+                    reference.evaluate_one(&request(Cvar::Gradient)),
+                    reference.evaluate_one(&request(Cvar::Value)),
+                ),
+                (
+                    fast.evaluate_one(&request(Cvar::Gradient)),
+                    fast.evaluate_one(&request(Cvar::Value)),
+                ),
+            ];
+            for (with, alone) in both {
+                assert!(with.cvar.is_finite() && with.cvar_grad.len() == 30);
+                assert!(largest_component(&with.cvar_grad) > 0.0);
+                assert_eq!(
+                    [with.mean, with.var, with.cvar].map(f64::to_bits),
+                    [alone.mean, alone.var, alone.cvar].map(f64::to_bits),
+                    "{kind:?} mode {mode}"
+                );
+                assert!(alone.cvar_grad.is_empty());
             }
         }
     }

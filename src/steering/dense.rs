@@ -671,6 +671,67 @@ mod tests {
         assert!(err < tol, "{x:?}, want {want:?}");
     }
 
+    /// The four-row factor and forward solve give the same bits as one row at a time (the
+    /// plain algorithm, written out here), for every size around the groups of four.
+    #[test]
+    fn four_rows_at_a_time_are_one_row_at_a_time() {
+        let plain_factor = |a: &mut [f64], n: usize| {
+            for j in 0..n {
+                let mut diag = a[j * n + j];
+                for k in 0..j {
+                    diag -= a[j * n + k] * a[j * n + k];
+                }
+                let diag = diag.sqrt();
+                a[j * n + j] = diag;
+                for i in j + 1..n {
+                    let d = dot(&a[i * n..i * n + j], &a[j * n..j * n + j]);
+                    a[i * n + j] = (a[i * n + j] - d) / diag;
+                }
+            }
+        };
+        let plain_solve = |l: &[f64], n: usize, b: &mut [f64]| {
+            for i in 0..n {
+                let v = b[i] - dot(&l[i * n..i * n + i], &b[..i]);
+                b[i] = v / l[i * n + i];
+            }
+            for i in (0..n).rev() {
+                let mut v = b[i];
+                for j in i + 1..n {
+                    v -= l[j * n + i] * b[j];
+                }
+                b[i] = v / l[i * n + i];
+            }
+        };
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for n in 1..=13 {
+            // A = B B^T + n I, positive definite.
+            let b: Vec<f64> = (0..n * n).map(|_| next()).collect();
+            let mut a = vec![0.0; n * n];
+            for i in 0..n {
+                for j in 0..n {
+                    a[i * n + j] = dot(&b[i * n..(i + 1) * n], &b[j * n..(j + 1) * n]);
+                }
+                a[i * n + i] += n as f64;
+            }
+            let (mut fast, mut plain) = (a.clone(), a);
+            assert!(cholesky(&mut fast, n));
+            plain_factor(&mut plain, n);
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&fast), bits(&plain), "factor, n = {n}");
+            let rhs: Vec<f64> = (0..n).map(|_| next()).collect();
+            let (mut x, mut y) = (rhs.clone(), rhs);
+            cholesky_solve(&fast, n, &mut x);
+            plain_solve(&plain, n, &mut y);
+            assert_eq!(bits(&x), bits(&y), "solve, n = {n}");
+        }
+    }
+
     #[test]
     fn cholesky_solves_a_known_system() {
         // A = [[4, 2], [2, 3]], b = [2, 1]: x = [0.5, 0].
