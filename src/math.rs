@@ -1,18 +1,24 @@
 //! Small numeric helpers shared by the simulator and the planners.
 
 /// The complementary error function, by the Chebyshev fit of Numerical Recipes (`erfcc`):
-/// relative error below 1.2e-7 everywhere, no branches but the sign, cheap enough for the inner
-/// loop of the human's risk estimate and identical on every platform up to `exp` rounding.
+/// relative error below 1.2e-7 everywhere, no branches but the sign and the tails, cheap enough
+/// for the inner loop of the human's risk estimate and identical on every platform up to `exp`
+/// rounding.
 ///
 /// Beyond `|x| = 27.5` the exponential underflows to exactly 0 (its argument is below `-756`,
 /// past `exp`'s smallest subnormal result at about `-745.1`), so the value is exactly 0 (or 2)
 /// and is returned without evaluating it: the same bits, for the tails that the human's risk
 /// estimate reaches in about one call in twelve.
 pub fn erfc(x: f64) -> f64 {
-    let z = x.abs();
-    if z > 27.5 {
+    if x.abs() > 27.5 {
         return if x >= 0.0 { 0.0 } else { 2.0 };
     }
+    erfc_fit(x)
+}
+
+/// The fit itself, evaluated at any `x`.
+fn erfc_fit(x: f64) -> f64 {
+    let z = x.abs();
     let t = 1.0 / (1.0 + 0.5 * z);
     let poly = -z * z - 1.265_512_23
         + t * (1.000_023_68
@@ -168,21 +174,7 @@ mod tests {
     /// returning 0 or 2 there gives the same bits as evaluating it.
     #[test]
     fn erfc_tails_are_the_fits_exact_values() {
-        let fit = |x: f64| {
-            let z = x.abs();
-            let t = 1.0 / (1.0 + 0.5 * z);
-            let poly = -z * z - 1.265_512_23
-                + t * (1.000_023_68
-                    + t * (0.374_091_96
-                        + t * (0.096_784_18
-                            + t * (-0.186_288_06
-                                + t * (0.278_868_07
-                                    + t * (-1.135_203_98
-                                        + t * (1.488_515_87
-                                            + t * (-0.822_152_23 + t * 0.170_872_77))))))));
-            let r = t * poly.exp();
-            if x >= 0.0 { r } else { 2.0 - r }
-        };
+        let fit = erfc_fit;
         let mut z = 27.0;
         while z < 40.0 {
             for x in [z, -z] {

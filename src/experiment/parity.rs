@@ -715,8 +715,9 @@ fn bits(e: &Evaluation) -> Vec<u64> {
 }
 
 /// A batch of many episodes' requests (different snapshots, trials and modes; CVaR only, `E[H]`
-/// only and both) gives, bit for bit, the same result per request however it is split into
-/// dispatches and submits, alone, and in reverse order.
+/// only and both; some of CVaR's values alone, which must come back without a gradient) gives,
+/// bit for bit, the same result per request however it is split into dispatches and submits,
+/// alone, and in reverse order.
 ///
 /// # Errors
 /// The first request whose result depends on the split.
@@ -724,10 +725,10 @@ pub fn split_invariance(ctx: &Arc<GpuContext>) -> Result<Measured, String> {
     let cpu = reference(ScenarioKind::MERGE, RiskParams::default());
     let mut cases = random_cases(ScenarioKind::MERGE, 61, 30, 1000, 3);
     for (i, c) in cases.iter_mut().enumerate() {
-        c.cvar = if i % 5 != 1 {
-            Cvar::Gradient
-        } else {
-            Cvar::Off
+        c.cvar = match i % 5 {
+            1 => Cvar::Off,
+            3 => Cvar::Value,
+            _ => Cvar::Gradient,
         };
         if !c.cvar.is_on() && c.entropy == Entropy::Off {
             c.entropy = Entropy::Gradient;
@@ -744,6 +745,16 @@ pub fn split_invariance(ctx: &Arc<GpuContext>) -> Result<Measured, String> {
     let whole = gpu(None)?;
     let mut a = Vec::new();
     whole.evaluate(&reqs, &mut a);
+    // A request of CVaR's values alone gets them without a gradient.
+    for (i, (c, e)) in cases.iter().zip(&a).enumerate() {
+        if c.cvar == Cvar::Value && !(e.cvar.is_finite() && e.cvar_grad.is_empty()) {
+            return Err(format!(
+                "request {i}: CVaR's values alone came back as {} with {} gradient entries",
+                e.cvar,
+                e.cvar_grad.len()
+            ));
+        }
+    }
     for (chunk, segment) in [(7, 1000), (1, 5), (13, 23), (64, 64)] {
         let mut b = Vec::new();
         gpu(Some((chunk, segment)))?.evaluate(&reqs, &mut b);

@@ -762,7 +762,8 @@ struct Weighted {
 
 /// The outcome of step 4 for every mode.
 struct Solved {
-    /// CVaR evaluations of the active modes' plans (in `active` order).
+    /// CVaR evaluations of the active modes' plans (in `active` order); a plan accepted in the
+    /// last iteration has no CVaR gradient (nothing reads it after the last QP).
     evals: Vec<Evaluation>,
     /// Whether the mode's plan came from a successful solve.
     ok: Vec<bool>,
@@ -1101,8 +1102,8 @@ impl OursPlanner {
     /// in one batch, solves every QP, and accepts a mode's candidate when its merit does not
     /// increase (otherwise halves its trust region). `E[H]`'s gradient is evaluated once per
     /// step, at each mode's warm start; its value at every candidate, for the merit. The last
-    /// iteration's candidates are evaluated without the CVaR gradient, which no QP reads (the
-    /// same values, bit for bit). In a traced
+    /// iteration's candidates (and, without the CVaR constraint, every plan) are evaluated
+    /// without the CVaR gradient, which no QP reads (the same values, bit for bit). In a traced
     /// episode the last QP of each mode is also solved without the probing term, from the same
     /// data, for the trace.
     #[allow(clippy::too_many_arguments)]
@@ -1165,7 +1166,13 @@ impl OursPlanner {
         let n = weighted.omega.len();
         let mut evals: Vec<Evaluation> = Vec::new();
         let t0 = std::time::Instant::now();
-        evaluate(&self.plans, Cvar::Gradient, Entropy::Gradient, &mut evals);
+        // Without the CVaR constraint the QP reads no CVaR gradient.
+        let first = if p.use_cvar {
+            Cvar::Gradient
+        } else {
+            Cvar::Value
+        };
+        evaluate(&self.plans, first, Entropy::Gradient, &mut evals);
         // Each mode's probing term, at its warm start.
         let grads: Vec<Option<Vec<PathControl>>> = evals.iter().map(probe_grad).collect();
         clock.eval += t0.elapsed().as_secs_f64();

@@ -11,7 +11,8 @@
 //!   the m-th largest cost;
 //! * the **pathwise gradient** of CVaR with respect to the controls,
 //!   `(1/m) sum_{s in worst m} dJ^(s)/du`, by the adjoint (reverse) recursion through each of the
-//!   worst rollouts (ties in cost are broken by sample index);
+//!   worst rollouts (ties in cost are broken by sample index), when asked for
+//!   ([`Cvar::Gradient`]; [`Cvar::Value`] gives the same values without it);
 //! * on request, the **expected posterior entropy** `E[H(pi(t+L), w(t+L))]` after an `L`-step
 //!   lookahead under the plan (Eqs. 4-5), with or without its gradient with respect to
 //!   `u_0..u_{L-1}` ([`Entropy`]; the value alone runs the same lookahead without derivative
@@ -315,12 +316,26 @@ pub struct Evaluation {
     pub mean: f64,
     pub var: f64,
     pub cvar: f64,
-    /// dCVaR/du_t, t = 0..N-1.
+    /// dCVaR/du_t, t = 0..N-1 (empty unless the request asked for [`Cvar::Gradient`]).
     pub cvar_grad: Vec<PathControl>,
     /// `E[H]` after the lookahead (NaN when not requested).
     pub expected_entropy: f64,
     /// `dE[H]/du_t` for t < L (zero beyond; empty when not requested).
     pub entropy_grad: Vec<PathControl>,
+}
+
+impl Evaluation {
+    /// The CVaR part alone, without its gradient (a [`Cvar::Value`] request's; `E[H]` NaN).
+    pub(crate) fn tail_values(mean: f64, var: f64, cvar: f64) -> Self {
+        Self {
+            mean,
+            var,
+            cvar,
+            cvar_grad: Vec::new(),
+            expected_entropy: f64::NAN,
+            entropy_grad: Vec::new(),
+        }
+    }
 }
 
 /// An evaluator backend.

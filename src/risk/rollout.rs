@@ -716,14 +716,7 @@ pub(crate) fn evaluate_cvar(ev: &CpuEvaluator, r: &Request<'_>) -> Evaluation {
         var,
     } = Tail::of(&costs, ev.params.alpha);
     if r.cvar != super::Cvar::Gradient {
-        return Evaluation {
-            mean,
-            var,
-            cvar,
-            cvar_grad: Vec::new(),
-            expected_entropy: f64::NAN,
-            entropy_grad: Vec::new(),
-        };
+        return Evaluation::tail_values(mean, var, cvar);
     }
     let m = worst.len();
     let n = r.controls.len();

@@ -350,14 +350,7 @@ impl FastEvaluator {
             var,
         } = super::rollout::Tail::of(&costs, self.reference.params.alpha);
         if r.cvar != super::Cvar::Gradient {
-            return Evaluation {
-                mean,
-                var,
-                cvar,
-                cvar_grad: Vec::new(),
-                expected_entropy: f64::NAN,
-                entropy_grad: Vec::new(),
-            };
+            return Evaluation::tail_values(mean, var, cvar);
         }
         let m = worst.len();
         let n = r.controls.len();
