@@ -595,9 +595,9 @@ impl CeiAgent {
         0.5 * (mass(sd) + mass(self.params.sigma_factor * sd))
     }
 
-    /// The optimisation's cost at input `u` alone: the same operations as [`CeiAgent::evaluate`]'s
-    /// cost, so the same bits, without the distance and the risk estimate (the cost reads
-    /// neither), which are nearly all of `evaluate`'s time.
+    /// The optimisation's cost at input `u`. It reads neither the distance nor the risk
+    /// estimate, so the searches that need the cost alone skip both (nearly all of
+    /// [`CeiAgent::evaluate`]'s time).
     fn cost(&self, v0: f64, u: f64) -> f64 {
         let p = &self.params;
         let tau = 1.0 / p.belief_frequency;
@@ -615,51 +615,38 @@ impl CeiAgent {
         cost
     }
 
-    /// Whether input `u` meets every risk constraint (`evaluate`'s largest constraint value is
-    /// at most 0), stopping at the first instant that does not: the same answer as `evaluate`
-    /// (whose maximum skips NaN, as the comparison here does), from fewer risk estimates.
-    fn feasible(&self, d0: f64, v0: f64, u: f64, r: f64) -> bool {
+    /// The constraint values (risk - r) at each belief instant under input `u`, in order.
+    fn constraints(&self, d0: f64, v0: f64, u: f64, r: f64) -> impl Iterator<Item = f64> + '_ {
         let p = &self.params;
         let tau = 1.0 / p.belief_frequency;
         let a_cmd = p.vehicle.max_accel * u;
         let (mut d, mut v) = (d0, v0);
-        for &(mu, sd, present) in &self.belief {
+        self.belief.iter().map(move |&(mu, sd, present)| {
             let a = p.vehicle.net(a_cmd, v);
             d += v * tau + 0.5 * a * tau * tau;
             v += a * tau;
             let (lb, ub) = p.bounds.smooth(d);
-            if present * self.double_normal(mu, sd, lb, ub) - r > 0.0 {
-                return false;
-            }
-        }
-        true
+            present * self.double_normal(mu, sd, lb, ub) - r
+        })
+    }
+
+    /// Whether input `u` meets every risk constraint (`evaluate`'s largest constraint value is
+    /// at most 0), stopping at the first instant that does not: the same answer as `evaluate`
+    /// (whose maximum skips NaN, as the comparison here does), from fewer risk estimates.
+    fn feasible(&self, d0: f64, v0: f64, u: f64, r: f64) -> bool {
+        !self.constraints(d0, v0, u, r).any(|c| c > 0.0)
     }
 
     /// The optimisation's cost, its largest constraint value (risk - r) and the sum of the
     /// constraint violations at input `u`.
     fn evaluate(&self, d0: f64, v0: f64, u: f64, r: f64) -> (f64, f64, f64) {
-        let p = &self.params;
-        let tau = 1.0 / p.belief_frequency;
-        let a_cmd = p.vehicle.max_accel * u;
-        let (mut d, mut v) = (d0, v0);
-        let mut cost = 0.0;
         let mut worst = f64::NEG_INFINITY;
         let mut total = 0.0;
-        for k in 0..=self.belief.len() {
-            let a = p.vehicle.net(a_cmd, v);
-            cost += (v - p.preferred_speed).powi(2) + a * a;
-            if k == self.belief.len() {
-                break;
-            }
-            d += v * tau + 0.5 * a * tau * tau;
-            v += a * tau;
-            let (mu, sd, present) = self.belief[k];
-            let (lb, ub) = p.bounds.smooth(d);
-            let c = present * self.double_normal(mu, sd, lb, ub) - r;
+        for c in self.constraints(d0, v0, u, r) {
             worst = worst.max(c);
             total += c.max(0.0);
         }
-        (cost, worst, total)
+        (self.cost(v0, u), worst, total)
     }
 
     /// Replans at constraint level `r` (module docs, 5); on failure, the fallback input.

@@ -620,6 +620,12 @@ fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64]) {
         let v = b[i] - dot(&l[i * n..i * n + i], &b[..i]);
         b[i] = v / l[i * n + i];
     }
+    back_substitute(l, n, b);
+}
+
+/// Solves `L^T x = b` in place (the second half of [`cholesky_solve`]), one row at a time: each
+/// row's subtractions depend on the row solved just before it, in this order.
+fn back_substitute(l: &[f64], n: usize, b: &mut [f64]) {
     for i in (0..n).rev() {
         let mut v = b[i];
         for j in i + 1..n {
@@ -694,13 +700,7 @@ mod tests {
                 let v = b[i] - dot(&l[i * n..i * n + i], &b[..i]);
                 b[i] = v / l[i * n + i];
             }
-            for i in (0..n).rev() {
-                let mut v = b[i];
-                for j in i + 1..n {
-                    v -= l[j * n + i] * b[j];
-                }
-                b[i] = v / l[i * n + i];
-            }
+            back_substitute(l, n, b);
         };
         let mut seed = 0x2545_f491_4f6c_dd1du64;
         let mut next = || {

@@ -643,6 +643,7 @@ pub(crate) fn neg_x_ln_x<const N: usize>(q: D8<N>) -> D8<N> {
 
 /// Scratch of [`update_lanes`]: per mode the scaled likelihoods, per intent the largest
 /// log-likelihood and the scaled likelihood.
+#[derive(Default)]
 pub(crate) struct UpdateScratch<const N: usize> {
     s: Vec<D8<N>>,
     mx: Vec<F8>,
@@ -650,14 +651,6 @@ pub(crate) struct UpdateScratch<const N: usize> {
 }
 
 impl<const N: usize> UpdateScratch<N> {
-    pub fn new(modes: usize, intents: usize) -> Self {
-        Self {
-            s: vec![D8::cst(0.0); modes],
-            mx: vec![F8::zero(); intents],
-            lik: vec![D8::cst(0.0); intents],
-        }
-    }
-
     /// Sized for `modes` and `intents` (every value is written before it is read).
     fn resize(&mut self, modes: usize, intents: usize) {
         self.s.resize(modes, D8::cst(0.0));
@@ -669,6 +662,7 @@ impl<const N: usize> UpdateScratch<N> {
 /// What [`lookahead_entropy`] works in, kept between the groups of lanes that one thread runs
 /// (it allocated these per group before: a tenth of the lookahead's time went to the allocator).
 /// Every value is set from the request before it is read, so reuse changes no result.
+#[derive(Default)]
 pub(crate) struct LookaheadScratch<const N: usize> {
     pi: Vec<D8<N>>,
     w: Vec<D8<N>>,
@@ -676,19 +670,6 @@ pub(crate) struct LookaheadScratch<const N: usize> {
     fvt: Vec<D8<N>>,
     logl: Vec<D8<N>>,
     update: UpdateScratch<N>,
-}
-
-impl<const N: usize> Default for LookaheadScratch<N> {
-    fn default() -> Self {
-        Self {
-            pi: Vec::new(),
-            w: Vec::new(),
-            fv: Vec::new(),
-            fvt: Vec::new(),
-            logl: Vec::new(),
-            update: UpdateScratch::new(0, 0),
-        }
-    }
 }
 
 /// What [`gradient`] works in: the forward pass's states and clipping masks, kept between the

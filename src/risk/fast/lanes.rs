@@ -32,6 +32,10 @@ use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Not, Sub};
 /// Lanes per vector.
 pub const W: usize = 8;
 
+/// `1.5 * 2^23`: added to a float of magnitude below `2^22`, it leaves the nearest integer (ties
+/// to even) in the sum's low mantissa bits, and subtracted again, that integer as a float.
+const ROUND_MAGIC: f32 = 12_582_912.0;
+
 /// Eight `f32`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[repr(C, align(32))]
@@ -200,8 +204,7 @@ impl F8 {
     /// Round to the nearest integer (ties to even), for |x| < 2^22, as a float.
     #[inline(always)]
     fn round_small(self) -> Self {
-        const MAGIC: f32 = 12_582_912.0; // 1.5 * 2^23
-        (self + MAGIC) - MAGIC
+        (self + ROUND_MAGIC) - ROUND_MAGIC
     }
 
     /// `e^x` (module docs for the error bound).
@@ -210,12 +213,11 @@ impl F8 {
         const LOG2E: f32 = std::f32::consts::LOG2_E;
         const LN2_HI: f32 = 0.693_359_4; // 0.693359375, few bits: n * LN2_HI is exact
         const LN2_LO: f32 = -2.121_944_4e-4;
-        const MAGIC: f32 = 12_582_912.0;
         let x = self;
         // Clamped into the range of normal results; the ends are selected below.
         let xc = lanes!(F8, f32, |i| x.0[i].clamp(-87.33, 88.37));
-        let t = xc * LOG2E + MAGIC;
-        let n = t - MAGIC;
+        let t = xc * LOG2E + ROUND_MAGIC;
+        let n = t - ROUND_MAGIC;
         let r = (xc - n * LN2_HI) - n * LN2_LO;
         // 1 + r + r^2/2 + ... + r^7/7!, Horner.
         let mut p = r * (1.0 / 5040.0) + (1.0 / 720.0);
@@ -274,11 +276,10 @@ impl F8 {
     /// `(cos 2 pi u, sin 2 pi u)` (module docs for the error bound).
     #[inline(always)]
     pub fn cos_sin_tau(self) -> (Self, Self) {
-        const MAGIC: f32 = 12_582_912.0; // as in round_small
         let r = self - self.round_small();
         // q = round(4 r), with its integer in t's low mantissa bits (t = 1.5 * 2^23 + q).
-        let t = r * 4.0 + MAGIC;
-        let q = t - MAGIC;
+        let t = r * 4.0 + ROUND_MAGIC;
+        let q = t - ROUND_MAGIC;
         let f = r - q * 0.25;
         let x = f * std::f32::consts::TAU;
         let x2 = x * x;
