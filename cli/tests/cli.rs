@@ -330,10 +330,17 @@ fn bench_planner_times_planners_side_by_side() {
         ],
         "{text}"
     );
-    // The table rounds to 0.01: a ratio is that of the unrounded medians.
+    // The table rounds to 0.01: a ratio is that of the unrounded medians. With both printed
+    // medians m and b off by at most h = 0.005, the true ratio lies within
+    // h (1 + m/b) / (b - h) of m/b (the worst case is (m + h)/(b - h)), and the printed ratio
+    // within h of the true one; the bound grows with the ratio, as a slow planner's ratio to
+    // a fast one's step does.
     let close = |ratio: &str, median: f64, base: f64| {
         let ratio: f64 = ratio.parse().unwrap();
-        (ratio - median / base).abs() < 0.05 + 0.01 / base
+        let h = 0.005;
+        let r = median / base;
+        // A base printed as 0.00 bounds nothing.
+        base <= h || (ratio - r).abs() <= h + h * (1.0 + r) / (base - h) + 1e-9
     };
     let median = |r: &[&str]| -> f64 { r[5].parse().unwrap() };
     for r in &rows {
