@@ -117,17 +117,21 @@ pub fn update_lin<T: Real>(pi: &mut [T], w: &mut [T], shape: &[usize], logl: &[T
     if top == f64::NEG_INFINITY {
         return;
     }
-    // Scratch for the scaled joint weights and the intents' likelihoods (on the stack for up to
-    // 64 modes and 64 intents).
-    let (mut s_stack, mut l_stack) = ([T::cst(0.0); 64], [T::cst(0.0); 64]);
+    // Scratch for the scaled joint weights and the intents' likelihoods, on the stack for up to
+    // 16 modes and 16 intents (the shipped libraries have 9 and 3). Every entry is written
+    // before it is read; the stack arrays are kept small because they are zeroed on every
+    // call, which for the lookahead's dual numbers (72 bytes each at 8 slots) was a twentieth
+    // of the reference evaluator's time at 64 entries.
+    const STACK: usize = 16;
+    let (mut s_stack, mut l_stack) = ([T::cst(0.0); STACK], [T::cst(0.0); STACK]);
     let (mut s_heap, mut l_heap) = (Vec::new(), Vec::new());
-    let scaled: &mut [T] = if w.len() <= 64 {
+    let scaled: &mut [T] = if w.len() <= STACK {
         &mut s_stack[..w.len()]
     } else {
         s_heap.resize(w.len(), T::cst(0.0));
         &mut s_heap
     };
-    let lik: &mut [T] = if shape.len() <= 64 {
+    let lik: &mut [T] = if shape.len() <= STACK {
         &mut l_stack[..shape.len()]
     } else {
         l_heap.resize(shape.len(), T::cst(0.0));
