@@ -11,11 +11,12 @@ use beliefsteer::belief::HierarchicalBelief;
 use beliefsteer::risk::entropy::{entropy_lin, entropy_log, update_lin, update_log};
 use proptest::prelude::*;
 
-/// A belief shape (1 to 4 intents of 1 to 4 modes), its intent probabilities and mode weights
-/// (some exactly zero), per-mode log-likelihoods (some `-inf`, some far below the others) and
-/// gamma (1 half the time).
+/// A belief shape (1 to 5 intents of 1 to 5 modes: up to 25 modes, beyond the 16 that
+/// `update_lin` keeps on the stack), its intent probabilities and mode weights (some exactly
+/// zero), per-mode log-likelihoods (some `-inf`, some far below the others) and gamma (1 half
+/// the time).
 fn case() -> impl Strategy<Value = (Vec<f64>, Vec<Vec<f64>>, Vec<f64>, f64)> {
-    prop::collection::vec(1usize..=4, 1..=4)
+    prop::collection::vec(1usize..=5, 1..=5)
         .prop_flat_map(|shape| {
             let n: usize = shape.iter().sum();
             let weights =
