@@ -702,13 +702,9 @@ mod tests {
             }
             back_substitute(l, n, b);
         };
-        let mut seed = 0x2545_f491_4f6c_dd1du64;
-        let mut next = || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        // Any reproducible stream of numbers will do.
+        let mut rng = crate::rng::CounterRng::new(7, 0, crate::rng::Stream::InitialCondition, 0);
+        let mut next = || rng.uniform_in(-0.5, 0.5);
         for n in 1..=13 {
             // A = B B^T + n I, positive definite.
             let b: Vec<f64> = (0..n * n).map(|_| next()).collect();

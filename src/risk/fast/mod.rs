@@ -302,20 +302,20 @@ impl FastEvaluator {
         }
     }
 
-    /// Every sample's cost, in sample order.
+    /// Every sample's cost, in sample order, from the request's table of draws (`None`: drawn
+    /// group by group).
     fn costs(
         &self,
-        r: &Request<'_>,
+        table: Option<&LaneTable>,
         p: &Prepared,
         resp: &Response,
         fb: Option<&Feedback>,
     ) -> Vec<f64> {
         let samples = self.reference.params.samples;
         let steps = p.controls.len();
-        let table = lane_table(self.isa, Stream::Rollout, r, p, samples, steps);
         let mut costs = vec![0.0; samples];
         let group = |(g, out): (usize, &mut [f64])| {
-            let c = match &table {
+            let c = match table {
                 Some(t) => {
                     let (target, z) = t.group(g);
                     dispatch::costs(self.isa, &self.model, p, resp, fb, target, z)
@@ -342,7 +342,10 @@ impl FastEvaluator {
         let p = self.prepare(r);
         let resp = self.response(r);
         let fb = self.feedback(r);
-        let costs = self.costs(r, &p, &resp, fb.as_ref());
+        let (samples, steps) = (self.reference.params.samples, p.controls.len());
+        // One table of draws for the costs and the tail's gradient.
+        let table = lane_table(self.isa, Stream::Rollout, r, &p, samples, steps);
+        let costs = self.costs(table.as_deref(), &p, &resp, fb.as_ref());
         let super::rollout::Tail {
             worst,
             mean,
@@ -359,9 +362,6 @@ impl FastEvaluator {
         let mut scratch = kernel::GradientScratch::default();
         // The tail's draws from the table the costs were rolled out from (the same numbers as
         // drawing them again: a lane's draws depend on its sample alone).
-        let steps = p.controls.len();
-        let samples = self.reference.params.samples;
-        let table = lane_table(self.isa, Stream::Rollout, r, &p, samples, steps);
         let mut z = vec![[F8::zero(); 3]; steps];
         for chunk in worst.chunks(W) {
             let mut lanes = U8::splat(chunk[chunk.len() - 1] as u32);
@@ -665,12 +665,12 @@ impl LaneTable {
     /// The draws of arbitrary samples, one per lane, into `z` (per step); returns their target
     /// speeds' normals.
     fn gather(&self, lanes: U8, z: &mut [[F8; 3]]) -> F8 {
-        let n = self.steps.max(1);
         let mut target = F8::zero();
         for (l, &k) in lanes.0.iter().enumerate() {
             let (g, i) = (k as usize / W, k as usize % W);
-            target.0[l] = self.target[g].0[i];
-            for (zt, src) in z.iter_mut().zip(&self.z[g * n..g * n + self.steps]) {
+            let (group_target, group_z) = self.group(g);
+            target.0[l] = group_target.0[i];
+            for (zt, src) in z.iter_mut().zip(group_z) {
                 for c in 0..3 {
                     zt[c].0[l] = src[c].0[i];
                 }
