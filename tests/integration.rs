@@ -26,3 +26,4 @@ mod risk;
 mod runner;
 mod shaders;
 mod third_scenario;
+mod unit;

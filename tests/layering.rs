@@ -3,7 +3,8 @@
 //! one of a strictly lower layer, and no two files of one module refer to each other in a circle.
 //!
 //! The order is written once, in the `Layers` block of `src/lib.rs`'s docs; this test reads it
-//! from there, so the docs and the check cannot disagree.
+//! from there, so the docs and the check cannot disagree. The library also holds no tests (its
+//! module tests are in `tests/unit/`), since it has no unit-test target to run them.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -361,4 +362,28 @@ fn the_checker_sees_the_paths_it_must() {
         .map(|p| p.join("::"))
         .collect();
     assert_eq!(got, ["a::b", "a::c::d", "a::c::e", "f::g"]);
+}
+
+/// The library has no unit-test target (`test = false` in `Cargo.toml`: its module tests are in
+/// `tests/unit/`, so a test build compiles the engine once), so a test module in `src/` would
+/// never run: none may be there.
+#[test]
+fn the_library_holds_no_tests_that_would_not_run() {
+    let mut files = Vec::new();
+    rust_files(&src(), &mut files);
+    files.sort();
+    let mut found = Vec::new();
+    for f in &files {
+        let code = code_only(&std::fs::read_to_string(f).unwrap());
+        for needle in ["cfg(test)", "#[test]"] {
+            if code.contains(needle) {
+                found.push(format!("{} ({needle})", f.display()));
+            }
+        }
+    }
+    assert!(files.len() > 20, "the library's files were read");
+    assert!(
+        found.is_empty(),
+        "tests in the library, which `cargo test` does not build (move them to tests/unit/): {found:?}"
+    );
 }

@@ -95,6 +95,3 @@ pub use error::{BeliefError, Distribution};
 pub use hierarchical::{HierarchicalBelief, NORMALISATION_TOLERANCE, UpdateInfo};
 pub use modes::{Interaction, ModeLibrary};
 pub use tracker::{BeliefTracker, TrackerError};
-
-#[cfg(test)]
-mod tests;

@@ -146,7 +146,8 @@ fn counter(r: &RequestKey, stream: RiskStream, sample: usize, t: usize, block: u
 
 /// Four standard normals for (sample, t, block) of a request's rollout stream.
 #[inline]
-pub(crate) fn normals(
+#[doc(hidden)]
+pub fn normals(
     key: [u32; 2],
     r: &RequestKey,
     stream: RiskStream,
@@ -169,7 +170,8 @@ fn box_muller_first(u1: f64, u2: f64) -> f64 {
 
 /// The first three of [`normals`], bit for bit (the fourth is not computed).
 #[inline]
-pub(crate) fn normals3(
+#[doc(hidden)]
+pub fn normals3(
     key: [u32; 2],
     r: &RequestKey,
     stream: RiskStream,
@@ -184,7 +186,8 @@ pub(crate) fn normals3(
 
 /// The first two of [`normals`], bit for bit (the second pair is not computed).
 #[inline]
-pub(crate) fn normals2(
+#[doc(hidden)]
+pub fn normals2(
     key: [u32; 2],
     r: &RequestKey,
     stream: RiskStream,
@@ -200,7 +203,8 @@ pub(crate) fn normals2(
 /// The normals of one (sample, t) that a rollout uses, the first three of its Philox block: one
 /// disturbance per ego axis and the human's response noise. (The fourth is the target speed's
 /// at t = 0 and unused after.)
-pub(crate) type StepNormals = [f64; 3];
+#[doc(hidden)]
+pub type StepNormals = [f64; 3];
 
 /// The noise of one sample at one step: one disturbance per ego axis and the human's response
 /// noise.
@@ -226,7 +230,8 @@ impl StepNoise {
 /// One sample's draws of the rollout stream over `z.len()` steps (one Philox block per
 /// (sample, t)): writes the normals each step uses into `z` and returns the target speed's
 /// normal, the fourth normal at t = 0.
-fn draw_sample(key: [u32; 2], rk: &RequestKey, sample: usize, z: &mut [StepNormals]) -> f64 {
+#[doc(hidden)]
+pub fn draw_sample(key: [u32; 2], rk: &RequestKey, sample: usize, z: &mut [StepNormals]) -> f64 {
     let z0 = normals(key, rk, RiskStream::Rollout, sample, 0, 0);
     if let Some(first) = z.first_mut() {
         *first = [z0[0], z0[1], z0[2]];
@@ -246,12 +251,14 @@ pub(crate) fn parallel() -> bool {
 }
 
 /// Samples rolled out together, lane by lane: see [`group_costs`].
-const LANES: usize = 4;
+#[doc(hidden)]
+pub const LANES: usize = 4;
 
 /// The lanes of the group of samples starting at `k0` (the last group of a request padded with
 /// repeats of its last sample, whose results are dropped), and how many are real.
 #[inline]
-fn group_lanes(k0: usize, samples: usize) -> ([usize; LANES], usize) {
+#[doc(hidden)]
+pub fn group_lanes(k0: usize, samples: usize) -> ([usize; LANES], usize) {
     (
         std::array::from_fn(|l| (k0 + l).min(samples - 1)),
         LANES.min(samples - k0),
@@ -262,18 +269,19 @@ fn group_lanes(k0: usize, samples: usize) -> ([usize; LANES], usize) {
 /// draws depend on the request's key only (never on the snapshot, the mode or the controls), so
 /// one table serves every request with the same key and sizes: the planner evaluates each
 /// mode's request once per SCP iteration within a step, with the same key.
-pub(crate) struct NoiseTable {
+#[doc(hidden)]
+pub struct NoiseTable {
     key: RequestKey,
     samples: usize,
     steps: usize,
     /// Per sample, the target speed's normal.
-    target: Vec<f64>,
+    pub target: Vec<f64>,
     /// Per (sample, t), sample-major.
-    z: Vec<StepNormals>,
+    pub z: Vec<StepNormals>,
 }
 
 impl NoiseTable {
-    fn build(key: RequestKey, samples: usize, steps: usize) -> Self {
+    pub fn build(key: RequestKey, samples: usize, steps: usize) -> Self {
         let seed = key_from_seed(key.seed);
         let mut target = vec![0.0; samples];
         let mut z = vec![[0.0; 3]; samples * steps];
@@ -305,7 +313,7 @@ impl NoiseTable {
         }
     }
 
-    fn matches(&self, key: &RequestKey, samples: usize, steps: usize) -> bool {
+    pub fn matches(&self, key: &RequestKey, samples: usize, steps: usize) -> bool {
         self.key == *key && self.samples == samples && self.steps == steps
     }
 
@@ -315,7 +323,7 @@ impl NoiseTable {
     }
 
     #[inline]
-    fn sample(&self, k: usize) -> (f64, &[StepNormals]) {
+    pub fn sample(&self, k: usize) -> (f64, &[StepNormals]) {
         (
             self.target[k],
             &self.z[k * self.steps..(k + 1) * self.steps],
@@ -334,7 +342,8 @@ fn table_size(samples: usize, steps: usize) -> usize {
 /// What the noise cache may hold in all (in [`table_size`]s: about 3 MiB), and the largest
 /// table it takes (larger requests draw their samples as they go).
 const NOISE_CACHE_BUDGET: usize = 1 << 17;
-const NOISE_CACHE_MAX_TABLE: usize = NOISE_CACHE_BUDGET / 4;
+#[doc(hidden)]
+pub const NOISE_CACHE_MAX_TABLE: usize = NOISE_CACHE_BUDGET / 4;
 
 /// The most recently used noise tables, newest last. A table is a pure function of its key and
 /// sizes, so sharing tables between evaluators, threads and batches cannot change a result.
@@ -342,7 +351,8 @@ static NOISE_CACHE: Mutex<Vec<Arc<NoiseTable>>> = Mutex::new(Vec::new());
 
 /// The cached (or a newly built and cached) table of a request's draws, or `None` when the
 /// request is too large to cache.
-fn noise_table(key: &RequestKey, samples: usize, steps: usize) -> Option<Arc<NoiseTable>> {
+#[doc(hidden)]
+pub fn noise_table(key: &RequestKey, samples: usize, steps: usize) -> Option<Arc<NoiseTable>> {
     if table_size(samples, steps) > NOISE_CACHE_MAX_TABLE {
         return None;
     }
@@ -370,7 +380,8 @@ fn noise_table(key: &RequestKey, samples: usize, steps: usize) -> Option<Arc<Noi
 
 /// Where a request's draws come from: its cached table, or (too large to cache) drawn as they
 /// are needed.
-enum RolloutNoise {
+#[doc(hidden)]
+pub enum RolloutNoise {
     Table(Arc<NoiseTable>),
     Stream {
         key: [u32; 2],
@@ -393,7 +404,7 @@ impl RolloutNoise {
     }
 
     /// `f` of the lanes' target-speed normals and per-step normals.
-    fn with_group<R>(
+    pub fn with_group<R>(
         &self,
         ks: [usize; LANES],
         f: impl FnOnce(&[f64; LANES], &[&[StepNormals]; LANES]) -> R,
@@ -413,7 +424,7 @@ impl RolloutNoise {
     }
 
     /// `f` of sample k's target-speed normal and per-step normals.
-    fn with_sample<R>(&self, k: usize, f: impl FnOnce(f64, &[StepNormals]) -> R) -> R {
+    pub fn with_sample<R>(&self, k: usize, f: impl FnOnce(f64, &[StepNormals]) -> R) -> R {
         match self {
             Self::Table(t) => {
                 let (tz, z) = t.sample(k);
@@ -787,120 +798,4 @@ pub fn worst_indices(costs: &[f64], m: usize) -> Vec<usize> {
     }
     idx.sort_by(cmp);
     idx
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn key(request: u32) -> RequestKey {
-        RequestKey {
-            seed: 0x1234_5678_9abc,
-            trial: 3,
-            step: 17,
-            request,
-        }
-    }
-
-    fn bits<const N: usize>(x: [f64; N]) -> [u64; N] {
-        x.map(f64::to_bits)
-    }
-
-    #[test]
-    fn partial_normals_are_the_full_ones() {
-        let rk = key(4);
-        let seed = key_from_seed(rk.seed);
-        for stream in [RiskStream::Rollout, RiskStream::Entropy] {
-            for sample in [0, 1, 99, 1000] {
-                for t in [0, 1, 29, 200] {
-                    let z = normals(seed, &rk, stream, sample, t, 0);
-                    let z3 = normals3(seed, &rk, stream, sample, t, 0);
-                    let z2 = normals2(seed, &rk, stream, sample, t, 0);
-                    assert_eq!(bits(z3), bits([z[0], z[1], z[2]]));
-                    assert_eq!(bits(z2), bits([z[0], z[1]]));
-                }
-            }
-        }
-    }
-
-    /// A sample's draws are its blocks' normals; the table and the streamed draws, sample by
-    /// sample and in groups, are bit for bit those.
-    #[test]
-    fn tabled_and_streamed_draws_are_the_blocks_normals() {
-        for (samples, steps) in [(1, 1), (7, 0), (10, 30), (37, 5)] {
-            let rk = key(samples as u32);
-            let seed = key_from_seed(rk.seed);
-            let table = NoiseTable::build(rk, samples, steps);
-            let tabled = RolloutNoise::Table(Arc::new(NoiseTable::build(rk, samples, steps)));
-            let streamed = RolloutNoise::Stream {
-                key: seed,
-                rk,
-                steps,
-            };
-            for k in 0..samples {
-                let mut z = vec![[0.0; 3]; steps];
-                let tz = draw_sample(seed, &rk, k, &mut z);
-                assert_eq!(
-                    tz.to_bits(),
-                    normals(seed, &rk, RiskStream::Rollout, k, 0, 0)[3].to_bits()
-                );
-                for (t, zt) in z.iter().enumerate() {
-                    let full = normals(seed, &rk, RiskStream::Rollout, k, t, 0);
-                    assert_eq!(bits(*zt), bits([full[0], full[1], full[2]]));
-                }
-                let (ttz, tzs) = table.sample(k);
-                assert_eq!(tz.to_bits(), ttz.to_bits());
-                assert_eq!(z.len(), tzs.len());
-                for (a, b) in z.iter().zip(tzs) {
-                    assert_eq!(bits(*a), bits(*b));
-                }
-                for noise in [&tabled, &streamed] {
-                    noise.with_sample(k, |stz, sz| {
-                        assert_eq!(tz.to_bits(), stz.to_bits());
-                        assert!(z.iter().zip(sz).all(|(a, b)| bits(*a) == bits(*b)));
-                    });
-                }
-            }
-            for k0 in (0..samples).step_by(LANES) {
-                let (ks, _) = group_lanes(k0, samples);
-                for noise in [&tabled, &streamed] {
-                    noise.with_group(ks, |tz, zs| {
-                        for (l, &k) in ks.iter().enumerate() {
-                            let (ttz, tzs) = table.sample(k);
-                            assert_eq!(tz[l].to_bits(), ttz.to_bits());
-                            assert!(zs[l].iter().zip(tzs).all(|(a, b)| bits(*a) == bits(*b)));
-                        }
-                    });
-                }
-            }
-        }
-    }
-
-    /// The cache hands out the table of the request's key and sizes (whichever else it holds,
-    /// in whatever order they were asked for).
-    #[test]
-    fn the_cache_keys_on_the_request_and_its_sizes() {
-        let asks = [
-            (key(100), 20, 30),
-            (key(101), 20, 30),
-            (key(100), 21, 30),
-            (key(100), 20, 29),
-            (key(100), 20, 30),
-        ];
-        for (k, s, n) in asks.into_iter().chain(asks.into_iter().rev()) {
-            let got = noise_table(&k, s, n).expect("small enough to cache");
-            assert!(got.matches(&k, s, n));
-            let fresh = NoiseTable::build(k, s, n);
-            assert_eq!(bits_of(&got), bits_of(&fresh));
-        }
-        assert!(noise_table(&key(100), NOISE_CACHE_MAX_TABLE / 2, 1).is_none());
-        assert!(noise_table(&key(100), 1000, 30).is_some());
-    }
-
-    fn bits_of(t: &NoiseTable) -> (Vec<u64>, Vec<[u64; 3]>) {
-        (
-            t.target.iter().map(|x| x.to_bits()).collect(),
-            t.z.iter().map(|z| bits(*z)).collect(),
-        )
-    }
 }

@@ -1,7 +1,7 @@
 //! Tests of the hierarchical belief: hand-worked updates, invariants under absurd evidence,
 //! refusals, zero-probability lock-in, entropy bounds and the hypothetical-update shortcuts.
 
-use super::*;
+use beliefsteer::belief::*;
 use proptest::prelude::*;
 
 const NEG_INF: f64 = f64::NEG_INFINITY;
