@@ -596,8 +596,8 @@ impl CeiAgent {
     }
 
     /// The optimisation's cost at input `u`. It reads neither the distance nor the risk
-    /// estimate, so the searches that need the cost alone skip both (nearly all of
-    /// [`CeiAgent::evaluate`]'s time).
+    /// estimate, so it is computed apart from them ([`CeiAgent::violations`], nearly all of the
+    /// solve's time) wherever the search reads it.
     fn cost(&self, v0: f64, u: f64) -> f64 {
         let p = &self.params;
         let tau = 1.0 / p.belief_frequency;
@@ -630,23 +630,23 @@ impl CeiAgent {
         })
     }
 
-    /// Whether input `u` meets every risk constraint (`evaluate`'s largest constraint value is
-    /// at most 0), stopping at the first instant that does not: the same answer as `evaluate`
+    /// Whether input `u` meets every risk constraint (`violations`' largest constraint value
+    /// is at most 0), stopping at the first instant that does not: the same answer as `violations`
     /// (whose maximum skips NaN, as the comparison here does), from fewer risk estimates.
     fn feasible(&self, d0: f64, v0: f64, u: f64, r: f64) -> bool {
         !self.constraints(d0, v0, u, r).any(|c| c > 0.0)
     }
 
-    /// The optimisation's cost, its largest constraint value (risk - r) and the sum of the
-    /// constraint violations at input `u`.
-    fn evaluate(&self, d0: f64, v0: f64, u: f64, r: f64) -> (f64, f64, f64) {
+    /// The largest constraint value (risk - r) and the sum of the constraint violations at
+    /// input `u` (the cost is [`CeiAgent::cost`]).
+    fn violations(&self, d0: f64, v0: f64, u: f64, r: f64) -> (f64, f64) {
         let mut worst = f64::NEG_INFINITY;
         let mut total = 0.0;
         for c in self.constraints(d0, v0, u, r) {
             worst = worst.max(c);
             total += c.max(0.0);
         }
-        (self.cost(v0, u), worst, total)
+        (worst, total)
     }
 
     /// Replans at constraint level `r` (module docs, 5); on failure, the fallback input.
@@ -669,74 +669,79 @@ impl CeiAgent {
 
     /// The input that minimises the cost subject to the risk constraints, searched locally from
     /// the current input (module docs).
+    ///
+    /// The scan's risk estimates are taken where the search reads them ([`Scan`]): at the
+    /// current input, the cost's minimum, the walk toward feasibility and the feasible interval
+    /// with its two neighbours. A grid point elsewhere is never read, so the answer is the same
+    /// as from the full scan. That the whole grid is infeasible needs no scan of its own: the
+    /// current input is then infeasible, and the walk, which succeeds only at a feasible point,
+    /// fails.
     fn solve(&self, d: f64, v: f64, r: f64) -> Option<f64> {
         let meets = |u: f64| self.feasible(d, v, u, r);
-        // The cost alone where the constraints are not read (the same values as `evaluate`'s).
         let j = |u: f64| self.cost(v, u);
         let grid: Vec<f64> = (0..=SCAN)
             .map(|i| -1.0 + 2.0 * i as f64 / SCAN as f64)
             .collect();
-        let evals: Vec<(f64, f64, f64)> = grid.iter().map(|&u| self.evaluate(d, v, u, r)).collect();
-        let viol: Vec<f64> = evals.iter().map(|e| e.1).collect();
-        // The total violation, which the walk toward feasibility follows (as a restoration
-        // phase minimises the l1 norm of the violations).
-        let total: Vec<f64> = evals.iter().map(|e| e.2).collect();
-        if viol.iter().all(|&x| x > 0.0) {
-            return None;
-        }
+        let costs: Vec<f64> = grid.iter().map(|&u| j(u)).collect();
+        let mut scan = Scan::new(self, d, v, r, &grid);
         let u0 = self.u.clamp(-1.0, 1.0);
         let i0 = ((u0 + 1.0) / 2.0 * SCAN as f64).round() as usize;
-        // The grid point to start from: the current input's when feasible, else the first
-        // feasible point reached by walking down the violation from it.
-        let start = if viol[i0] <= 0.0 && i0 == 0 && u0 == -1.0 {
-            // From the fallback's full braking, feasible: the solver heads for the cost's
-            // unconstrained minimum and succeeds only when that is feasible.
-            let (k, _) = evals
+        // The grid point of the cost's unconstrained minimum (the first, if several).
+        let minimum = || {
+            costs
                 .iter()
                 .enumerate()
-                .min_by(|a, b| a.1.0.total_cmp(&b.1.0))
-                .expect("a grid");
-            if viol[k] > 0.0 {
+                .min_by(|a, b| a.1.total_cmp(b.1))
+                .expect("a grid")
+                .0
+        };
+        // The grid point to start from: the current input's when feasible, else the first
+        // feasible point reached by walking down the violation from it.
+        let start = if scan.violation(i0) <= 0.0 && i0 == 0 && u0 == -1.0 {
+            // From the fallback's full braking, feasible: the solver heads for the cost's
+            // unconstrained minimum and succeeds only when that is feasible.
+            let k = minimum();
+            if scan.violation(k) > 0.0 {
                 return None;
             }
             k
-        } else if viol[i0] <= 0.0 {
+        } else if scan.violation(i0) <= 0.0 {
             // From any other feasible input the solver heads for the cost's unconstrained
             // minimum; when that lies beyond the feasible interval but only just violates the
             // constraints (a narrow infeasible gap), it is taken, and the solve fails there.
-            let (k, _) = evals
-                .iter()
-                .enumerate()
-                .min_by(|a, b| a.1.0.total_cmp(&b.1.0))
-                .expect("a grid");
-            if viol[k] > 0.0 && viol[k] < NARROW_GAP {
+            let k = minimum();
+            let vk = scan.violation(k);
+            if vk > 0.0 && vk < NARROW_GAP {
                 return None;
             }
             i0
         } else {
-            let walk = |step: isize| -> Option<usize> {
+            // The total violation, which the walk toward feasibility follows (as a restoration
+            // phase minimises the l1 norm of the violations).
+            let walk = |scan: &mut Scan, step: isize| -> Option<usize> {
                 let mut i = i0 as isize;
                 loop {
                     let n = i + step;
                     if n < 0 || n > SCAN as isize {
                         return None;
                     }
-                    if total[n as usize] > total[i as usize] {
+                    if scan.total(n as usize) > scan.total(i as usize) {
                         return None;
                     }
                     i = n;
-                    if viol[i as usize] <= 0.0 {
+                    if scan.violation(i as usize) <= 0.0 {
                         return Some(i as usize);
                     }
                 }
             };
-            let left_down = i0 > 0 && total[i0 - 1] <= total[i0];
-            let right_down = i0 < SCAN && total[i0 + 1] <= total[i0];
+            let t0 = scan.total(i0);
+            let left_down = i0 > 0 && scan.total(i0 - 1) <= t0;
+            let right_down = i0 < SCAN && scan.total(i0 + 1) <= t0;
             // Down the steeper side of the total violation (a restoration phase follows its
             // gradient): a local minimum above zero on the way is a failure.
             let down = match (left_down, right_down) {
                 (true, true) => {
-                    if total[i0 - 1] <= total[i0 + 1] {
+                    if scan.total(i0 - 1) <= scan.total(i0 + 1) {
                         -1
                     } else {
                         1
@@ -746,14 +751,14 @@ impl CeiAgent {
                 (false, true) => 1,
                 (false, false) => return None,
             };
-            walk(down)?
+            walk(&mut scan, down)?
         };
         // The feasible interval around `start`, its ends refined by bisection.
         let (mut lo, mut hi) = (start, start);
-        while lo > 0 && viol[lo - 1] <= 0.0 {
+        while lo > 0 && scan.feasible(lo - 1) {
             lo -= 1;
         }
-        while hi < SCAN && viol[hi + 1] <= 0.0 {
+        while hi < SCAN && scan.feasible(hi + 1) {
             hi += 1;
         }
         let edge = |feasible: f64, infeasible: f64| {
@@ -782,10 +787,10 @@ impl CeiAgent {
         // points' costs are the scan's.
         let mut best = a;
         let mut best_j = j(a);
-        for (&u, e) in grid[lo..=hi].iter().zip(&evals[lo..=hi]) {
-            if e.0 < best_j {
+        for (&u, &c) in grid[lo..=hi].iter().zip(&costs[lo..=hi]) {
+            if c < best_j {
                 best = u;
-                best_j = e.0;
+                best_j = c;
             }
         }
         let jb = j(b);
@@ -807,5 +812,58 @@ impl CeiAgent {
         }
         let u = 0.5 * (x0 + x1);
         Some(if j(u) <= best_j { u } else { best })
+    }
+}
+
+/// The plan optimisation's scan of the input grid, evaluated where the search reads it and kept:
+/// the largest constraint value and the total violation of a grid point from
+/// [`CeiAgent::violations`], or only whether it is feasible from [`CeiAgent::feasible`] (the
+/// same answer as the largest value being at most 0, from fewer risk estimates where it
+/// is not).
+struct Scan<'a> {
+    agent: &'a CeiAgent,
+    d: f64,
+    v: f64,
+    r: f64,
+    grid: &'a [f64],
+    values: Vec<Option<(f64, f64)>>,
+    feasible: Vec<Option<bool>>,
+}
+
+impl<'a> Scan<'a> {
+    fn new(agent: &'a CeiAgent, d: f64, v: f64, r: f64, grid: &'a [f64]) -> Self {
+        Self {
+            agent,
+            d,
+            v,
+            r,
+            grid,
+            values: vec![None; grid.len()],
+            feasible: vec![None; grid.len()],
+        }
+    }
+
+    fn values(&mut self, i: usize) -> (f64, f64) {
+        *self.values[i]
+            .get_or_insert_with(|| self.agent.violations(self.d, self.v, self.grid[i], self.r))
+    }
+
+    /// The largest constraint value (risk - r) at grid point `i`.
+    fn violation(&mut self, i: usize) -> f64 {
+        self.values(i).0
+    }
+
+    /// The sum of the constraint violations at grid point `i`.
+    fn total(&mut self, i: usize) -> f64 {
+        self.values(i).1
+    }
+
+    /// Whether grid point `i` meets every risk constraint.
+    fn feasible(&mut self, i: usize) -> bool {
+        if let Some((worst, _)) = self.values[i] {
+            return worst <= 0.0;
+        }
+        *self.feasible[i]
+            .get_or_insert_with(|| self.agent.feasible(self.d, self.v, self.grid[i], self.r))
     }
 }
