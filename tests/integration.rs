@@ -1,7 +1,7 @@
 //! The engine's integration tests, one module per file beside this one, in one test binary.
 //!
 //! One binary rather than one per file: the engine and its dependencies are linked once instead
-//! of nineteen times, and the test harness shares its threads among every test of the suite, so
+//! of twenty times, and the test harness shares its threads among every test of the suite, so
 //! a file of a few long tests no longer leaves a core idle while it runs. A file's tests are
 //! selected by their module: `cargo test -p beliefsteer --test integration ours_planner::`.
 
@@ -21,6 +21,7 @@ mod layering;
 mod modes_confusion;
 mod ours_planner;
 mod pin;
+mod policy_belief;
 mod probe_response;
 mod risk;
 mod runner;

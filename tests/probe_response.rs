@@ -25,6 +25,7 @@
 //!   per-intent mixtures, which overlap.
 
 use beliefsteer::belief::ModeLibrary;
+use beliefsteer::belief::policy::PolicyLibrary;
 use beliefsteer::experiment::probe_response::{ProbeResponseOptions, probe_response};
 
 fn recalls<'a>(
@@ -32,7 +33,7 @@ fn recalls<'a>(
     ego: &'a str,
     at: f64,
 ) -> Vec<f64> {
-    r.matrices(ego)
+    r.matrices("modes", ego)
         .filter(|m| m.after_seconds == at)
         .flat_map(|m| m.recall())
         .collect()
@@ -44,8 +45,8 @@ fn probe_responses_of_the_driver_and_of_the_libraries() {
         episodes: 30,
         ..ProbeResponseOptions::default()
     };
-    let fitted = probe_response(&ModeLibrary::builtin(), &opts);
-    let expert = probe_response(&ModeLibrary::expert(), &opts);
+    let fitted = probe_response(&ModeLibrary::builtin(), &PolicyLibrary::builtin(), &opts).unwrap();
+    let expert = probe_response(&ModeLibrary::expert(), &PolicyLibrary::builtin(), &opts).unwrap();
     println!("{}", fitted.cells_markdown());
     println!("expert:\n{}", expert.cells_markdown());
     for r in [&fitted, &expert] {

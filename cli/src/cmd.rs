@@ -7,6 +7,7 @@ pub mod bench;
 pub mod confusion;
 pub mod covsteer;
 pub mod fit_modes;
+pub mod fit_policy;
 pub mod gpu_check;
 pub mod gpu_info;
 #[cfg(feature = "records")]

@@ -63,6 +63,11 @@ enum Command {
     /// held-out one-step predictive log-likelihood of the fitted and the starting library side
     /// by side, and the fitted library written with its provenance.
     FitModes(cmd::fit_modes::FitModesArgs),
+    /// Identify the policy library (the belief's shadow drivers: each type's risk bounds and
+    /// preferred-speed offset) from episodes of the simulated drivers against the exciting ego
+    /// on a training seed; print the held-out one-step predictive log-likelihood of the observed
+    /// speeds beside the mode library's, and write the library with its provenance.
+    FitPolicy(cmd::fit_policy::FitPolicyArgs),
     #[cfg(feature = "records")]
     /// Check the mode library's response to the ego's probes against the simulated drivers':
     /// each type's measured speed response to creep, brake and press (against hold) beside the
@@ -152,6 +157,7 @@ fn main() -> ExitCode {
         Some(Command::Bench(command)) => cmd::bench::run(command),
         Some(Command::Confusion(args)) => cmd::confusion::run(args),
         Some(Command::FitModes(args)) => cmd::fit_modes::run(args),
+        Some(Command::FitPolicy(args)) => cmd::fit_policy::run(args),
         #[cfg(feature = "records")]
         Some(Command::ProbeResponse(args)) => cmd::probe_response::run(args),
         Some(Command::GpuInfo(args)) => cmd::gpu_info::run(args),

@@ -484,6 +484,7 @@ fn every_subcommand_explains_its_options() {
         &["bench", "episodes", "--help"],
         &["gpu-info", "--help"],
         &["confusion", "--help"],
+        &["fit-policy", "--help"],
         &["covsteer", "--help"],
     ] {
         let out = beliefsteer(args, dir.path());
@@ -864,6 +865,86 @@ fn fit_modes_writes_a_library_with_its_provenance_and_refuses_reserved_seeds() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+}
+
+#[test]
+fn fit_policy_writes_a_library_that_confusion_reads_and_refuses_bad_options() {
+    let dir = tempfile::tempdir().unwrap();
+    for (args, needle) in [
+        (
+            vec!["fit-policy", "--train-seed", "2026"],
+            "--train-seed 2026: that is the evaluation seed",
+        ),
+        (
+            vec!["fit-policy", "--episodes", "1"],
+            "--episodes 1: must be at least 2",
+        ),
+        (
+            vec!["fit-policy", "--accel-sd", "0"],
+            "--accel-sd 0: must be in (0, 10] m/s^2",
+        ),
+        (
+            vec!["fit-policy", "--outlier-share", "1"],
+            "--outlier-share 1: must be in [0, 1)",
+        ),
+    ] {
+        let out = beliefsteer(&args, dir.path());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+    }
+    let out = beliefsteer(
+        &["fit-policy", "--episodes", "2", "--out", "lib/policy.toml"],
+        dir.path(),
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let table = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        table.contains("| intersection | cooperative | 2 |"),
+        "{table}"
+    );
+    let text = std::fs::read_to_string(dir.path().join("lib/policy.toml")).unwrap();
+    assert!(
+        text.contains("command = \"beliefsteer fit-policy --episodes 2 --out lib/policy.toml\""),
+        "{text}"
+    );
+    let out = beliefsteer(
+        &[
+            "confusion",
+            "--scenario",
+            "intersection",
+            "--episodes",
+            "2",
+            "--policy",
+            "lib/policy.toml",
+        ],
+        dir.path(),
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let md = String::from_utf8_lossy(&out.stdout);
+    assert!(md.contains("intersection · mode library"), "{md}");
+    assert!(
+        md.contains("intersection · policy belief (shadow drivers)"),
+        "{md}"
+    );
+    // A file that is not a policy library is refused with its field.
+    std::fs::write(
+        dir.path().join("bad.toml"),
+        text.replace("outlier_share = 0.05", "outlier_share = -1.0"),
+    )
+    .unwrap();
+    let out = beliefsteer(&["confusion", "--policy", "bad.toml"], dir.path());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("outlier_share"), "{err}");
 }
 
 #[test]

@@ -90,8 +90,10 @@ mod tracker;
 
 pub mod fit;
 pub mod modes;
+pub mod policy;
 
 pub use error::{BeliefError, Distribution};
 pub use hierarchical::{HierarchicalBelief, NORMALISATION_TOLERANCE, UpdateInfo};
 pub use modes::{Interaction, ModeLibrary};
+pub use policy::PolicyBelief;
 pub use tracker::{BeliefTracker, TrackerError};

@@ -9,6 +9,10 @@
 //! its most likely intent is counted against the true type. Intent i of the library is matched
 //! with type i (aggressive, neutral, cooperative).
 //!
+//! **Any belief** that reads the human's type from the observations can be counted the same way
+//! ([`TypeReader`], [`reader_confusion_matrices`]): the mode library's tracker above, and the
+//! policy belief of shadow drivers ([`crate::belief::policy`], [`policy_confusion_matrices`]).
+//!
 //! **The oracle's recall** ([`ConfusionMatrix::oracle`]) says how far any belief could get on
 //! the same episodes. The episodes of the three types start alike (the trial's draws do not
 //! depend on the type), so for each trial the human's true positions and speeds under each type
@@ -23,8 +27,11 @@
 //! (`idm`) the ego's path is further evidence that the oracle leaves out. The sensor's clip of
 //! speeds at zero only removes information, so the bound holds for the clipped observations.
 
-use crate::belief::BeliefTracker;
 use crate::belief::modes::{Interaction, ModeLibrary};
+use crate::belief::policy::PolicyLibrary;
+use crate::belief::policy::PolicyObservation;
+use crate::belief::{BeliefTracker, PolicyBelief};
+use crate::config::FieldError;
 use crate::episode::{Recorder, StepRecord, run_episode};
 use crate::human::HumanType;
 use crate::planner::{Planner, PlannerKind};
@@ -41,6 +48,8 @@ pub const ORACLE_DRAWS: u32 = 400;
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct ConfusionMatrix {
     pub scenario: String,
+    /// The belief read: `modes` (the mode library's tracker) or `policy` (the shadow drivers).
+    pub belief: String,
     /// `counts[true][predicted]`.
     pub counts: [[u32; 3]; 3],
     pub episodes_per_type: u32,
@@ -66,8 +75,12 @@ impl ConfusionMatrix {
     /// A Markdown table.
     pub fn to_markdown(&self) -> String {
         let mut s = format!(
-            "{} · most likely intent after {:.1} s (rows: true type, {} episodes each; columns: belief; oracle: the recall of a maximum-likelihood classifier that knows each type's true trajectory from each start, mean {:.0}%)\n\n| true \\ belief | aggressive | neutral | cooperative | recall | oracle |\n|---|---:|---:|---:|---:|---:|\n",
+            "{} · {} · most likely intent after {:.1} s (rows: true type, {} episodes each; columns: belief; oracle: the recall of a maximum-likelihood classifier that knows each type's true trajectory from each start, mean {:.0}%)\n\n| true \\ belief | aggressive | neutral | cooperative | recall | oracle |\n|---|---:|---:|---:|---:|---:|\n",
             self.scenario,
+            match self.belief.as_str() {
+                "policy" => "policy belief (shadow drivers)",
+                _ => "mode library",
+            },
             self.after_seconds,
             self.episodes_per_type,
             100.0 * self.oracle_mean()
@@ -127,10 +140,78 @@ impl<'a> Follower<'a> {
     }
 }
 
-/// Follows the interacting human's belief through an episode and takes its most likely intent
-/// at each of the `after` times (at the episode's end for those it does not reach).
+/// What reads the interacting human's type from an episode's observations: a belief whose most
+/// likely intent (or type hypothesis) is counted against the true type.
+pub trait TypeReader {
+    /// Takes one step's record.
+    fn observe(&mut self, scenario: &Scenario, s: &StepRecord<'_>);
+    /// The index of the most likely intent (0 aggressive, 1 neutral, 2 cooperative).
+    fn verdict(&self) -> usize;
+}
+
+impl TypeReader for Follower<'_> {
+    fn observe(&mut self, _scenario: &Scenario, s: &StepRecord<'_>) {
+        Follower::observe(self, s);
+    }
+    fn verdict(&self) -> usize {
+        self.tracker.belief.most_likely_intent()
+    }
+}
+
+/// A policy belief ([`PolicyBelief`]) fed from an episode's records: what the ego knows at each
+/// step, the command it applied over the last one included.
+pub struct PolicyFollower {
+    pub belief: PolicyBelief,
+    last_command: f64,
+    others: Vec<(f64, f64)>,
+}
+
+impl PolicyFollower {
+    pub fn new(belief: PolicyBelief) -> Self {
+        Self {
+            belief,
+            last_command: 0.0,
+            others: Vec::new(),
+        }
+    }
+
+    /// Feeds the step's record.
+    pub fn observe(&mut self, scenario: &Scenario, s: &StepRecord<'_>) {
+        let Some(h) = s.observed.first() else {
+            return;
+        };
+        self.others.clear();
+        self.others
+            .extend(s.observed[1..].iter().map(|o| (o.s, o.v)));
+        self.belief.observe(
+            scenario,
+            &PolicyObservation {
+                ego: &s.ego,
+                ego_path: &s.ego_path,
+                ego_last_command: self.last_command,
+                lane: h.lane,
+                human: (h.s, h.v),
+                others: &self.others,
+            },
+        );
+        self.last_command = s.command.accel;
+    }
+}
+
+impl TypeReader for PolicyFollower {
+    fn observe(&mut self, scenario: &Scenario, s: &StepRecord<'_>) {
+        PolicyFollower::observe(self, scenario, s);
+    }
+    fn verdict(&self) -> usize {
+        self.belief.most_likely()
+    }
+}
+
+/// Follows a reader through an episode and takes its verdict at each of the `after` times (at
+/// the episode's end for those it does not reach).
 struct Watcher<'a> {
-    follower: Follower<'a>,
+    scenario: &'a Scenario,
+    reader: Box<dyn TypeReader + 'a>,
     after: &'a [f64],
     verdicts: Vec<usize>,
     /// The interacting human's true `(t, s, v)` at each observation the belief took.
@@ -142,14 +223,13 @@ impl Recorder for Watcher<'_> {
         if self.verdicts.len() == self.after.len() {
             return;
         }
-        self.follower.observe(s);
+        self.reader.observe(self.scenario, s);
         let h = s.humans[0];
         self.truth.push((s.t, h.s, h.v));
-        let tracker = &self.follower.tracker;
         while self.verdicts.len() < self.after.len()
             && s.t + 1e-9 >= self.after[self.verdicts.len()]
         {
-            self.verdicts.push(tracker.belief.most_likely_intent());
+            self.verdicts.push(self.reader.verdict());
         }
     }
 }
@@ -183,6 +263,47 @@ pub fn confusion_matrices(
     seed: u64,
     gamma: f64,
 ) -> Vec<ConfusionMatrix> {
+    let reader =
+        |sc: &Scenario| -> Box<dyn TypeReader + '_> { Box::new(Follower::new(sc, library, gamma)) };
+    let reader: &MakeReader<'_> = &reader;
+    reader_confusion_matrices(kind, "modes", reader, make, episodes, after, seed)
+}
+
+/// The policy belief's ([`PolicyBelief`]) confusion matrices from the same episodes as
+/// [`confusion_matrices`]; refused when the library has no settings for the scenario.
+pub fn policy_confusion_matrices(
+    kind: ScenarioKind,
+    policy: &PolicyLibrary,
+    make: &(dyn Fn() -> Box<dyn Planner> + Sync),
+    episodes: u32,
+    after: &[f64],
+    seed: u64,
+) -> Result<Vec<ConfusionMatrix>, FieldError> {
+    let belief = policy.belief(kind.name())?;
+    let reader = |_: &Scenario| -> Box<dyn TypeReader + '_> {
+        Box::new(PolicyFollower::new(belief.clone()))
+    };
+    let reader: &MakeReader<'_> = &reader;
+    Ok(reader_confusion_matrices(
+        kind, "policy", reader, make, episodes, after, seed,
+    ))
+}
+
+/// What builds a reader for one episode's scenario.
+pub type MakeReader<'a> = dyn Fn(&Scenario) -> Box<dyn TypeReader + 'a> + Sync + 'a;
+
+/// The confusion matrices of the readers that `reader` builds (named `belief` in the
+/// matrices), behind the ego `make` builds, one
+/// per time of `after` (increasing), from the same episodes as [`confusion_matrices`].
+pub fn reader_confusion_matrices(
+    kind: ScenarioKind,
+    belief: &str,
+    reader: &MakeReader<'_>,
+    make: &(dyn Fn() -> Box<dyn Planner> + Sync),
+    episodes: u32,
+    after: &[f64],
+    seed: u64,
+) -> Vec<ConfusionMatrix> {
     use rayon::prelude::*;
     let base = Scenario::builtin(kind);
     let typed: Vec<Scenario> = HumanType::ALL
@@ -199,15 +320,16 @@ pub fn confusion_matrices(
             let sc = &typed[ty.index()];
             let mut planner = make();
             let mut w = Watcher {
-                follower: Follower::new(sc, library, gamma),
+                scenario: sc,
+                reader: reader(sc),
                 after,
                 verdicts: Vec::new(),
                 truth: Vec::new(),
             };
             run_episode(sc, planner.as_mut(), seed, trial, &mut [&mut w]);
             while w.verdicts.len() < after.len() {
-                w.verdicts
-                    .push(w.follower.tracker.belief.most_likely_intent());
+                let v = w.reader.verdict();
+                w.verdicts.push(v);
             }
             (ty, w.verdicts, w.truth)
         })
@@ -234,6 +356,7 @@ pub fn confusion_matrices(
             }
             ConfusionMatrix {
                 scenario: kind.name().into(),
+                belief: belief.into(),
                 counts,
                 episodes_per_type: episodes,
                 after_seconds: a,

@@ -4,6 +4,7 @@
 pub mod confusion;
 pub mod identify;
 pub mod parity;
+pub mod policy_fit;
 pub mod probe_response;
 pub mod runner;
 pub mod sweep;

@@ -27,10 +27,11 @@
 //! (the persistently exciting ego of [`super::identify`], whose probes are drawn anew in every
 //! episode), on the same seed.
 
-use super::confusion::{ConfusionMatrix, Follower, confusion_matrices};
+use super::confusion::{ConfusionMatrix, Follower, confusion_matrices, policy_confusion_matrices};
 use super::identify::{ExcitingEgo, ProbeKind, ScriptedProbe, with_type};
 use crate::belief::fit::{FitError, FitOptions, FitTrace, Sequence, fit};
 use crate::belief::modes::Candidate;
+use crate::belief::policy::PolicyLibrary;
 use crate::belief::{BeliefTracker, ModeLibrary};
 use crate::episode::{Recorder, StepRecord, run_episode};
 use crate::human::HumanType;
@@ -96,7 +97,8 @@ pub struct ProbeResponse {
     pub cells: Vec<Cell>,
     /// The sensor's speed noise (m/s), the threshold of a reaction.
     pub noise: f64,
-    /// `(scenario, ego, matrices at 1 s and 3 s)`, ego `passive` or `probing`.
+    /// `(scenario, ego, matrices at 1 s and 3 s)`, ego `passive` or `probing`: the mode
+    /// library's, then the policy belief's (each matrix's `belief` says which).
     pub confusion: Vec<(String, String, Vec<ConfusionMatrix>)>,
 }
 
@@ -107,12 +109,18 @@ impl ProbeResponse {
         self.cells.iter().filter(|c| c.agrees).count() as f64 / n
     }
 
-    /// The confusion matrices behind `ego` (`passive` or `probing`), every scenario.
-    pub fn matrices<'a>(&'a self, ego: &'a str) -> impl Iterator<Item = &'a ConfusionMatrix> {
+    /// The confusion matrices of `belief` (`modes` or `policy`) behind `ego` (`passive` or
+    /// `probing`), every scenario.
+    pub fn matrices<'a>(
+        &'a self,
+        belief: &'a str,
+        ego: &'a str,
+    ) -> impl Iterator<Item = &'a ConfusionMatrix> {
         self.confusion
             .iter()
             .filter(move |(_, e, _)| e == ego)
             .flat_map(|(_, _, m)| m.iter())
+            .filter(move |m| m.belief == belief)
     }
 
     /// The cells as a Markdown table.
@@ -174,14 +182,16 @@ impl ProbeResponse {
 
     /// The confusion matrices as CSV.
     pub fn confusion_csv(&self) -> String {
-        let mut s = String::from("scenario,ego,after_s,true_type,belief,count,oracle_recall\n");
+        let mut s =
+            String::from("scenario,ego,after_s,belief_form,true_type,belief,count,oracle_recall\n");
         for (scenario, ego, ms) in &self.confusion {
             for m in ms {
                 for (i, t) in HumanType::ALL.iter().enumerate() {
                     for (j, b) in HumanType::ALL.iter().enumerate() {
                         s.push_str(&format!(
-                            "{scenario},{ego},{},{},{},{},{}\n",
+                            "{scenario},{ego},{},{},{},{},{},{}\n",
                             m.after_seconds,
+                            m.belief,
                             t.name(),
                             b.name(),
                             m.counts[i][j],
@@ -456,8 +466,14 @@ pub fn fit_both_signs(
     Ok((lib, trace, candidates))
 }
 
-/// The whole diagnostic over the paper's scenarios.
-pub fn probe_response(lib: &ModeLibrary, o: &ProbeResponseOptions) -> ProbeResponse {
+/// The whole diagnostic over the paper's scenarios: the mode library `lib`'s responses and
+/// confusion, and the policy belief's (`policy`) confusion from the same episodes; refused when
+/// `policy` has no settings for a paper scenario.
+pub fn probe_response(
+    lib: &ModeLibrary,
+    policy: &PolicyLibrary,
+    o: &ProbeResponseOptions,
+) -> Result<ProbeResponse, crate::config::FieldError> {
     let mut cells = Vec::new();
     let mut confusion = Vec::new();
     let mut noise = 0.0f64;
@@ -475,11 +491,13 @@ pub fn probe_response(lib: &ModeLibrary, o: &ProbeResponseOptions) -> ProbeRespo
         ] {
             let m = confusion_matrices(kind, lib, make, o.episodes, &[1.0, 3.0], o.seed, o.gamma);
             confusion.push((kind.name().to_string(), ego.to_string(), m));
+            let m = policy_confusion_matrices(kind, policy, make, o.episodes, &[1.0, 3.0], o.seed)?;
+            confusion.push((kind.name().to_string(), ego.to_string(), m));
         }
     }
-    ProbeResponse {
+    Ok(ProbeResponse {
         cells,
         noise,
         confusion,
-    }
+    })
 }

@@ -1,5 +1,6 @@
 //! `beliefsteer confusion`: the confusion matrix of the belief's most likely intent against the
-//! simulated driver's true type, one Markdown table per scenario, with the options checked first.
+//! simulated driver's true type, one Markdown table per scenario and belief (the mode library's,
+//! then the policy belief's), with the options checked first.
 
 use crate::UsageError;
 use crate::choice::choice;
@@ -26,6 +27,10 @@ pub struct ConfusionArgs {
     /// A mode library file of the form of experiments/modes.toml (the shipped one by default).
     #[arg(long, value_name = "FILE")]
     modes: Option<PathBuf>,
+    /// A policy library file (the shipped, identified experiments/policy.toml by default), whose
+    /// belief's matrix is printed after the mode library's.
+    #[arg(long, value_name = "FILE")]
+    policy: Option<PathBuf>,
     /// Intent persistence gamma of the belief update.
     #[arg(long, default_value_t = 0.95)]
     gamma: f64,
@@ -49,6 +54,10 @@ pub fn run(args: ConfusionArgs) -> anyhow::Result<()> {
         Some(p) => beliefsteer::belief::ModeLibrary::from_path(p)?,
         None => beliefsteer::belief::ModeLibrary::builtin(),
     };
+    let policy = match &args.policy {
+        Some(p) => beliefsteer::belief::policy::PolicyLibrary::from_path(p)?,
+        None => beliefsteer::belief::policy::PolicyLibrary::builtin(),
+    };
     let kinds: Vec<ScenarioKind> = match args.scenario {
         Some(k) => vec![k],
         None => ScenarioKind::PAPER.to_vec(),
@@ -63,6 +72,19 @@ pub fn run(args: ConfusionArgs) -> anyhow::Result<()> {
             args.gamma,
         );
         out!("{}", m.to_markdown());
+        let idm = || beliefsteer::planner::PlannerKind::Idm.build();
+        for m in beliefsteer::experiment::confusion::policy_confusion_matrices(
+            kind,
+            &policy,
+            &idm,
+            args.episodes,
+            &[args.after],
+            args.seed,
+        )
+        .map_err(|e| UsageError(format!("--policy: {e}")))?
+        {
+            out!("{}", m.to_markdown());
+        }
     }
     Ok(())
 }

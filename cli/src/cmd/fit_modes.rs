@@ -83,6 +83,52 @@ fn candidates_table(candidates: &[Candidate]) -> String {
     s
 }
 
+/// The command as typed, the program named by its file name.
+pub(crate) fn command_line() -> String {
+    std::env::args()
+        .enumerate()
+        .map(|(i, a)| {
+            let a = if i == 0 {
+                std::path::Path::new(&a)
+                    .file_name()
+                    .map_or(a.clone(), |f| f.to_string_lossy().into_owned())
+            } else {
+                a
+            };
+            if a.contains(' ') { format!("{a:?}") } else { a }
+        })
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// Checks the fit's seeds: each disjoint from tuning and evaluation, representable in TOML, and
+/// the two different.
+pub(crate) fn check_seeds(train_seed: u64, held_out_seed: u64) -> Result<(), UsageError> {
+    for (flag, seed) in [
+        ("--train-seed", train_seed),
+        ("--held-out-seed", held_out_seed),
+    ] {
+        if let Some((_, what)) = RESERVED_SEEDS.iter().find(|(s, _)| *s == seed) {
+            return Err(UsageError(format!(
+                "{flag} {seed}: that is {what}; the fit's seeds must be disjoint from tuning (0) and evaluation (2026)"
+            )));
+        }
+        // The provenance is TOML, whose integers are signed 64-bit.
+        if i64::try_from(seed).is_err() {
+            return Err(UsageError(format!(
+                "{flag} {seed}: must be at most {} (the library file's integers are signed 64-bit)",
+                i64::MAX
+            )));
+        }
+    }
+    if train_seed == held_out_seed {
+        return Err(UsageError(format!(
+            "--held-out-seed {held_out_seed}: must differ from --train-seed"
+        )));
+    }
+    Ok(())
+}
+
 pub fn run(args: FitModesArgs) -> anyhow::Result<()> {
     if args.episodes < 2 {
         return Err(UsageError(format!(
@@ -91,32 +137,7 @@ pub fn run(args: FitModesArgs) -> anyhow::Result<()> {
         ))
         .into());
     }
-    for (flag, seed) in [
-        ("--train-seed", args.train_seed),
-        ("--held-out-seed", args.held_out_seed),
-    ] {
-        if let Some((_, what)) = RESERVED_SEEDS.iter().find(|(s, _)| *s == seed) {
-            return Err(UsageError(format!(
-                "{flag} {seed}: that is {what}; the fit's seeds must be disjoint from tuning (0) and evaluation (2026)"
-            ))
-            .into());
-        }
-        // The provenance is TOML, whose integers are signed 64-bit.
-        if i64::try_from(seed).is_err() {
-            return Err(UsageError(format!(
-                "{flag} {seed}: must be at most {} (the library file's integers are signed 64-bit)",
-                i64::MAX
-            ))
-            .into());
-        }
-    }
-    if args.train_seed == args.held_out_seed {
-        return Err(UsageError(format!(
-            "--held-out-seed {}: must differ from --train-seed",
-            args.held_out_seed
-        ))
-        .into());
-    }
+    check_seeds(args.train_seed, args.held_out_seed)?;
     if args.rounds == 0 || args.em_iterations == 0 {
         return Err(UsageError("--rounds and --em-iterations: must be at least 1".into()).into());
     }
@@ -158,21 +179,7 @@ pub fn run(args: FitModesArgs) -> anyhow::Result<()> {
     let scores = score(&fitted, &held_out);
     let start_scores = score(&start, &held_out);
     out!("{}", table(&scores, &start_scores));
-    // The command as typed, the program named by its file name.
-    let command = std::env::args()
-        .enumerate()
-        .map(|(i, a)| {
-            let a = if i == 0 {
-                std::path::Path::new(&a)
-                    .file_name()
-                    .map_or(a.clone(), |f| f.to_string_lossy().into_owned())
-            } else {
-                a
-            };
-            if a.contains(' ') { format!("{a:?}") } else { a }
-        })
-        .collect::<Vec<_>>()
-        .join(" ");
+    let command = command_line();
     fitted.provenance = Some(Provenance {
         command,
         version: env!("CARGO_PKG_VERSION").into(),

@@ -7,6 +7,7 @@ use crate::UsageError;
 use crate::common::{err, out};
 use anyhow::Context as _;
 use beliefsteer::belief::ModeLibrary;
+use beliefsteer::belief::policy::PolicyLibrary;
 use beliefsteer::experiment::probe_response::{
     HORIZONS, PROBES, ProbeResponseOptions, probe_response,
 };
@@ -27,6 +28,10 @@ pub struct ProbeResponseArgs {
     /// is the hand-written one).
     #[arg(long, value_name = "FILE")]
     modes: Option<PathBuf>,
+    /// A policy library file (the shipped, identified experiments/policy.toml by default), whose
+    /// belief's confusion matrices are printed beside the mode library's.
+    #[arg(long, value_name = "FILE")]
+    policy: Option<PathBuf>,
     /// Output directory: probe_response.md, cells.csv, confusion.csv and one figure per scenario
     /// and probe.
     #[arg(long, value_name = "DIR", default_value = "results/probe-response")]
@@ -41,6 +46,10 @@ pub fn run(args: ProbeResponseArgs) -> anyhow::Result<()> {
         Some(p) => ModeLibrary::from_path(p)?,
         None => ModeLibrary::builtin(),
     };
+    let policy = match &args.policy {
+        Some(p) => PolicyLibrary::from_path(p)?,
+        None => PolicyLibrary::builtin(),
+    };
     output::prepare_dir(&args.out)?;
     let opts = ProbeResponseOptions {
         episodes: args.episodes,
@@ -52,7 +61,8 @@ pub fn run(args: ProbeResponseArgs) -> anyhow::Result<()> {
         args.episodes,
         args.seed
     );
-    let r = probe_response(&lib, &opts);
+    let r =
+        probe_response(&lib, &policy, &opts).map_err(|e| UsageError(format!("--policy: {e}")))?;
     let mut md = r.cells_markdown();
     md.push('\n');
     for (scenario, ego, ms) in &r.confusion {

@@ -1,0 +1,189 @@
+//! The policy belief (`beliefsteer::belief::policy`): a shadow CEI driver per type hypothesis,
+//! run from what the ego sees, and its identified settings (`experiments/policy.toml`, written by
+//! `beliefsteer fit-policy`).
+//!
+//! What this holds:
+//! * **the shadow is the driver**: behind a sensor of 1 mm and 1 mm/s noise, the shadow at the
+//!   scenario file's own setting of the true type plans, at every step of every episode, the
+//!   driver's command within 0.02 m/s^2 (its optimum moves with the state it sees) and applies its
+//!   acceleration within 0.02 m/s^2: the shadow sees the ego as the world shows it to the human,
+//!   replans when the driver does, and follows the traffic ahead as the human does (a sensor
+//!   without any noise would leave the filter's update singular);
+//! * **identification**: the shipped settings, fitted per scenario on the training seed 11 without
+//!   reading the scenario files' settings, lie near those settings (risk bounds within 0.03 and
+//!   0.06, the preferred-speed offset within 0.5 m/s);
+//! * **the confusion target**: behind the probing (exciting) ego, on 100 held-out episodes
+//!   per type (seed 12), the shipped policy belief names the true type after 3 s in at least 80%
+//!   of the episodes of every type, in both scenarios; its mean recall stays within the oracle's
+//!   bound (a maximum-likelihood classifier that knows each type's true trajectory);
+//! * the library file: it reads back what it writes, and a bad value is refused with its field.
+
+use beliefsteer::belief::policy::{PolicyBelief, PolicyLibrary, PolicySetting};
+use beliefsteer::episode::{Recorder, StepRecord, run_episode};
+use beliefsteer::experiment::confusion::{PolicyFollower, policy_confusion_matrices};
+use beliefsteer::experiment::identify::{ExcitingEgo, with_type};
+use beliefsteer::human::HumanType;
+use beliefsteer::planner::{Planner, PlannerKind};
+use beliefsteer::scenario::{Scenario, ScenarioKind};
+
+fn file_setting(sc: &Scenario, ty: HumanType) -> PolicySetting {
+    let t = sc
+        .common
+        .human
+        .as_ref()
+        .expect("a [human] table")
+        .setting(ty);
+    PolicySetting {
+        risk_lower: t.risk_lower,
+        risk_upper: t.risk_upper,
+        speed_offset: t.speed_offset,
+    }
+}
+
+struct Check<'a> {
+    scenario: &'a Scenario,
+    follower: PolicyFollower,
+    steps: usize,
+    plan_misses: usize,
+    worst: f64,
+}
+
+impl Recorder for Check<'_> {
+    fn on_step(&mut self, s: &StepRecord<'_>) {
+        self.follower.observe(self.scenario, s);
+        let plan = self.follower.belief.predicted_plans()[0];
+        let accel = self.follower.belief.predicted_accels()[0];
+        if (plan - s.decisions[0].plan_accel).abs() > 0.02 {
+            self.plan_misses += 1;
+        }
+        self.worst = self.worst.max((accel - s.decisions[0].accel).abs());
+        self.steps += 1;
+    }
+}
+
+#[test]
+fn the_shadow_at_the_true_setting_decides_what_the_driver_decides() {
+    for kind in ScenarioKind::PAPER {
+        let mut base = Scenario::builtin(kind);
+        base.common.sensor.position_std = 1e-3;
+        base.common.sensor.velocity_std = 1e-3;
+        for ty in HumanType::ALL {
+            let sc = with_type(&base, ty);
+            for (trial, probing) in [(0, true), (1, true), (2, false), (3, false)] {
+                let mut ego: Box<dyn Planner> = if probing {
+                    Box::new(ExcitingEgo::default())
+                } else {
+                    PlannerKind::Idm.build()
+                };
+                let mut check = Check {
+                    scenario: &sc,
+                    follower: PolicyFollower::new(PolicyBelief::new(
+                        &[file_setting(&sc, ty)],
+                        0.3,
+                        (0.05, 2.5),
+                        1,
+                    )),
+                    steps: 0,
+                    plan_misses: 0,
+                    worst: 0.0,
+                };
+                run_episode(&sc, ego.as_mut(), 12, trial, &mut [&mut check]);
+                println!(
+                    "{kind} {ty:?} trial {trial}: {} steps, {} plans missed, applied acceleration off by {:.2e} m/s^2 at most",
+                    check.steps, check.plan_misses, check.worst
+                );
+                assert!(check.steps >= 10, "{kind} {ty:?} trial {trial}");
+                assert_eq!(check.plan_misses, 0, "{kind} {ty:?} trial {trial}");
+                assert!(check.worst < 0.02, "{kind} {ty:?} trial {trial}");
+            }
+        }
+    }
+}
+
+#[test]
+fn the_shipped_settings_are_identified_near_the_drivers() {
+    let lib = PolicyLibrary::builtin();
+    let prov = lib
+        .provenance
+        .as_ref()
+        .expect("the shipped library was fitted");
+    assert_eq!(prov.train_seed, 11);
+    assert_eq!(prov.held_out_seed, 12);
+    for kind in ScenarioKind::PAPER {
+        let sc = Scenario::builtin(kind);
+        let fitted = lib.settings(kind.name()).expect("both paper scenarios");
+        for (got, ty) in fitted.into_iter().zip(HumanType::ALL) {
+            let want = file_setting(&sc, ty);
+            println!("{kind} {ty:?}: fitted {got:?}, the file's {want:?}");
+            assert!(
+                (got.risk_lower - want.risk_lower).abs() <= 0.03,
+                "{kind} {ty:?}"
+            );
+            assert!(
+                (got.risk_upper - want.risk_upper).abs() <= 0.06,
+                "{kind} {ty:?}"
+            );
+            assert!(
+                (got.speed_offset - want.speed_offset).abs() <= 0.5,
+                "{kind} {ty:?}"
+            );
+        }
+    }
+    assert!(lib.settings("cei-merge").is_err());
+}
+
+#[test]
+fn the_policy_belief_names_every_type_behind_the_probing_ego() {
+    let lib = PolicyLibrary::builtin();
+    let probing = || Box::new(ExcitingEgo::default()) as Box<dyn Planner>;
+    for kind in ScenarioKind::PAPER {
+        let ms = policy_confusion_matrices(kind, &lib, &probing, 100, &[1.0, 3.0], 12).unwrap();
+        for m in &ms {
+            println!("{}", m.to_markdown());
+            let mean = m.recall().iter().sum::<f64>() / 3.0;
+            assert!(m.oracle_mean() >= mean - 0.02, "{m:?}");
+        }
+        let at3 = &ms[1];
+        assert_eq!(at3.after_seconds, 3.0);
+        for (i, r) in at3.recall().iter().enumerate() {
+            assert!(*r >= 0.8, "{kind}: type {i}: recall {r} at 3 s");
+        }
+    }
+}
+
+#[test]
+fn the_policy_library_file_reads_back_and_names_bad_fields() {
+    let lib = PolicyLibrary::builtin();
+    let text = lib.to_toml("a header\nof two lines");
+    let back: PolicyLibrary =
+        beliefsteer::config::parse_named(&text, "back.toml").expect("it reads back");
+    assert_eq!(back, lib);
+    let bad = |from: &str, to: &str, field: &str| {
+        let t = text.replacen(from, to, 1);
+        assert_ne!(t, text, "{from}");
+        let e = beliefsteer::config::parse_named::<PolicyLibrary>(&t, "bad.toml")
+            .expect_err("refused")
+            .to_string();
+        assert!(e.contains(field), "{e}");
+    };
+    bad("outlier_share = ", "outlier_share = 1.5 #", "outlier_share");
+    bad(
+        "name = \"neutral\"",
+        "name = \"calm\"",
+        "scenario[0] (merge).type[1].name",
+    );
+    bad(
+        "name = \"intersection\"",
+        "name = \"merge\"",
+        "scenario[1].name",
+    );
+    let upper = format!(
+        "risk_upper = {}",
+        lib.scenarios[0].types[0].setting.risk_upper
+    );
+    bad(
+        &upper,
+        "risk_upper = 0.01",
+        "scenario[0] (merge).type[0] (aggressive).risk_upper",
+    );
+}
