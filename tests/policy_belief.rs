@@ -93,6 +93,8 @@ fn the_shadow_at_the_true_setting_decides_what_the_driver_decides() {
                     check.steps, check.plan_misses, check.worst
                 );
                 assert!(check.steps >= 10, "{kind} {ty:?} trial {trial}");
+                let post = check.follower.belief.posterior();
+                assert!((post.iter().sum::<f64>() - 1.0).abs() < 1e-12, "{post:?}");
                 assert_eq!(check.plan_misses, 0, "{kind} {ty:?} trial {trial}");
                 assert!(check.worst < 0.02, "{kind} {ty:?} trial {trial}");
             }

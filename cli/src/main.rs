@@ -54,8 +54,9 @@ enum Command {
     /// Measure throughput.
     #[command(subcommand)]
     Bench(cmd::bench::BenchCommand),
-    /// Check the mode library against the simulated CEI drivers: the confusion matrix of the
-    /// belief's most likely intent against the true type, observed from a passive idm ego.
+    /// Check the beliefs against the simulated CEI drivers: the confusion matrix of the most
+    /// likely intent against the true type, for the mode library's belief and the policy
+    /// belief's (shadow drivers), observed from a passive idm ego or any planner (`--ego`).
     Confusion(cmd::confusion::ConfusionArgs),
     /// Identify the mode library from the simulated CEI drivers: episodes of every type against
     /// a persistently exciting ego (random creep, hold, brake and press probes) on a training

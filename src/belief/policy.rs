@@ -19,21 +19,25 @@
 //! or a decision it gets wrong: the input jumps by up to the driver's full range). The update is
 //! the two Kalman updates' moment-matched mixture, weighted by their responsibilities. Without the
 //! wide component, one mistimed replan of the true setting's shadow costs the true hypothesis tens
-//! of nats (on held-out episodes the cooperative driver's speeds at the intersection scored
-//! -1.10 nats per step against the mode library's +0.11); with it, the cost of a mismatch is
-//! bounded by `-ln outlier_share` per step. The innovation's log-likelihood is added to the
-//! hypothesis's log-weight; the posterior is the softmax of the log-weights (uniform prior). Only positions and speeds are
-//! read, as the mode library's filters and the confusion matrix's oracle read them (the observed
-//! net acceleration that the `cei` ego planner uses is left out).
+//! of nats (on the held-out episodes of a first fit from 10 episodes per type, the intersection's
+//! cooperative driver's speeds scored -1.10 nats per step against the mode library's +0.11); with
+//! it, the cost of a mismatch is bounded by about `-ln outlier_share` per step. The innovation's
+//! log-likelihood is added to the hypothesis's log-weight; the posterior is the softmax of the
+//! log-weights (uniform prior, no forgetting). Only positions and speeds are read, as the mode
+//! library's filters and the confusion matrix's oracle read them (the observed net acceleration
+//! that the `cei` ego planner uses is left out). [`PolicyBelief::observe`] takes what the ego knows
+//! at a step ([`PolicyObservation`]); the experiment layer's `PolicyFollower` feeds it from
+//! episode records.
 //!
 //! **Particles over the preferred speed** (`speed_particles`, 1 in the shipped library): the
 //! driver's preferred speed is its initial speed plus the setting's offset, and the ego knows the
 //! initial speed only through the sensor (sd `velocity_std`). With `P > 1` each setting carries
 //! `P` shadows whose preferred speeds are offset by `-(P-1)/2 .. (P-1)/2` sensor sds, weighted by
 //! a normal prior over that error; a setting's likelihood is the particles' mixture. Measured on
-//! the 100 held-out episodes per type of `beliefsteer probe-response`: 5 particles moved the
-//! recall of the intersection's cooperative driver behind the probing ego from 75 to 76% and no
-//! other row by more than 3 points, at five times the cost, so the shipped library has one.
+//! the 100 held-out episodes per type of `beliefsteer probe-response`, with a first fit that gave
+//! both scenarios one setting per type: 5 particles moved the recall of the intersection's
+//! cooperative driver behind the probing ego from 75 to 76% and no other row by more than 3
+//! points, at five times the cost, so the shipped library has one.
 //!
 //! **What the ego is assumed to know.** The driver's form (the CEI agent) and its constants shared
 //! by every type (horizon, memory, saturation time, its car following: the scenario file's
@@ -462,8 +466,9 @@ impl PolicyBelief {
         e.into_iter().map(|x| x / z).collect()
     }
 
-    /// Takes one step's record: scores the observation of the interacting human against each
-    /// hypothesis's prediction, then lets each shadow decide its next acceleration.
+    /// Takes one step's observation: scores the interacting human's observed state against each
+    /// hypothesis's prediction, then lets each shadow decide its next acceleration (a non-finite
+    /// observation changes nothing).
     pub fn observe(&mut self, scenario: &Scenario, rec: &PolicyObservation<'_>) {
         let dt = scenario.dt;
         let sensor = &scenario.common.sensor;
@@ -472,6 +477,11 @@ impl PolicyBelief {
             sensor.velocity_std.max(1e-9).powi(2),
         );
         let z = [rec.human.0, rec.human.1];
+        // A non-finite observation is refused, as the mode library's tracker refuses it: the
+        // belief stays as it was.
+        if !(z[0].is_finite() && z[1].is_finite()) {
+            return;
+        }
         if self.shadows.is_empty() {
             let start = HumanStart {
                 lane: rec.lane,

@@ -1,10 +1,12 @@
 //! `beliefsteer confusion`: the confusion matrix of the belief's most likely intent against the
 //! simulated driver's true type, one Markdown table per scenario and belief (the mode library's,
-//! then the policy belief's), with the options checked first.
+//! then the policy belief's), behind the ego of `--ego` (a passive `idm` by default; any planner,
+//! on the fast CPU evaluator), with the options checked first.
 
 use crate::UsageError;
 use crate::choice::choice;
 use crate::common::out;
+use beliefsteer::planner::{PlannerConfig, PlannerKind};
 use beliefsteer::scenario::ScenarioKind;
 use clap::Args;
 use std::path::PathBuf;
@@ -17,6 +19,10 @@ pub struct ConfusionArgs {
     /// Episodes per true type.
     #[arg(long, default_value_t = 100)]
     episodes: u32,
+    /// The ego the human meets (`idm`, passive, by default; any planner, built from the shipped
+    /// planner defaults on the fast CPU evaluator). The beliefs read the human behind it.
+    #[arg(long, value_parser = choice::<PlannerKind>(), default_value_t = PlannerKind::Idm)]
+    ego: PlannerKind,
     /// Seconds of observation before the belief's verdict.
     #[arg(long, default_value_t = 3.0)]
     after: f64,
@@ -62,28 +68,33 @@ pub fn run(args: ConfusionArgs) -> anyhow::Result<()> {
         Some(k) => vec![k],
         None => ScenarioKind::PAPER.to_vec(),
     };
+    let config = PlannerConfig::default();
+    let ego = args.ego;
+    let make = move || ego.build_on(&config, &beliefsteer::backend::Backend::Cpu);
     for kind in kinds {
-        let m = beliefsteer::experiment::confusion::confusion_matrix(
+        let m = beliefsteer::experiment::confusion::confusion_matrices(
             kind,
             &library,
+            &make,
             args.episodes,
-            args.after,
+            &[args.after],
             args.seed,
             args.gamma,
-        );
-        out!("{}", m.to_markdown());
-        let idm = || beliefsteer::planner::PlannerKind::Idm.build();
+        )
+        .pop()
+        .expect("one matrix per time");
+        out!("{} ego · {}", ego.name(), m.to_markdown());
         for m in beliefsteer::experiment::confusion::policy_confusion_matrices(
             kind,
             &policy,
-            &idm,
+            &make,
             args.episodes,
             &[args.after],
             args.seed,
         )
         .map_err(|e| UsageError(format!("--policy: {e}")))?
         {
-            out!("{}", m.to_markdown());
+            out!("{} ego · {}", ego.name(), m.to_markdown());
         }
     }
     Ok(())
