@@ -125,7 +125,8 @@ impl<'a> Prepared<'a> {
     }
 }
 
-fn log_sum_exp(x: impl Iterator<Item = f64> + Clone) -> f64 {
+/// `ln sum exp` of `x` (`-inf` for none; a non-finite largest term is returned as it is).
+pub(crate) fn log_sum_exp(x: impl Iterator<Item = f64> + Clone) -> f64 {
     let m = x.clone().fold(f64::NEG_INFINITY, f64::max);
     if !m.is_finite() {
         return m;

@@ -52,6 +52,7 @@
 //! alone (the marginal of the innovation), the quantity the mode library's fit scores, so the two
 //! forms are compared on the same observations.
 
+use super::fit::log_sum_exp;
 use crate::config::{ConfigFile, FieldError, Source};
 use crate::human::config::HumanTypeConfig;
 use crate::human::{Driver, HumanType, Leader};
@@ -319,15 +320,6 @@ struct Shadow {
     /// Its log prior weight within its setting, and its cumulative joint log-likelihood.
     log_prior: f64,
     log_likelihood: f64,
-}
-
-/// `ln sum exp` of `x` (`-inf` for none).
-fn log_sum_exp(x: impl Iterator<Item = f64> + Clone) -> f64 {
-    let m = x.clone().fold(f64::NEG_INFINITY, f64::max);
-    if m == f64::NEG_INFINITY {
-        return m;
-    }
-    m + x.map(|v| (v - m).exp()).sum::<f64>().ln()
 }
 
 /// The preferred-speed nodes of a setting's particles, in sensor speed sds, and their log prior

@@ -101,9 +101,18 @@ pub(crate) fn command_line() -> String {
         .join(" ")
 }
 
-/// Checks the fit's seeds: each disjoint from tuning and evaluation, representable in TOML, and
-/// the two different.
-pub(crate) fn check_seeds(train_seed: u64, held_out_seed: u64) -> Result<(), UsageError> {
+/// Checks a fit's two episode sets: at least 2 episodes per scenario and type, and seeds each
+/// disjoint from tuning and evaluation, representable in TOML, and different.
+pub(crate) fn check_sets(
+    episodes: u32,
+    train_seed: u64,
+    held_out_seed: u64,
+) -> Result<(), UsageError> {
+    if episodes < 2 {
+        return Err(UsageError(format!(
+            "--episodes {episodes}: must be at least 2 (per scenario and type)"
+        )));
+    }
     for (flag, seed) in [
         ("--train-seed", train_seed),
         ("--held-out-seed", held_out_seed),
@@ -130,14 +139,7 @@ pub(crate) fn check_seeds(train_seed: u64, held_out_seed: u64) -> Result<(), Usa
 }
 
 pub fn run(args: FitModesArgs) -> anyhow::Result<()> {
-    if args.episodes < 2 {
-        return Err(UsageError(format!(
-            "--episodes {}: must be at least 2 (per scenario and type)",
-            args.episodes
-        ))
-        .into());
-    }
-    check_seeds(args.train_seed, args.held_out_seed)?;
+    check_sets(args.episodes, args.train_seed, args.held_out_seed)?;
     if args.rounds == 0 || args.em_iterations == 0 {
         return Err(UsageError("--rounds and --em-iterations: must be at least 1".into()).into());
     }

@@ -5,7 +5,7 @@
 //! log-likelihood of the observed speeds under the fitted setting is printed beside the shipped
 //! mode library's on the same held-out episodes, and the library is written with its provenance.
 
-use super::fit_modes::{check_seeds, command_line};
+use super::fit_modes::{check_sets, command_line};
 use crate::UsageError;
 use crate::common::{err, out};
 use beliefsteer::belief::ModeLibrary;
@@ -61,14 +61,7 @@ settings maximise that likelihood on episodes of the type in that scenario again
 exciting ego; the scenario files' own [human.<type>] settings are not read by the belief.";
 
 pub fn run(args: FitPolicyArgs) -> anyhow::Result<()> {
-    if args.episodes < 2 {
-        return Err(UsageError(format!(
-            "--episodes {}: must be at least 2 (per scenario and type)",
-            args.episodes
-        ))
-        .into());
-    }
-    check_seeds(args.train_seed, args.held_out_seed)?;
+    check_sets(args.episodes, args.train_seed, args.held_out_seed)?;
     if !(args.accel_sd > 0.0 && args.accel_sd <= 10.0) {
         return Err(UsageError(format!(
             "--accel-sd {}: must be in (0, 10] m/s^2",
