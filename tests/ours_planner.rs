@@ -176,9 +176,10 @@ fn probing_cvar_and_success_on_30_paired_seeds() {
 
 /// The opt-in discrete probe manoeuvres (`probe_manoeuvres = true`): the trace names the probe
 /// each step's SCP started from (-1 when the warm start scored best), never a value outside
-/// the four probes, and NaN with the option off. On the tuning seed's intersection trial 14 and
-/// merge trial 37, where `ours` waits out the time limit, starting from a probe completes
-/// (measured: in 8.4 s and 4.2 s).
+/// the four probes, and NaN with the option off. On the tuning seed's intersection trial 16 and
+/// merge trial 100, where `ours` waits out the time limit, starting from a probe completes
+/// (measured: in 3.6 s and 4.2 s; with the policy belief's intents, the default since
+/// 2026-12-24: with the mode library's own they were trials 14 and 37).
 #[test]
 fn probe_manoeuvres_are_recorded_and_break_two_stand_offs() {
     use beliefsteer::planner::{OursParams, PlannerConfig};
@@ -189,7 +190,7 @@ fn probe_manoeuvres_are_recorded_and_break_two_stand_offs() {
         },
         ..PlannerConfig::default()
     };
-    for (kind, trial) in [(ScenarioKind::INTERSECTION, 14), (ScenarioKind::MERGE, 37)] {
+    for (kind, trial) in [(ScenarioKind::INTERSECTION, 16), (ScenarioKind::MERGE, 100)] {
         let sc = Scenario::builtin(kind);
         let mut choices = Vec::new();
         for (config, expect) in [

@@ -189,3 +189,97 @@ fn the_policy_library_file_reads_back_and_names_bad_fields() {
         "scenario[0] (merge).type[0] (aggressive).risk_upper",
     );
 }
+
+/// Feeds a policy belief of its own from the episode's records and compares it with the
+/// planner's `pi_<intent>` at every step.
+struct IntentCheck<'a> {
+    scenario: &'a Scenario,
+    follower: PolicyFollower,
+    /// The largest difference between the planner's intents and the follower's posterior.
+    worst: f64,
+    steps: usize,
+    /// Steps where the follower's posterior and the planner's differ by more than 0.05.
+    apart: usize,
+}
+
+impl Recorder for IntentCheck<'_> {
+    fn on_step(&mut self, s: &StepRecord<'_>) {
+        // The planner decided this step's command from the observation of this step: the
+        // follower takes the same observation before reading the planner's diagnostics.
+        self.follower.observe(self.scenario, s);
+        let post = self.follower.belief.posterior();
+        let pi: Vec<f64> = ["aggressive", "neutral", "cooperative"]
+            .iter()
+            .map(|name| {
+                let i = s
+                    .diagnostic_names
+                    .iter()
+                    .position(|n| *n == format!("pi_{name}"))
+                    .expect("a pi_<intent> diagnostic");
+                s.diagnostics[i]
+            })
+            .collect();
+        let d = pi
+            .iter()
+            .zip(&post)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        self.worst = self.worst.max(d);
+        if d > 0.05 {
+            self.apart += 1;
+        }
+        self.steps += 1;
+    }
+}
+
+#[test]
+fn every_belief_carrying_planner_weights_its_intents_by_the_policy_belief() {
+    use beliefsteer::planner::PlannerConfig;
+    let lib = PolicyLibrary::builtin();
+    let policy = PlannerConfig::default();
+    let modes = PlannerConfig::from_toml_str("intents = \"modes\"\n", "modes.toml").unwrap();
+    for kind in [ScenarioKind::MERGE, ScenarioKind::INTERSECTION] {
+        let sc = Scenario::builtin(kind);
+        for planner in [
+            PlannerKind::Ours,
+            PlannerKind::ApIh,
+            PlannerKind::CcMpc,
+            PlannerKind::ApMp,
+        ] {
+            let (mut steps, mut apart_modes) = (0, 0);
+            for trial in 0..2 {
+                for (config, with_policy) in [(&policy, true), (&modes, false)] {
+                    let belief = lib.belief(kind.name()).unwrap();
+                    let mut check = IntentCheck {
+                        scenario: &sc,
+                        follower: PolicyFollower::new(belief),
+                        worst: 0.0,
+                        steps: 0,
+                        apart: 0,
+                    };
+                    let mut p = planner.build_with(config);
+                    run_episode(&sc, p.as_mut(), 31, trial, &mut [&mut check]);
+                    assert!(check.steps > 10, "{planner} {}", kind.name());
+                    if with_policy {
+                        assert!(
+                            check.worst < 1e-12,
+                            "{planner} in the {} trial {trial}: its intents differ from the policy belief's by {}",
+                            kind.name(),
+                            check.worst
+                        );
+                        steps += check.steps;
+                    } else {
+                        apart_modes += check.apart;
+                    }
+                }
+            }
+            // With the mode library's own intents the two beliefs part (the switch is real).
+            assert!(
+                apart_modes * 4 > steps,
+                "{planner} in the {}: with intents = \"modes\" its pi is within 0.05 of the policy belief's in {} of {steps} steps",
+                kind.name(),
+                steps - apart_modes
+            );
+        }
+    }
+}

@@ -53,6 +53,32 @@ pub fn load_planner_config(path: Option<&PathBuf>) -> anyhow::Result<PlannerConf
     }
 }
 
+/// Says on standard error, naming `source` (the planner file), every planner of `planners`
+/// that carries a belief and runs in one of `scenarios` that the file's policy library has no
+/// types for (it weights its intents by the mode library's own update there).
+pub fn note_intents(
+    config: &PlannerConfig,
+    source: &str,
+    planners: &[PlannerKind],
+    scenarios: &[&str],
+) {
+    for &planner in planners {
+        for scenario in scenarios {
+            if let Some(note) = config.intents_note(planner, scenario) {
+                err!("note: {source}: {note}");
+            }
+        }
+    }
+}
+
+/// The name of a planner file as errors give it: its path, or the shipped defaults.
+pub fn planner_file_name(path: Option<&PathBuf>) -> String {
+    path.map_or_else(
+        || "the shipped planner file".to_string(),
+        |p| p.display().to_string(),
+    )
+}
+
 /// Resolves a backend choice (no adapter for `wgpu` is a usage error; a device that fails is
 /// not).
 pub fn resolve_backend(choice: BackendChoice) -> anyhow::Result<Backend> {

@@ -980,3 +980,88 @@ fn gpu_check_without_an_adapter_is_a_usage_error() {
     assert_one_line(&out);
     assert!(!dir.path().join("c.json").exists());
 }
+
+#[test]
+fn a_planner_in_a_scenario_its_policy_library_lacks_is_noted_and_runs_on_the_mode_library() {
+    let dir = tempfile::tempdir().unwrap();
+    let note = |out: &Output| -> String {
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let err = String::from_utf8_lossy(&out.stderr).to_string();
+        err.lines()
+            .filter(|l| l.starts_with("note: "))
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+    // The shipped policy library has the paper's two scenarios, not the symmetric merge.
+    let args = [
+        "run",
+        "--scenario",
+        "cei-merge",
+        "--planner",
+        "ours",
+        "--out",
+        "o",
+    ];
+    let n = note(&beliefsteer(&args, dir.path()));
+    for needle in [
+        "note: the shipped planner file: the policy library (intents = \"policy\") has no types for scenario \"cei-merge\" (it has merge, intersection)",
+        "ours weights its intents there by the mode library's own update",
+    ] {
+        assert!(n.contains(needle), "expected {needle:?} in {n:?}");
+    }
+    assert_eq!(n.lines().count(), 1, "{n}");
+    // Nothing to say where the library has the scenario, or for a planner without a belief.
+    for args in [
+        [
+            "run",
+            "--scenario",
+            "merge",
+            "--planner",
+            "ours",
+            "--out",
+            "o",
+        ],
+        [
+            "run",
+            "--scenario",
+            "cei-merge",
+            "--planner",
+            "cei",
+            "--out",
+            "o",
+        ],
+    ] {
+        assert_eq!(note(&beliefsteer(&args, dir.path())), "", "{args:?}");
+    }
+    // A sweep point names its file and point.
+    std::fs::write(
+        dir.path().join("s.toml"),
+        "name = \"s\"\nscenarios = [\"intersection\"]\nplanners = [\"ap-ih\"]\ntrials = 1\n\
+         planner_config = \"only_merge.toml\"\n[grid]\n\"planner.ap-ih.gamma\" = [0.9]\n",
+    )
+    .unwrap();
+    let mut merge_only = beliefsteer::belief::policy::PolicyLibrary::builtin();
+    merge_only.scenarios.retain(|s| s.name == "merge");
+    std::fs::write(
+        dir.path().join("merge_only_policy.toml"),
+        merge_only.to_toml("only the merge"),
+    )
+    .unwrap();
+    std::fs::write(
+        dir.path().join("only_merge.toml"),
+        "intents = \"merge_only_policy.toml\"\n",
+    )
+    .unwrap();
+    let n = note(&beliefsteer(
+        &["sweep", "s.toml", "--out", "so"],
+        dir.path(),
+    ));
+    assert!(
+        n.contains("note: s.toml (point p000): the policy library (intents = \"merge_only_policy.toml\") has no types for scenario \"intersection\" (it has merge): ap-ih weights"),
+        "{n}"
+    );
+}

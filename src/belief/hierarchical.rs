@@ -208,6 +208,29 @@ impl HierarchicalBelief {
         Ok(b)
     }
 
+    /// Replaces the intent probabilities with `pi` (one per intent, checked as in
+    /// [`from_probabilities`](Self::from_probabilities)), keeping every intent's mode weights:
+    /// how a planner puts another belief's intent posterior (the policy belief's,
+    /// [`super::policy`]) in charge of the intents while the mode library's filters keep the
+    /// modes within each intent. Eq. 3's mode update does not read `pi`, so the next
+    /// [`update`](Self::update) weights the modes as it would have.
+    ///
+    /// # Errors
+    /// [`BeliefError::IntentCountMismatch`], [`BeliefError::InvalidProbability`] and
+    /// [`BeliefError::NotNormalised`]; the belief is then unchanged.
+    pub fn set_intents(&mut self, pi: &[f64]) -> Result<(), BeliefError> {
+        if pi.len() != self.num_intents() {
+            return Err(BeliefError::IntentCountMismatch {
+                pi_len: pi.len(),
+                w_len: self.num_intents(),
+            });
+        }
+        let mut logs = self.log_pi.clone();
+        fill_logs(pi, Distribution::Intents, &mut logs)?;
+        self.log_pi = logs;
+        Ok(())
+    }
+
     /// The number of intents `I`.
     pub fn num_intents(&self) -> usize {
         self.shape.len()

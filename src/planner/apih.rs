@@ -47,6 +47,7 @@
 //! mean prediction, m; >= 0 keeps the margin), `slack`, `qp_failures`, `qp_ms`.
 
 use super::baseline::{ClearanceSpec, checked_steps, clearance_rows, predict_human, rows_needed};
+use super::intent::IntentReader;
 use super::mpc::{self, Check, Setting, fallback, mode_qp, observe, rollout, unreset_fallback};
 use super::{Observation, Plan, PlanStatus, Planner, PlannerContext};
 use crate::belief::BeliefTracker;
@@ -203,6 +204,8 @@ pub struct ApIhPlanner {
     library: ModeLibrary,
     setting: Option<Setting>,
     tracker: BeliefTracker,
+    /// Where the intents' weights come from (the planner file's `intents`).
+    intents: IntentReader,
     qps: Vec<SteeringQp>,
     plan: Vec<PathControl>,
     last_control: PathControl,
@@ -220,12 +223,21 @@ impl ApIhPlanner {
             library,
             setting: None,
             tracker,
+            intents: IntentReader::default(),
             qps: Vec::new(),
             plan: Vec::new(),
             last_control: PathControl::default(),
             cruise_speed: 0.0,
             probing: true,
         }
+    }
+
+    /// The same planner with its intents weighted by `policy`'s belief (`None`: the mode
+    /// library's own update, the default of `new`); [`super::PlannerKind::build_on`] passes the
+    /// planner file's `intents` ([`super::intent`]).
+    pub fn with_intents(mut self, policy: Option<crate::belief::policy::PolicyLibrary>) -> Self {
+        self.intents = IntentReader::new(policy);
+        self
     }
 
     /// The current (flat) belief.
@@ -368,6 +380,7 @@ impl Planner for ApIhPlanner {
         let p = self.params;
         let setting = Setting::of(sc);
         self.tracker = BeliefTracker::new(&self.library);
+        self.intents.reset(sc);
         let extra = rows_needed(p.horizon, p.constraint_stride, 1);
         // Fresh QPs every episode: clarabel equilibrates a problem's data when its solver is
         // first made, so a solver kept from an earlier episode would make this one depend on it.
@@ -412,6 +425,7 @@ impl Planner for ApIhPlanner {
         if !observe(&mut self.tracker, &self.library, &setting, h, &xi, p.gamma) {
             return fall("no valid observation of the human yet".into());
         }
+        self.intents.observe(obs, &mut self.tracker.belief);
         let pi = self.tracker.belief.pi();
         let (best, max_pi) =
             pi.iter()

@@ -44,6 +44,7 @@
 //! evaluator (a backend that cannot hold the model) every step falls back, saying why.
 
 use super::baseline::{HumanPrediction, checked_steps, ego_variance, predict_human};
+use super::intent::IntentReader;
 use super::mpc::{self, Check, Setting, fallback, mode_qp, observe, rollout, unreset_fallback};
 use super::{Observation, Plan, PlanStatus, Planner, PlannerContext};
 use crate::backend::Backend;
@@ -275,6 +276,8 @@ pub struct ApMpPlanner {
     evaluator: Option<Result<Box<dyn Evaluator>, String>>,
     setting: Option<Setting>,
     tracker: BeliefTracker,
+    /// Where the intents' weights come from (the planner file's `intents`).
+    intents: IntentReader,
     qps: Vec<SteeringQp>,
     plan: Vec<PathControl>,
     ego_var: Vec<(f64, f64)>,
@@ -307,6 +310,7 @@ impl ApMpPlanner {
             evaluator: None,
             setting: None,
             tracker,
+            intents: IntentReader::default(),
             qps: Vec::new(),
             plan: Vec::new(),
             ego_var: Vec::new(),
@@ -315,6 +319,14 @@ impl ApMpPlanner {
             seed: 0,
             trial: 0,
         }
+    }
+
+    /// The same planner with its intents weighted by `policy`'s belief (`None`: the mode
+    /// library's own update, the default of `new`); [`super::PlannerKind::build_on`] passes the
+    /// planner file's `intents` ([`super::intent`]).
+    pub fn with_intents(mut self, policy: Option<crate::belief::policy::PolicyLibrary>) -> Self {
+        self.intents = IntentReader::new(policy);
+        self
     }
 
     /// The same planner evaluating `E[H]` on `backend` (made at every reset; if that fails every
@@ -523,6 +535,7 @@ impl Planner for ApMpPlanner {
         );
         self.model = Some(model);
         self.tracker = BeliefTracker::new(&self.library);
+        self.intents.reset(sc);
         let extra = checked_steps(p.horizon, p.constraint_stride).len();
         // Fresh QPs every episode: clarabel equilibrates a problem's data when its solver is
         // first made, so a solver kept from an earlier episode would make this one depend on it.
@@ -571,6 +584,7 @@ impl Planner for ApMpPlanner {
         if !observe(&mut self.tracker, &self.library, &setting, h, &xi, p.gamma) {
             return fall("no valid observation of the human yet".into());
         }
+        self.intents.observe(obs, &mut self.tracker.belief);
         let pi = self.tracker.belief.pi();
         let omega = self.tracker.belief.omega();
         let (goal, _) =

@@ -41,6 +41,7 @@ use super::baseline::{
     ClearanceSpec, checked_steps, clearance_rows, ego_variance, gaussian_cvar_factor,
     predict_human, rows_needed,
 };
+use super::intent::IntentReader;
 use super::mpc::{self, Check, Setting, fallback, mode_qp, observe, rollout, unreset_fallback};
 use super::{Observation, Plan, PlanStatus, Planner, PlannerContext};
 use crate::belief::BeliefTracker;
@@ -140,6 +141,8 @@ pub struct CcMpcPlanner {
     library: ModeLibrary,
     setting: Option<Setting>,
     tracker: BeliefTracker,
+    /// Where the intents' weights come from (the planner file's `intents`).
+    intents: IntentReader,
     qps: Vec<SteeringQp>,
     plan: Vec<PathControl>,
     ego_var: Vec<(f64, f64)>,
@@ -155,12 +158,21 @@ impl CcMpcPlanner {
             library,
             setting: None,
             tracker,
+            intents: IntentReader::default(),
             qps: Vec::new(),
             plan: Vec::new(),
             ego_var: Vec::new(),
             last_control: PathControl::default(),
             cruise_speed: 0.0,
         }
+    }
+
+    /// The same planner with its intents weighted by `policy`'s belief (`None`: the mode
+    /// library's own update, the default of `new`); [`super::PlannerKind::build_on`] passes the
+    /// planner file's `intents` ([`super::intent`]).
+    pub fn with_intents(mut self, policy: Option<crate::belief::policy::PolicyLibrary>) -> Self {
+        self.intents = IntentReader::new(policy);
+        self
     }
 
     /// The current belief.
@@ -205,6 +217,7 @@ impl Planner for CcMpcPlanner {
         let p = self.params;
         let setting = Setting::of(sc);
         self.tracker = BeliefTracker::new(&self.library);
+        self.intents.reset(sc);
         let nm = self.library.num_modes();
         let extra = rows_needed(p.horizon, p.constraint_stride, nm);
         // Fresh QPs every episode: clarabel equilibrates a problem's data when its solver is
@@ -250,6 +263,7 @@ impl Planner for CcMpcPlanner {
         if !observe(&mut self.tracker, &self.library, &setting, h, &xi, p.gamma) {
             return fall("no valid observation of the human yet".into());
         }
+        self.intents.observe(obs, &mut self.tracker.belief);
         let t0 = std::time::Instant::now();
         let belief = &self.tracker.belief;
         let pi = belief.pi();

@@ -10,6 +10,7 @@ use super::cei::CeiPlannerParams;
 use super::ours::OursParams;
 use crate::backend::BackendChoice;
 use crate::belief::ModeLibrary;
+use crate::belief::policy::PolicyLibrary;
 use crate::config::{ConfigError, ConfigFile, FieldError, Source};
 use crate::steering::qp::QpSolver;
 use serde::Deserialize;
@@ -19,6 +20,11 @@ use serde::Deserialize;
 pub const FITTED_MODES: &str = "fitted";
 /// The `modes` key's name for the shipped hand-written library (`experiments/modes_expert.toml`).
 pub const EXPERT_MODES: &str = "expert";
+/// The `intents` key's name for the shipped policy belief (`experiments/policy.toml`, written by
+/// `beliefsteer fit-policy`), the default.
+pub const POLICY_INTENTS: &str = "policy";
+/// The `intents` key's name for the mode library's own intent update.
+pub const MODE_INTENTS: &str = "modes";
 
 /// A planner parameter file (`experiments/planner.toml`): the evaluator `backend`, the mode
 /// library (`modes`), the `[ours]` table (the ablations apply their one change on top) and the
@@ -38,6 +44,12 @@ pub struct PlannerConfig {
     /// model of the human for every planner that has one (`ours`, its ablations and the
     /// baselines).
     pub library: ModeLibrary,
+    /// The `intents` key as written: [`POLICY_INTENTS`] (the default), [`MODE_INTENTS`] or the
+    /// path of a policy-library file, relative to the planner file.
+    pub intents: String,
+    /// The policy library `intents` names (`None` for [`MODE_INTENTS`]): whose posterior weights
+    /// the intents of every belief-carrying planner ([`super::intent`]).
+    pub policy: Option<PolicyLibrary>,
     pub ours: OursParams,
     /// `ap-ih` ([`super::apih`]).
     pub ap_ih: ApIhParams,
@@ -67,6 +79,8 @@ impl Default for PlannerConfig {
             backend: BackendChoice::default(),
             modes: FITTED_MODES.to_string(),
             library: ModeLibrary::builtin(),
+            intents: POLICY_INTENTS.to_string(),
+            policy: Some(PolicyLibrary::builtin()),
             ours: OursParams::default(),
             ap_ih: ApIhParams::default(),
             cc_mpc: CcMpcParams::default(),
@@ -84,6 +98,8 @@ pub struct RawPlannerConfig {
     pub backend: BackendChoice,
     #[serde(default)]
     pub modes: Option<String>,
+    #[serde(default)]
+    pub intents: Option<String>,
     #[serde(default)]
     pub ours: OursParams,
     #[serde(default, rename = "ap-ih")]
@@ -122,10 +138,32 @@ impl ConfigFile for PlannerConfig {
                 )
             })?
         };
+        let intents = raw.intents.unwrap_or_else(|| POLICY_INTENTS.to_string());
+        let policy = if intents == MODE_INTENTS {
+            None
+        } else if intents == POLICY_INTENTS {
+            Some(PolicyLibrary::builtin())
+        } else {
+            let path = source.dir.join(&intents);
+            Some(PolicyLibrary::from_path(&path).map_err(|e| {
+                FieldError::new(
+                    "intents",
+                    format!("{intents:?}"),
+                    format!(
+                        "must be \"{POLICY_INTENTS}\", \"{MODE_INTENTS}\" or a valid policy-library file: {e}"
+                    ),
+                )
+            })?)
+        };
+        if let Some(policy) = &policy {
+            check_intents_match(&intents, policy, &library)?;
+        }
         Ok(Self {
             backend: raw.backend,
             modes,
             library,
+            intents,
+            policy,
             ours: raw.ours,
             ap_ih: raw.ap_ih,
             cc_mpc: raw.cc_mpc,
@@ -133,6 +171,51 @@ impl ConfigFile for PlannerConfig {
             cei: raw.cei,
         })
     }
+}
+
+impl PlannerConfig {
+    /// What a user should know of `planner`'s intents in the scenario named `scenario`: a note
+    /// when the planner carries a belief and the policy library (`intents`) has no types for the
+    /// scenario, where the planner weights its intents by the mode library's own update instead
+    /// ([`super::intent`]); `None` otherwise.
+    pub fn intents_note(&self, planner: super::PlannerKind, scenario: &str) -> Option<String> {
+        let policy = self.policy.as_ref()?;
+        if !planner.carries_belief() || policy.settings(scenario).is_ok() {
+            return None;
+        }
+        let names: Vec<&str> = policy.scenarios.iter().map(|s| s.name.as_str()).collect();
+        Some(format!(
+            "the policy library (intents = {:?}) has no types for scenario {scenario:?} (it has {}): {planner} weights its intents there by the mode library's own update, as with intents = \"{MODE_INTENTS}\"",
+            self.intents,
+            names.join(", ")
+        ))
+    }
+}
+
+/// The policy library's types must be the mode library's intents, in order, in every scenario:
+/// its posterior replaces the tracker's intent weights one for one.
+fn check_intents_match(
+    intents: &str,
+    policy: &PolicyLibrary,
+    library: &ModeLibrary,
+) -> Result<(), FieldError> {
+    let want: Vec<&str> = library.intents.iter().map(|i| i.name.as_str()).collect();
+    for sc in &policy.scenarios {
+        let have: Vec<&str> = sc.types.iter().map(|t| t.name.as_str()).collect();
+        if have != want {
+            return Err(FieldError::new(
+                "intents",
+                format!("{intents:?}"),
+                format!(
+                    "must be a policy library whose types are the mode library's intents in order ({}); its scenario {:?} has {}",
+                    want.join(", "),
+                    sc.name,
+                    have.join(", ")
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// The shipped planner file (the defaults, documented).

@@ -59,6 +59,7 @@ pub mod ccmpc;
 pub mod cei;
 pub mod config;
 pub mod idm;
+pub mod intent;
 pub mod mpc;
 pub mod ours;
 
@@ -240,6 +241,12 @@ impl PlannerKind {
         !matches!(self, Self::Idm | Self::ApIh | Self::CcMpc | Self::Cei)
     }
 
+    /// Whether planners of this kind carry a belief over the human's intent (and so read the
+    /// planner file's `intents`): the `ours` family, `ap-ih`, `cc-mpc` and `ap-mp`.
+    pub fn carries_belief(self) -> bool {
+        !matches!(self, Self::Idm | Self::Cei)
+    }
+
     /// Whether planners of this kind solve steering QPs (and so care about the QP solver): all
     /// but `idm` and `cei`.
     pub fn solves_qps(self) -> bool {
@@ -283,9 +290,14 @@ impl PlannerKind {
         backend: &crate::backend::Backend,
     ) -> Box<dyn Planner> {
         let lib = || config.library.clone();
+        let intents = || config.policy.clone();
         let p = config.ours;
         let ours = |name: &str, p: OursParams| {
-            Box::new(OursPlanner::new(name, p, lib()).with_backend(backend.clone()))
+            Box::new(
+                OursPlanner::new(name, p, lib())
+                    .with_intents(intents())
+                    .with_backend(backend.clone()),
+            )
         };
         match self {
             Self::Idm => Box::new(IdmPlanner::new(IdmPlannerParams::default())),
@@ -293,11 +305,15 @@ impl PlannerKind {
             Self::OursNoprobe => ours("ours-noprobe", p.no_probe()),
             Self::OursNocvar => ours("ours-nocvar", p.no_cvar()),
             Self::OursFlat => ours("ours-flat", p.flat()),
-            Self::ApIh => Box::new(ApIhPlanner::new(config.ap_ih, lib())),
-            Self::CcMpc => Box::new(CcMpcPlanner::new(config.cc_mpc, lib())),
-            Self::ApMp => {
-                Box::new(ApMpPlanner::new(config.ap_mp, lib()).with_backend(backend.clone()))
+            Self::ApIh => Box::new(ApIhPlanner::new(config.ap_ih, lib()).with_intents(intents())),
+            Self::CcMpc => {
+                Box::new(CcMpcPlanner::new(config.cc_mpc, lib()).with_intents(intents()))
             }
+            Self::ApMp => Box::new(
+                ApMpPlanner::new(config.ap_mp, lib())
+                    .with_intents(intents())
+                    .with_backend(backend.clone()),
+            ),
             Self::Cei => Box::new(CeiPlanner::new(config.cei)),
         }
     }

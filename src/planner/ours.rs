@@ -68,6 +68,7 @@
 //! CVaR still evaluated once for the record), `ours-flat` (each intent's modes merged into one,
 //! K_i = 1).
 
+use super::intent::IntentReader;
 use super::mpc::{self, Setting, TargetRule};
 use super::{Observation, Plan, PlanStatus, Planner, PlannerContext};
 use crate::backend::Backend;
@@ -325,6 +326,8 @@ pub struct OursPlanner {
     /// What the shared MPC core needs of the scenario (set by `reset`).
     setting: Option<Setting>,
     tracker: BeliefTracker,
+    /// Where the intents' weights come from (the planner file's `intents`).
+    intents: IntentReader,
     qps: Vec<SteeringQp>,
     plans: Vec<Vec<PathControl>>,
     trust: Vec<f64>,
@@ -409,6 +412,7 @@ impl OursPlanner {
             evaluator: None,
             setting: None,
             tracker,
+            intents: IntentReader::default(),
             qps: Vec::new(),
             plans: Vec::new(),
             trust: Vec::new(),
@@ -441,6 +445,14 @@ impl OursPlanner {
     /// The same planner evaluating on `backend` (the CPU reference by default). The evaluator
     /// is made at every [`Planner::reset`]; if that fails, every step falls back (braking in
     /// its lane) with the error as the reason.
+    /// The same planner with its intents weighted by `policy`'s belief (`None`: the mode
+    /// library's own update, the default of `new`); [`super::PlannerKind::build_on`] passes the
+    /// planner file's `intents` ([`super::intent`]).
+    pub fn with_intents(mut self, policy: Option<crate::belief::policy::PolicyLibrary>) -> Self {
+        self.intents = IntentReader::new(policy);
+        self
+    }
+
     pub fn with_backend(mut self, backend: Backend) -> Self {
         self.backend = backend;
         self.evaluator = None;
@@ -553,6 +565,7 @@ impl Planner for OursPlanner {
         );
         self.model = Some(model);
         self.tracker = BeliefTracker::new(&self.library);
+        self.intents.reset(sc);
         let nm = self.library.num_modes();
         // Fresh solver state every episode (the scenario's dt is built into the QPs).
         self.qps = self
@@ -937,6 +950,7 @@ impl OursPlanner {
             model.sensor_velocity_sd,
             p.gamma,
         );
+        self.intents.observe(obs, &mut self.tracker.belief);
         let belief = &self.tracker.belief;
         let pi = belief.pi();
         let w: Vec<f64> = (0..belief.num_intents())

@@ -125,3 +125,81 @@ fn the_modes_key_names_the_library() {
         "{e}"
     );
 }
+
+#[test]
+fn the_intents_key_names_the_policy_library_and_refuses_a_mismatch() {
+    use beliefsteer::belief::policy::PolicyLibrary;
+    use beliefsteer::planner::PlannerKind;
+    let c = PlannerConfig::from_toml_str("", "p.toml").unwrap();
+    assert_eq!(c.intents, POLICY_INTENTS);
+    assert_eq!(c.policy, Some(PolicyLibrary::builtin()));
+    assert_eq!(c, PlannerConfig::default());
+    let c = PlannerConfig::from_toml_str("intents = \"modes\"\n", "p.toml").unwrap();
+    assert_eq!(c.policy, None);
+    // The shipped library, by path relative to the planner file's folder.
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments");
+    let c = beliefsteer::config::parse::<PlannerConfig>(
+        "intents = \"policy.toml\"\n",
+        &Source::file(&dir.join("p.toml")),
+    )
+    .unwrap();
+    assert_eq!(c.policy, Some(PolicyLibrary::builtin()));
+    let e = PlannerConfig::from_toml_str("intents = \"no/such/policy.toml\"\n", "p.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.starts_with(
+            "p.toml: field `intents` = \"no/such/policy.toml\": must be \"policy\", \"modes\" or"
+        ) && e.contains("cannot read"),
+        "{e}"
+    );
+    // A mode library whose intents are not the policy library's types, in order.
+    let mut text = beliefsteer::belief::modes::MODES_TOML.to_string();
+    let at = text
+        .find("name = \"aggressive\"")
+        .expect("an aggressive intent");
+    text.replace_range(at..at + "name = \"aggressive\"".len(), "name = \"bold\"");
+    let tmp = std::env::temp_dir().join(format!("beliefsteer-intents-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp).unwrap();
+    std::fs::write(tmp.join("bold.toml"), &text).unwrap();
+    let source = Source::file(&tmp.join("p.toml"));
+    let e = beliefsteer::config::parse::<PlannerConfig>("modes = \"bold.toml\"\n", &source)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("field `intents` = \"policy\"")
+            && e.contains("(bold, neutral, cooperative)")
+            && e.contains("has aggressive, neutral, cooperative"),
+        "{e}"
+    );
+    // With the mode library's own intents, any intents' names go.
+    let c = beliefsteer::config::parse::<PlannerConfig>(
+        "modes = \"bold.toml\"\nintents = \"modes\"\n",
+        &source,
+    )
+    .unwrap();
+    assert_eq!(c.library.intents[0].name, "bold");
+    std::fs::remove_dir_all(&tmp).ok();
+    // A scenario the library has no types for, for a planner that carries a belief: a note
+    // (it runs on the mode library's own intents there).
+    let d = PlannerConfig::default();
+    for kind in [
+        PlannerKind::Ours,
+        PlannerKind::ApIh,
+        PlannerKind::CcMpc,
+        PlannerKind::ApMp,
+    ] {
+        assert_eq!(d.intents_note(kind, "merge"), None);
+        assert_eq!(d.intents_note(kind, "intersection"), None);
+        let n = d.intents_note(kind, "cei-merge").expect("a note");
+        assert!(
+            n.starts_with("the policy library (intents = \"policy\") has no types for scenario \"cei-merge\" (it has merge, intersection)")
+                && n.contains(&format!("{kind} weights its intents there by the mode library's own update")),
+            "{n}"
+        );
+    }
+    assert_eq!(d.intents_note(PlannerKind::Cei, "cei-merge"), None);
+    assert_eq!(d.intents_note(PlannerKind::Idm, "cei-merge"), None);
+    let m = PlannerConfig::from_toml_str("intents = \"modes\"\n", "p.toml").unwrap();
+    assert_eq!(m.intents_note(PlannerKind::Ours, "cei-merge"), None);
+}

@@ -4,7 +4,8 @@
 
 use crate::choice::choice;
 use crate::common::{
-    REPRODUCE_PLANNERS, REPRODUCE_TRIALS, err, experiment_backend, load_planner_config, out,
+    REPRODUCE_PLANNERS, REPRODUCE_TRIALS, err, experiment_backend, load_planner_config,
+    note_intents, out, planner_file_name,
 };
 use crate::reproduce;
 use beliefsteer::backend::BackendChoice;
@@ -61,6 +62,13 @@ pub fn run(args: ReproduceArgs) -> anyhow::Result<()> {
     };
     let mut planners = args.planners.clone();
     planners.dedup();
+    let names: Vec<&str> = scenarios.iter().map(|k| k.name()).collect();
+    note_intents(
+        &planner_config,
+        &planner_file_name(args.planner_config.as_ref()),
+        &planners,
+        &names,
+    );
     let evaluates = planners.iter().any(|p| p.evaluates());
     let (backend, batch) = experiment_backend(&planners, args.backend, &planner_config, args.jobs)?;
     output::prepare_dir(&args.out)?;

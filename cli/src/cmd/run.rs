@@ -3,7 +3,7 @@
 
 use crate::UsageError;
 use crate::choice::choice;
-use crate::common::{load_planner_config, out, planner_backend};
+use crate::common::{load_planner_config, note_intents, out, planner_backend, planner_file_name};
 use anyhow::Context as _;
 use beliefsteer::backend::BackendChoice;
 use beliefsteer::episode::{TraceRecorder, run_episode};
@@ -96,6 +96,12 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
     let scenario = load_scenario(args.scenario, args.config.as_ref())?;
     output::prepare_dir(&args.out)?;
     let planner_config = load_planner_config(args.planner_config.as_ref())?;
+    note_intents(
+        &planner_config,
+        &planner_file_name(args.planner_config.as_ref()),
+        &[args.planner],
+        &[scenario.name()],
+    );
     let backend = planner_backend(args.planner, args.backend, &planner_config, None)?;
     let mut planner = args.planner.build_on(&planner_config, &backend);
     let mut recorder = TraceRecorder::default();

@@ -3,7 +3,7 @@
 //! reports the episodes run and the rate on standard error.
 
 use crate::choice::choice;
-use crate::common::{err, experiment_backend};
+use crate::common::{err, experiment_backend, note_intents};
 use crate::sweep;
 use beliefsteer::backend::BackendChoice;
 use beliefsteer::output;
@@ -42,6 +42,15 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
         .clone()
         .unwrap_or_else(|| PathBuf::from("results/sweeps").join(&sw.name));
     output::prepare_dir(&out)?;
+    let names: Vec<&str> = sw.scenarios.iter().map(|k| k.name()).collect();
+    for point in &sw.points {
+        note_intents(
+            &point.config,
+            &format!("{} (point p{:03})", args.file.display(), point.index),
+            &sw.planners,
+            &names,
+        );
+    }
     let (backend, batch) =
         experiment_backend(&sw.planners, args.backend, &sw.points[0].config, args.jobs)?;
     err!(
