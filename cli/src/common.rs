@@ -56,6 +56,7 @@ pub fn load_planner_config(path: Option<&PathBuf>) -> anyhow::Result<PlannerConf
 /// Says on standard error, naming `source` (the planner file), every planner of `planners`
 /// that carries a belief and runs in one of `scenarios` that the file's policy library has no
 /// types for (it weights its intents by the mode library's own update there).
+#[cfg(feature = "records")]
 pub fn note_intents(
     config: &PlannerConfig,
     source: &str,
@@ -71,7 +72,8 @@ pub fn note_intents(
     }
 }
 
-/// The name of a planner file as errors give it: its path, or the shipped defaults.
+/// The name of a planner file as notes give it: its path, or the shipped defaults.
+#[cfg(feature = "records")]
 pub fn planner_file_name(path: Option<&PathBuf>) -> String {
     path.map_or_else(
         || "the shipped planner file".to_string(),

@@ -12,7 +12,8 @@
 //!
 //! **What is kept here.** A flat belief over the intents (no motion modes: the shipped library
 //! flattened to one mode per intent, [`ModeLibrary::flattened`], updated by the same
-//! [`BeliefTracker`] and Algorithm 1 as `ours`); a discrete action set of probe maneuvers, each
+//! [`BeliefTracker`] and Algorithm 1 as `ours`, its intents weighted by the same policy belief,
+//! [`super::intent`]); a discrete action set of probe maneuvers, each
 //! a longitudinal acceleration `a in {-a_p, 0, +a_p}` held over a window of `W` steps, combined in
 //! the merge with a lateral nudge (a critically damped lateral law toward the ramp's centre or
 //! toward `probe_nudge` m, next to the lane line, where the pressure on the human is felt); for

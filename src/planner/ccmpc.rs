@@ -13,8 +13,9 @@
 //!
 //! **What is kept here.** The mixture is the shipped library's 9 modes, with weights
 //! `omega_ik = pi_i w_ik` from the same hierarchical belief and Algorithm 1 as `ours`
-//! ([`BeliefTracker`]), updated passively from what the ego observes; each mode's component is
-//! its Gaussian prediction of the human along the ego's plan ([`predict_human`]). One MPC (the
+//! ([`BeliefTracker`]; its intents weighted by the same policy belief, [`super::intent`]),
+//! updated passively from what the ego observes; each mode's component is its Gaussian
+//! prediction of the human along the ego's plan ([`predict_human`]). One MPC (the
 //! steering QP of `ours`, toward the most likely mode's ego target, [`mode_target`](super::mpc::mode_target)) carries,
 //! for every likely mode (`omega_ik > mode_threshold`), the linearised clearance constraint to
 //! that mode's predicted mean at every `constraint_stride`-th step of the horizon, tightened by

@@ -6,7 +6,10 @@
 //! 2. **Update the belief** by Algorithm 1 ([`HierarchicalBelief::update`], with the
 //!    persistence factor gamma = 0.95) from the log-likelihood of the observed speed change under
 //!    every mode of the library, evaluated at the state the ego saw at the previous step
-//!    ([`ModeLibrary::filter_log_likelihoods`], through [`BeliefTracker`]).
+//!    ([`ModeLibrary::filter_log_likelihoods`], through [`BeliefTracker`]). By default (the
+//!    planner file's `intents = "policy"`) the intents' weights `pi` are then replaced by the
+//!    policy belief's posterior ([`super::intent`]; a departure from the paper, which weights
+//!    the intents by Algorithm 1 too); the mode weights within each intent stay Algorithm 1's.
 //! 3. **Weight modes** `omega_ik = pi_i w_ik`; the active ones have `omega_ik > epsilon`
 //!    (1e-5).
 //! 4. **Evaluate and solve**: each active mode has its own plan, warm-started from its previous
@@ -926,7 +929,8 @@ impl OursPlanner {
         }
     }
 
-    /// Steps 1 to 3: observe the human, update the belief by Algorithm 1, weight the modes
+    /// Steps 1 to 3: observe the human, update the belief by Algorithm 1 (its intents then
+    /// weighted by the policy belief, if the planner has one), weight the modes
     /// `omega_ik = pi_i w_ik` and keep those above epsilon.
     fn update_belief_and_weight_modes(
         &mut self,
