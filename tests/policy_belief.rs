@@ -16,7 +16,11 @@
 //!   per type (seed 12), the shipped policy belief names the true type after 3 s in at least 80%
 //!   of the episodes of every type, in both scenarios; its mean recall stays within the oracle's
 //!   bound (a maximum-likelihood classifier that knows each type's true trajectory);
-//! * the library file: it reads back what it writes, and a bad value is refused with its field.
+//! * the library file: it reads back what it writes, and a bad value is refused with its field;
+//! * **the planners read it**: with the shipped planner file (`intents = "policy"`), the
+//!   `pi_<intent>` of `ours`, `ap-ih`, `cc-mpc` and `ap-mp` equals, within 1e-12 at every step of
+//!   two episodes per scenario, a policy belief fed the same episode's records; with
+//!   `intents = "modes"` the two are more than 0.05 apart in over a quarter of the steps.
 
 use beliefsteer::belief::policy::{PolicyBelief, PolicyLibrary, PolicySetting};
 use beliefsteer::episode::{Recorder, StepRecord, run_episode};
@@ -246,7 +250,7 @@ fn every_belief_carrying_planner_weights_its_intents_by_the_policy_belief() {
             PlannerKind::CcMpc,
             PlannerKind::ApMp,
         ] {
-            let (mut steps, mut apart_modes) = (0, 0);
+            let (mut steps_modes, mut apart_modes) = (0, 0);
             for trial in 0..2 {
                 for (config, with_policy) in [(&policy, true), (&modes, false)] {
                     let belief = lib.belief(kind.name()).unwrap();
@@ -267,18 +271,18 @@ fn every_belief_carrying_planner_weights_its_intents_by_the_policy_belief() {
                             kind.name(),
                             check.worst
                         );
-                        steps += check.steps;
                     } else {
+                        steps_modes += check.steps;
                         apart_modes += check.apart;
                     }
                 }
             }
             // With the mode library's own intents the two beliefs part (the switch is real).
             assert!(
-                apart_modes * 4 > steps,
-                "{planner} in the {}: with intents = \"modes\" its pi is within 0.05 of the policy belief's in {} of {steps} steps",
+                apart_modes * 4 > steps_modes,
+                "{planner} in the {}: with intents = \"modes\" its pi is within 0.05 of the policy belief's in {} of {steps_modes} steps",
                 kind.name(),
-                steps - apart_modes
+                steps_modes - apart_modes
             );
         }
     }

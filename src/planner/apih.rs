@@ -13,10 +13,10 @@
 //! **What is kept here.** A flat belief over the intents (no motion modes: the shipped library
 //! flattened to one mode per intent, [`ModeLibrary::flattened`], updated by the same
 //! [`BeliefTracker`] and Algorithm 1 as `ours`, its intents weighted by the same policy belief,
-//! [`super::intent`]); a discrete action set of probe maneuvers, each
-//! a longitudinal acceleration `a in {-a_p, 0, +a_p}` held over a window of `W` steps, combined in
-//! the merge with a lateral nudge (a critically damped lateral law toward the ramp's centre or
-//! toward `probe_nudge` m, next to the lane line, where the pressure on the human is felt); for
+//! [`super::intent`]); a discrete action set of probe maneuvers, each a longitudinal
+//! acceleration `a in {-a_p, 0, +a_p}` held over a window of `W` steps, combined in the merge
+//! with a lateral nudge (a critically damped lateral law toward the ramp's centre or toward
+//! `probe_nudge` m, next to the lane line, where the pressure on the human is felt); for
 //! each candidate, every intent's Gaussian prediction of the human's observed speed at the end of
 //! the window ([`predict_human`], with the sensor noise added), and the candidate's score
 //!

@@ -12,7 +12,8 @@
 //! **What is kept here.** Flat multimodal prediction: the shipped library flattened to one mode
 //! per intent ([`ModeLibrary::flattened`]), the belief updated by the same [`BeliefTracker`] and
 //! Algorithm 1 as `ours` (its intents weighted by the same policy belief, [`super::intent`]),
-//! each mode's Gaussian prediction of the human along the plan ([`predict_human`]). The information objective is `ours`' probing term over the flat belief:
+//! each mode's Gaussian prediction of the human along the plan ([`predict_human`]). The
+//! information objective is `ours`' probing term over the flat belief:
 //! `lambda_H grad E[H](u_bar)^T (u - u_bar)`, the expected posterior entropy after an `L`-step
 //! lookahead and its gradient from the Monte Carlo evaluator (through
 //! [`crate::backend::Backend`], on the CPU or wgpu like `ours`), estimated once per step at the
