@@ -52,6 +52,21 @@ fn scale_color(t: f64) -> RGBColor {
     RGBColor(lerp(247.0, 8.0), lerp(251.0, 48.0), lerp(255.0, 107.0))
 }
 
+/// A percent axis's tick label for the fraction `y` on an axis spanning `span` (a fraction):
+/// as many decimals as keep ten ticks apart (0 from a span of 10 points, 1 from 1 point, else
+/// 2), so that a narrow axis does not print the same label at several ticks.
+fn percent_tick(y: f64, span: f64) -> String {
+    let points = 100.0 * span.abs();
+    let decimals = if points >= 10.0 {
+        0
+    } else if points >= 1.0 {
+        1
+    } else {
+        2
+    };
+    format!("{:.*}%", decimals, 100.0 * y)
+}
+
 fn cell_text(v: f64, percent: bool) -> String {
     if percent {
         format!("{:.1}%", 100.0 * v)
@@ -264,7 +279,7 @@ impl Drawing for LinePlot {
             });
         let pad_x = ((x1 - x0) * 0.05).max(1e-3);
         let pad_y = ((y1 - y0) * 0.1).max(1e-3);
-        let scale = if self.percent { 100.0 } else { 1.0 };
+        let span = (y1 - y0) + 2.0 * pad_y;
         let mut chart = ChartBuilder::on(root)
             .caption(&self.title, (FONT, 20).into_font().color(&BLACK))
             .margin(20)
@@ -278,7 +293,7 @@ impl Drawing for LinePlot {
             .y_desc(self.y_label.as_str())
             .y_label_formatter(&|y| {
                 if self.percent {
-                    format!("{:.0}%", y * scale)
+                    percent_tick(*y, span)
                 } else {
                     format!("{y:.2}")
                 }
@@ -327,5 +342,19 @@ impl Drawing for LinePlot {
             .map_err(err)?;
         root.present().map_err(err)?;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::percent_tick;
+
+    #[test]
+    fn percent_ticks_keep_as_many_decimals_as_the_span_needs() {
+        // A 95 to 101% axis (the 500-trial merge sweep's): ticks 0.5 points apart stay distinct.
+        assert_eq!(percent_tick(0.985, 0.06), "98.5%");
+        assert_eq!(percent_tick(0.99, 0.06), "99.0%");
+        assert_eq!(percent_tick(0.5, 0.8), "50%");
+        assert_eq!(percent_tick(0.9925, 0.005), "99.25%");
     }
 }
