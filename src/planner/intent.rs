@@ -75,11 +75,6 @@ impl IntentReader {
         });
     }
 
-    /// The policy belief of the running episode (none with the mode library's own intents).
-    pub fn policy(&self) -> Option<&PolicyBelief> {
-        self.episode.as_ref().map(|e| &*e.belief)
-    }
-
     /// Feeds the step's observation (the interacting human is `obs.others[0]`) to the policy
     /// belief and writes its posterior into `belief`'s intents. Call it after the tracker's own
     /// update of the step. Without a policy belief for the episode, or with a belief whose
