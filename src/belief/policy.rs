@@ -248,6 +248,11 @@ impl PolicyLibrary {
         crate::config::read(path)
     }
 
+    /// The names of the scenarios the library has types for, in file order.
+    pub fn scenario_names(&self) -> Vec<&str> {
+        self.scenarios.iter().map(|s| s.name.as_str()).collect()
+    }
+
     /// The settings of `scenario`'s types in intent order; the error names the scenarios the
     /// library has.
     pub fn settings(&self, scenario: &str) -> Result<Vec<PolicySetting>, FieldError> {
@@ -256,7 +261,7 @@ impl PolicyLibrary {
             .find(|s| s.name == scenario)
             .map(|s| s.types.iter().map(|t| t.setting).collect())
             .ok_or_else(|| {
-                let names: Vec<&str> = self.scenarios.iter().map(|s| s.name.as_str()).collect();
+                let names = self.scenario_names();
                 FieldError::new(
                     "scenario",
                     scenario,

@@ -180,10 +180,10 @@ impl PlannerConfig {
     /// ([`super::intent`]); `None` otherwise.
     pub fn intents_note(&self, planner: super::PlannerKind, scenario: &str) -> Option<String> {
         let policy = self.policy.as_ref()?;
-        if !planner.carries_belief() || policy.settings(scenario).is_ok() {
+        let names = policy.scenario_names();
+        if !planner.carries_belief() || names.contains(&scenario) {
             return None;
         }
-        let names: Vec<&str> = policy.scenarios.iter().map(|s| s.name.as_str()).collect();
         Some(format!(
             "the policy library (intents = {:?}) has no types for scenario {scenario:?} (it has {}): {planner} weights its intents there by the mode library's own update, as with intents = \"{MODE_INTENTS}\"",
             self.intents,
