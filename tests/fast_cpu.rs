@@ -37,11 +37,12 @@ fn random_requests_agree_with_the_reference() {
 }
 
 /// Ties in cost, zero-clearance starts, S = 16,384, feedback gains, the longest lookahead, a
-/// belief with a zero and no filters, a lookahead over most of the horizon in gradient blocks.
+/// belief with a zero and no filters, an odd horizon with an odd number of groups of samples, a
+/// lookahead over most of the horizon in gradient blocks.
 #[test]
 fn edge_cases_agree_with_the_reference() {
     let suites = parity::edge_suites();
-    assert_eq!(suites.len(), 9);
+    assert_eq!(suites.len(), 10);
     report(
         "edge cases",
         parity::run_suites(&suites, &fast(Isa::detect()), &TOL, false),
@@ -69,7 +70,8 @@ fn pool(threads: usize) -> rayon::ThreadPool {
 
 /// The random and edge suites give the same bits on every instruction set the processor has
 /// (AVX2 against the baseline's SSE2 here), on one thread and on four, in one batch, one
-/// request at a time and in reverse order.
+/// request at a time and in reverse order, and with the kernels in pairs (two groups of samples
+/// and two steps' draws in sixteen lanes, the default) and one at a time.
 #[test]
 fn the_same_bits_on_every_instruction_set_thread_count_and_batch_split() {
     let (one, four) = (pool(1), pool(4));
@@ -110,6 +112,14 @@ fn the_same_bits_on_every_instruction_set_thread_count_and_batch_split() {
             assert!(
                 bits(&alone) == want,
                 "{} on {}: alone",
+                suite.label,
+                isa.name()
+            );
+            let single = ev.clone().one_group_at_a_time();
+            single.evaluate(&reqs, &mut got);
+            assert!(
+                bits(&got) == want,
+                "{} on {}: one group and one step's draws at a time",
                 suite.label,
                 isa.name()
             );

@@ -67,14 +67,15 @@ fn random_requests_agree_with_the_cpu() {
 }
 
 /// Ties in cost, zero-clearance starts, S = 16,384, feedback gains, the longest lookahead, a
-/// belief with a zero and no filters, a lookahead over most of the horizon in gradient blocks.
+/// belief with a zero and no filters, an odd horizon with an odd number of groups of samples, a
+/// lookahead over most of the horizon in gradient blocks.
 #[test]
 fn edge_cases_agree_with_the_cpu() {
     let Some(ctx) = context("edge_cases_agree_with_the_cpu") else {
         return;
     };
     let suites = parity::edge_suites();
-    assert_eq!(suites.len(), 9);
+    assert_eq!(suites.len(), 10);
     report(
         "edge cases",
         parity::run_suites(&suites, &parity::wgpu_candidate(&ctx), &TOL, false),

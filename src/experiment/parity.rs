@@ -7,8 +7,9 @@
 //! **The checks** ([`Check`]): the raw Philox words bit for bit and their Box-Muller normals
 //! ([`draws`]); random requests over both scenarios and several S and alpha; the edge cases (ties
 //! in cost, zero-clearance starts, S = 16,384, feedback gains, the longest lookahead with a
-//! zero-probability intent and no filters, a lookahead over most of the horizon in gradient
-//! blocks) ([`random_suites`], [`edge_suites`]); results that do not depend on how a batch is split into dispatches, nor
+//! zero-probability intent and no filters, an odd horizon with an odd number of groups of
+//! samples, a lookahead over most of the horizon in gradient blocks) ([`random_suites`],
+//! [`edge_suites`]); results that do not depend on how a batch is split into dispatches, nor
 //! on the order of its requests ([`split_invariance`]); 100,000 requests in one batch
 //! ([`large_batch`]); and `ours` run on both backends from the same seeds ([`same_episodes`]).
 //!
@@ -475,8 +476,9 @@ pub fn random_suites() -> Vec<Suite> {
 /// The edge cases: ties in cost (a frozen human and no process noise: every sample costs the
 /// same, so the tail is the lowest indices on both backends), zero-clearance starts (both cars
 /// at the same place), the largest S (16,384), feedback gains, the longest lookahead with a
-/// short horizon, an intent of zero probability and no filters, and a lookahead over most of
-/// the horizon with the gradient in blocks of 3 steps (the planner's default).
+/// short horizon, an intent of zero probability and no filters, an odd horizon with an odd
+/// number of groups of eight samples, and a lookahead over most of the horizon with the gradient
+/// in blocks of 3 steps (the planner's default).
 pub fn edge_suites() -> Vec<Suite> {
     let mut out = Vec::new();
     for kind in [ScenarioKind::MERGE, ScenarioKind::INTERSECTION] {
@@ -573,6 +575,20 @@ pub fn edge_suites() -> Vec<Suite> {
         label: "Intersection L=8 N=12".into(),
         reference: reference(ScenarioKind::INTERSECTION, params),
         cases,
+        ties: false,
+    });
+    // An odd horizon and an odd number of groups of samples (the fast evaluator draws two steps
+    // and rolls out two groups at a time; here the last of each is alone).
+    let params = RiskParams {
+        horizon: 7,
+        samples: 20,
+        alpha: 0.1,
+        ..RiskParams::default()
+    };
+    out.push(Suite {
+        label: "Merge N=7 S=20".into(),
+        reference: reference(ScenarioKind::MERGE, params),
+        cases: random_cases(ScenarioKind::MERGE, 6, 7, 960, 2),
         ties: false,
     });
     for kind in [ScenarioKind::MERGE, ScenarioKind::INTERSECTION] {

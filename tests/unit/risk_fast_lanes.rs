@@ -14,7 +14,7 @@ fn worst(
     for c in xs.chunks(W) {
         let mut lanes = [c[0]; W];
         lanes[..c.len()].copy_from_slice(c);
-        let y = f(F8(lanes));
+        let y = f(F(lanes));
         for (&x, &y) in lanes.iter().zip(&y.0) {
             let e = err(f64::from(y), g(f64::from(x)));
             if e > w.0 || e.is_nan() {
@@ -37,7 +37,7 @@ fn rel(a: f64, b: f64) -> f64 {
 fn exp_is_within_its_bound_and_its_ends_are_exact() {
     let (e, at) = worst(grid(-87.3, 88.3, 400_000), F8::exp, f64::exp, rel);
     assert!(e <= 2.5e-7, "exp: relative error {e:e} at {at}");
-    let y = F8([
+    let y = F([
         -88.0,
         -1e30,
         89.0,
@@ -70,7 +70,7 @@ fn ln_is_within_its_bound_over_the_floats() {
     });
     let (e, at) = worst(xs, F8::ln, f64::ln, rel);
     assert!(e <= 2.5e-7, "ln: relative error {e:e} at {at}");
-    let y = F8([0.0, -1.0, f32::INFINITY, f32::NAN, 1.0, 2.0, 0.5, 1e-45]).ln();
+    let y = F([0.0, -1.0, f32::INFINITY, f32::NAN, 1.0, 2.0, 0.5, 1e-45]).ln();
     assert_eq!(y.0[0], f32::NEG_INFINITY);
     assert!(y.0[1].is_nan() && y.0[3].is_nan());
     assert_eq!(y.0[2], f32::INFINITY);
@@ -103,7 +103,7 @@ fn cos_sin_tau_is_within_its_bound() {
 /// `u32 -> f32` rounds to nearest in every lane (the conversion the uniforms start from).
 #[test]
 fn uniforms_are_the_rounded_words() {
-    let words = U8([
+    let words = U([
         0,
         1,
         255,
@@ -122,7 +122,7 @@ fn uniforms_are_the_rounded_words() {
         );
         assert!(u > 0.0 && u <= 1.0);
     }
-    let words = U8([
+    let words = U([
         0xFFFF_FFFF,
         0,
         1,

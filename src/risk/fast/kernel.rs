@@ -6,7 +6,7 @@
 //! `fast::dispatch`, compiled once for the target's baseline and once with AVX2 enabled,
 //! each get their own copy of the whole kernel in their instruction set.
 
-use super::lanes::{D8, F8, M8, U8, W};
+use super::lanes::{D, D8, F, F8, F16, M, M8, U, U8, U16, W};
 
 /// Philox multipliers and Weyl key increments (as [`crate::rng`]).
 const M0: u32 = 0xD251_1F53;
@@ -14,10 +14,10 @@ const M1: u32 = 0xCD9E_8D57;
 const W0: u32 = 0x9E37_79B9;
 const W1: u32 = 0xBB67_AE85;
 
-/// Philox4x32-10 of eight counters that share their first three words.
+/// Philox4x32-10 of `L` counters that share their first three words.
 #[inline(always)]
-pub(crate) fn philox(c: [u32; 3], c3: U8, key: [u32; 2]) -> [U8; 4] {
-    let mut ctr = [U8::splat(c[0]), U8::splat(c[1]), U8::splat(c[2]), c3];
+pub(crate) fn philox<const L: usize>(c: [u32; 3], c3: U<L>, key: [u32; 2]) -> [U<L>; 4] {
+    let mut ctr = [U::splat(c[0]), U::splat(c[1]), U::splat(c[2]), c3];
     let mut k = key;
     for round in 0..10 {
         if round > 0 {
@@ -36,10 +36,12 @@ pub(crate) fn philox(c: [u32; 3], c3: U8, key: [u32; 2]) -> [U8; 4] {
     ctr
 }
 
-/// Box-Muller: `(r cos 2 pi u2, r sin 2 pi u2)`, `r = sqrt(-2 ln u1)`.
+/// Box-Muller: `(r cos 2 pi u2, r sin 2 pi u2)`, `r = sqrt(-2 ln u1)`. The uniforms
+/// ([`U::u01`]) are normal floats in [1.2e-10, 1], so `ln` needs none of its special cases
+/// ([`F::ln_normal`]).
 #[inline(always)]
-fn box_muller(u1: F8, u2: F8) -> (F8, F8) {
-    let r = (u1.ln() * -2.0).max(F8::zero()).sqrt();
+fn box_muller<const L: usize>(u1: F<L>, u2: F<L>) -> (F<L>, F<L>) {
+    let r = (u1.ln_normal() * -2.0).max(F::zero()).sqrt();
     let (c, s) = u2.cos_sin_tau();
     (r * c, r * s)
 }
@@ -47,7 +49,12 @@ fn box_muller(u1: F8, u2: F8) -> (F8, F8) {
 /// The normals of one Philox block per lane: the first two, the third, and (when `fourth`) the
 /// fourth (else zero). The same normals as the reference's `normals`, in f32.
 #[inline(always)]
-pub(crate) fn normals(c: [u32; 3], c3: U8, key: [u32; 2], fourth: bool) -> [F8; 4] {
+pub(crate) fn normals<const L: usize>(
+    c: [u32; 3],
+    c3: U<L>,
+    key: [u32; 2],
+    fourth: bool,
+) -> [F<L>; 4] {
     let x = philox(c, c3, key);
     let (a, b) = box_muller(x[0].u01(), x[1].u01());
     let (u1, u2) = (x[2].u01(), x[3].u01());
@@ -55,8 +62,8 @@ pub(crate) fn normals(c: [u32; 3], c3: U8, key: [u32; 2], fourth: bool) -> [F8; 
         let (c, d) = box_muller(u1, u2);
         [a, b, c, d]
     } else {
-        let r = (u1.ln() * -2.0).max(F8::zero()).sqrt();
-        [a, b, r * u2.cos_sin_tau().0, F8::zero()]
+        let r = (u1.ln_normal() * -2.0).max(F::zero()).sqrt();
+        [a, b, r * u2.cos_sin_tau().0, F::zero()]
     }
 }
 
@@ -70,6 +77,26 @@ pub(crate) fn counter3(stream: u32, samples: U8, t: usize) -> U8 {
     c
 }
 
+/// The normals of steps `t` and `t + 1` of one stream for the lanes' samples, side by side in
+/// sixteen lanes (the first eight step `t`'s). Each lane computes exactly what [`normals`] on
+/// eight lanes computes, so the numbers are the same bits; sixteen lanes give the processor two
+/// independent chains of dependent operations to interleave (Philox's ten rounds, the
+/// polynomials of `ln` and `cos`), which on AVX2 nearly halves the draws' time.
+#[inline(always)]
+fn normals_pair(p: &Prepared, stream: u32, samples: U8, t: usize, fourth: bool) -> [[F8; 4]; 2] {
+    let c3 = U16::join(
+        counter3(stream, samples, t),
+        counter3(stream, samples, t + 1),
+    );
+    let mut out = [[F8::zero(); 4]; 2];
+    for (k, x) in normals(p.counter, c3, p.key, fourth)
+        .into_iter()
+        .enumerate()
+    {
+        [out[0][k], out[1][k]] = x.halves();
+    }
+    out
+}
 /// The interaction geometry, the pressure feature's and the cost's shapes, in f32.
 #[derive(Debug, Clone, Copy)]
 pub(crate) enum Geometry {
@@ -111,7 +138,12 @@ pub(crate) struct Model {
 impl Model {
     /// The ego's pressure on the conflict (as [`crate::belief::modes::FeatureParams::pressure`]).
     #[inline(always)]
-    pub fn pressure<const N: usize>(&self, x: &[D8<N>; 4], sh: D8<N>, vh: D8<N>) -> D8<N> {
+    pub fn pressure<const L: usize, const N: usize>(
+        &self,
+        x: &[D<L, N>; 4],
+        sh: D<L, N>,
+        vh: D<L, N>,
+    ) -> D<L, N> {
         self.pressure_at(&self.ego_pressure(x), self.human_gate(sh), sh, vh)
     }
 
@@ -119,13 +151,16 @@ impl Model {
     /// and the ego's `s`, at a crossing the ego's time to its zone, the gate on that time and
     /// the ego's gate on its zone (the same operations as [`Model::pressure`], so the same bits).
     #[inline(always)]
-    pub fn ego_pressure<const N: usize>(&self, x: &[D8<N>; 4]) -> EgoPressure<N> {
+    pub fn ego_pressure<const L: usize, const N: usize>(
+        &self,
+        x: &[D<L, N>; 4],
+    ) -> EgoPressure<L, N> {
         match self.geometry {
             Geometry::Merge { line_d } => {
                 let lat = ((x[2] + x[3] * self.lateral_lookahead - line_d)
                     * self.inv_lateral_scale)
                     .sigmoid();
-                EgoPressure([lat, x[0], D8::cst(0.0)])
+                EgoPressure([lat, x[0], D::cst(0.0)])
             }
             Geometry::Crossing { ego_zone, .. } => {
                 let te = (-x[0] + ego_zone.0) / (x[1] * x[1] + self.speed_floor2).sqrt();
@@ -138,9 +173,9 @@ impl Model {
 
     /// At a crossing, the human's gate on its zone (it reads only `sh`); 1 in the merge.
     #[inline(always)]
-    pub fn human_gate<const N: usize>(&self, sh: D8<N>) -> D8<N> {
+    pub fn human_gate<const L: usize, const N: usize>(&self, sh: D<L, N>) -> D<L, N> {
         match self.geometry {
-            Geometry::Merge { .. } => D8::cst(1.0),
+            Geometry::Merge { .. } => D::cst(1.0),
             Geometry::Crossing { human_zone, .. } => (-sh + human_zone.1).sigmoid(),
         }
     }
@@ -148,13 +183,13 @@ impl Model {
     /// The pressure from its ego factors ([`Model::ego_pressure`]) and the human's gate
     /// ([`Model::human_gate`]) at the human's `(sh, vh)`.
     #[inline(always)]
-    pub fn pressure_at<const N: usize>(
+    pub fn pressure_at<const L: usize, const N: usize>(
         &self,
-        e: &EgoPressure<N>,
-        gate: D8<N>,
-        sh: D8<N>,
-        vh: D8<N>,
-    ) -> D8<N> {
+        e: &EgoPressure<L, N>,
+        gate: D<L, N>,
+        sh: D<L, N>,
+        vh: D<L, N>,
+    ) -> D<L, N> {
         let [a, b, c] = e.0;
         match self.geometry {
             Geometry::Merge { .. } => {
@@ -186,7 +221,11 @@ impl Model {
 
     /// One step's cost at the state after it (as [`crate::risk::CostParams::step_cost`]).
     #[inline(always)]
-    pub fn step_cost<const N: usize>(&self, x: &[D8<N>; 4], sh: D8<N>) -> D8<N> {
+    pub fn step_cost<const L: usize, const N: usize>(
+        &self,
+        x: &[D<L, N>; 4],
+        sh: D<L, N>,
+    ) -> D<L, N> {
         let (gap, weight) = match self.geometry {
             Geometry::Merge { line_d } => {
                 let ds = x[0] - sh;
@@ -217,12 +256,12 @@ impl Model {
 
 /// The pressure's factors that read only the ego's state ([`Model::ego_pressure`]).
 #[derive(Debug, Clone, Copy)]
-pub(crate) struct EgoPressure<const N: usize>([D8<N>; 3]);
+pub(crate) struct EgoPressure<const L: usize, const N: usize>([D<L, N>; 3]);
 
 /// A footprint's overlap with the conflict square: a smooth indicator of its centre within
 /// `half` of the square's centre, at logistic scale `1 / ks`.
 #[inline(always)]
-fn inside<const N: usize>(d: D8<N>, half: f32, ks: f32) -> D8<N> {
+fn inside<const L: usize, const N: usize>(d: D<L, N>, half: f32, ks: f32) -> D<L, N> {
     ((d + half) * ks).sigmoid() * ((-d + half) * ks).sigmoid()
 }
 
@@ -236,7 +275,7 @@ fn var6(v: F8, i: usize) -> D8<6> {
 
 /// The values of a state.
 #[inline(always)]
-fn values<const N: usize>(x: &[D8<N>; 4]) -> [F8; 4] {
+fn values<const L: usize, const N: usize>(x: &[D<L, N>; 4]) -> [F<L>; 4] {
     [x[0].v, x[1].v, x[2].v, x[3].v]
 }
 
@@ -280,18 +319,18 @@ const ENTROPY: u32 = 2;
 /// and target speeds `vt`: the new state and the lanes whose speed was clipped at zero.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn rollout_step(
+fn rollout_step<const L: usize>(
     m: &Model,
     r: &Response,
     fb: Option<&Feedback>,
     t: usize,
-    x: &[D8<0>; 4],
-    sh: D8<0>,
-    vh: D8<0>,
+    x: &[D<L, 0>; 4],
+    sh: D<L, 0>,
+    vh: D<L, 0>,
     u: [f32; 2],
-    z: &[F8; 4],
-    vt: F8,
-) -> ([D8<0>; 4], D8<0>, D8<0>, M8) {
+    z: &[F<L>; 4],
+    vt: F<L>,
+) -> ([D<L, 0>; 4], D<L, 0>, D<L, 0>, M<L>) {
     let pn = &m.process_noise;
     let dt = m.dt;
     let h = 0.5 * dt * dt;
@@ -320,25 +359,25 @@ fn rollout_step(
         xv[3] + (w[3] + u[1] * dt),
     ];
     let v1 = vh.v + a * dt;
-    let clipped = v1.lt(F8::zero());
-    let v1 = F8::select(clipped, F8::zero(), v1);
+    let clipped = v1.lt(F::zero());
+    let v1 = F::select(clipped, F::zero(), v1);
     let s1 = sh.v + (vh.v + v1) * (0.5 * dt);
     (
-        [D8::of(xn[0]), D8::of(xn[1]), D8::of(xn[2]), D8::of(xn[3])],
-        D8::of(s1),
-        D8::of(v1),
+        [D::of(xn[0]), D::of(xn[1]), D::of(xn[2]), D::of(xn[3])],
+        D::of(s1),
+        D::of(v1),
         clipped,
     )
 }
 
 /// The ego's start in every lane.
 #[inline(always)]
-fn start<const N: usize>(p: &Prepared) -> [D8<N>; 4] {
+fn start<const L: usize, const N: usize>(p: &Prepared) -> [D<L, N>; 4] {
     [
-        D8::cst(p.x0[0]),
-        D8::cst(p.x0[1]),
-        D8::cst(p.x0[2]),
-        D8::cst(p.x0[3]),
+        D::cst(p.x0[0]),
+        D::cst(p.x0[1]),
+        D::cst(p.x0[2]),
+        D::cst(p.x0[3]),
     ]
 }
 
@@ -350,27 +389,69 @@ fn rollout_normals(p: &Prepared, samples: U8, t: usize) -> [F8; 4] {
 }
 
 /// The lanes' draws of the rollout stream over `z.len()` steps: the normals each step uses
-/// into `z`, and the target speed's normal (the fourth at t = 0) returned.
+/// into `z`, and the target speed's normal (the fourth at t = 0) returned. Steps are drawn in
+/// pairs ([`normals_pair`]; the pair of steps 0 and 1 computes a fourth normal for step 1 too,
+/// which is dropped: the third is the same number either way).
 #[inline(always)]
-pub(crate) fn draw(p: &Prepared, samples: U8, z: &mut [[F8; 3]]) -> F8 {
-    let mut target = F8::zero();
-    for (t, zt) in z.iter_mut().enumerate() {
-        let n = rollout_normals(p, samples, t);
-        if t == 0 {
-            target = n[3];
+pub(crate) fn draw(p: &Prepared, samples: U8, z: &mut [[F8; 3]], paired: bool) -> F8 {
+    if !paired {
+        let mut target = F8::zero();
+        for (t, zt) in z.iter_mut().enumerate() {
+            let n = rollout_normals(p, samples, t);
+            if t == 0 {
+                target = n[3];
+            }
+            *zt = [n[0], n[1], n[2]];
         }
-        *zt = [n[0], n[1], n[2]];
+        return target;
     }
+    let target;
+    let rest = if let [z0, z1, rest @ ..] = z {
+        let [n0, n1] = normals_pair(p, ROLLOUT, samples, 0, true);
+        target = n0[3];
+        *z0 = [n0[0], n0[1], n0[2]];
+        *z1 = [n1[0], n1[1], n1[2]];
+        rest
+    } else {
+        let n = rollout_normals(p, samples, 0);
+        if let Some(z0) = z.first_mut() {
+            *z0 = [n[0], n[1], n[2]];
+        }
+        return n[3];
+    };
+    draw_pairs(p, ROLLOUT, samples, 2, rest);
     target
 }
 
-/// The lanes' draws of the entropy lookahead's stream over `z.len()` steps: the three normals
-/// each lookahead step uses (the third of step 0 also draws the true target speed).
+/// The normals of steps `t0`, `t0 + 1`, ... of a stream (three per step, no fourth) into `z`,
+/// in pairs of steps ([`normals_pair`]), the last alone when `z.len()` is odd.
 #[inline(always)]
-pub(crate) fn draw_entropy(p: &Prepared, samples: U8, z: &mut [[F8; 3]]) -> F8 {
-    for (t, zt) in z.iter_mut().enumerate() {
-        let n = normals(p.counter, counter3(ENTROPY, samples, t), p.key, false);
-        *zt = [n[0], n[1], n[2]];
+fn draw_pairs(p: &Prepared, stream: u32, samples: U8, t0: usize, z: &mut [[F8; 3]]) {
+    let last_t = (t0 + z.len()).saturating_sub(1);
+    let mut pairs = z.chunks_exact_mut(2);
+    for (i, pair) in pairs.by_ref().enumerate() {
+        let [n0, n1] = normals_pair(p, stream, samples, t0 + 2 * i, false);
+        pair[0] = [n0[0], n0[1], n0[2]];
+        pair[1] = [n1[0], n1[1], n1[2]];
+    }
+    if let [last] = pairs.into_remainder() {
+        let n = normals(p.counter, counter3(stream, samples, last_t), p.key, false);
+        *last = [n[0], n[1], n[2]];
+    }
+}
+
+/// The lanes' draws of the entropy lookahead's stream over `z.len()` steps: the three normals
+/// each lookahead step uses (the third of step 0 also draws the true target speed), in pairs of
+/// steps as [`draw`].
+#[inline(always)]
+pub(crate) fn draw_entropy(p: &Prepared, samples: U8, z: &mut [[F8; 3]], paired: bool) -> F8 {
+    if paired {
+        draw_pairs(p, ENTROPY, samples, 0, z);
+    } else {
+        for (t, zt) in z.iter_mut().enumerate() {
+            let n = normals(p.counter, counter3(ENTROPY, samples, t), p.key, false);
+            *zt = [n[0], n[1], n[2]];
+        }
     }
     F8::zero()
 }
@@ -397,6 +478,38 @@ pub(crate) fn costs(
         j = j + m.step_cost(&x, sh).v;
     }
     j
+}
+
+/// The costs of two groups' samples side by side in sixteen lanes (the first eight `target[0]`'s
+/// and `z[0]`'s): each lane computes exactly what [`costs`] computes for it, so the numbers are
+/// the same bits. A rollout is a chain of dependent steps; two in one instruction stream give
+/// the processor independent work to overlap with each step's exponentials and divisions.
+#[inline(always)]
+pub(crate) fn costs_pair(
+    m: &Model,
+    p: &Prepared,
+    r: &Response,
+    fb: Option<&Feedback>,
+    target: [F8; 2],
+    z: [&[[F8; 3]]; 2],
+) -> [F8; 2] {
+    let mut x = start::<{ 2 * W }, 0>(p);
+    let mut sh = D::cst(p.sh0);
+    let mut vh = D::cst(p.vh0);
+    let vt = F16::join(target[0], target[1]) * r.target.1 + r.target.0;
+    let mut j = F16::zero();
+    for (t, ((&u, z0), z1)) in p.controls.iter().zip(z[0]).zip(z[1]).enumerate() {
+        let zt = [
+            F16::join(z0[0], z1[0]),
+            F16::join(z0[1], z1[1]),
+            F16::join(z0[2], z1[2]),
+            F16::zero(),
+        ];
+        let (xn, s1, v1, _) = rollout_step(m, r, fb, t, &x, sh, vh, u, &zt, vt);
+        (x, sh, vh) = (xn, s1, v1);
+        j = j + m.step_cost(&x, sh).v;
+    }
+    j.halves()
 }
 
 /// The lanes' `dJ/du_t` by the adjoint recursion (as the reference's `sample_gradient`):
@@ -525,7 +638,7 @@ pub(crate) fn ego_lookahead<const N: usize>(
     m: &Model,
     p: &Prepared,
     la: &Lookahead,
-) -> Vec<EgoPressure<N>> {
+) -> Vec<EgoPressure<W, N>> {
     let dt = m.dt;
     let h = 0.5 * dt * dt;
     let mut x = start(p);
@@ -559,7 +672,7 @@ pub(crate) fn lookahead_entropy<const N: usize>(
     la: &Lookahead,
     truth: &Truth,
     z: &[[F8; 3]],
-    ego: &[EgoPressure<N>],
+    ego: &[EgoPressure<W, N>],
     scratch: &mut LookaheadScratch<N>,
 ) -> D8<N> {
     let nm = la.filters.len();

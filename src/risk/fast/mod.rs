@@ -3,8 +3,9 @@
 //!
 //! **What it computes** is what the reference ([`super::CpuEvaluator`], `--backend reference`)
 //! computes, by the same formulas in f32 (as the shaders do):
-//! * every sample's cost from its forward rollout, eight samples per lane group; the Philox
-//!   words are the reference's (the same counters and key), turned into normals by f32
+//! * every sample's cost from its forward rollout, eight samples per lane group, two groups side
+//!   by side in sixteen lanes (`kernel::costs_pair`); the Philox words are the reference's (the
+//!   same counters and key), two steps' at a time in sixteen lanes, turned into normals by f32
 //!   Box-Muller with the vectorised `ln`, `sqrt` and `cos`/`sin` of [`lanes`];
 //! * the tail (the `m` largest costs, ties to the lower sample index), CVaR, VaR and the mean in
 //!   f64 from the f32 costs, summed in sample order;
@@ -107,7 +108,7 @@ mod dispatch {
         self, EgoPressure, Feedback, GradientScratch, Lookahead, LookaheadScratch, Model, Prepared,
         Response, Truth,
     };
-    use super::lanes::{D8, F8, U8};
+    use super::lanes::{D8, F8, U8, W};
 
     macro_rules! entry {
         ($name:ident $(<$n:ident>)? ($($arg:ident: $ty:ty),*) -> $ret:ty) => {
@@ -131,8 +132,8 @@ mod dispatch {
         };
     }
 
-    entry!(draw(p: &Prepared, samples: U8, z: &mut [[F8; 3]]) -> F8);
-    entry!(draw_entropy(p: &Prepared, samples: U8, z: &mut [[F8; 3]]) -> F8);
+    entry!(draw(p: &Prepared, samples: U8, z: &mut [[F8; 3]], paired: bool) -> F8);
+    entry!(draw_entropy(p: &Prepared, samples: U8, z: &mut [[F8; 3]], paired: bool) -> F8);
     entry!(costs(
         m: &Model,
         p: &Prepared,
@@ -141,6 +142,14 @@ mod dispatch {
         target: F8,
         z: &[[F8; 3]]
     ) -> F8);
+    entry!(costs_pair(
+        m: &Model,
+        p: &Prepared,
+        r: &Response,
+        fb: Option<&Feedback>,
+        target: [F8; 2],
+        z: [&[[F8; 3]]; 2]
+    ) -> [F8; 2]);
     entry!(gradient(
         m: &Model,
         p: &Prepared,
@@ -157,10 +166,10 @@ mod dispatch {
         la: &Lookahead,
         truth: &Truth,
         z: &[[F8; 3]],
-        ego: &[EgoPressure<N>],
+        ego: &[EgoPressure<W, N>],
         scratch: &mut LookaheadScratch<N>
     ) -> D8<N>);
-    entry!(ego_lookahead<N>(m: &Model, p: &Prepared, la: &Lookahead) -> Vec<EgoPressure<N>>);
+    entry!(ego_lookahead<N>(m: &Model, p: &Prepared, la: &Lookahead) -> Vec<EgoPressure<W, N>>);
 }
 
 /// The fast CPU evaluator of a model (the reference's fields: [`CpuEvaluator`]).
@@ -170,6 +179,8 @@ pub struct FastEvaluator {
     model: Model,
     feedback_gains: Option<Vec<[[f32; 4]; 2]>>,
     isa: Isa,
+    /// Two groups' rollouts and two steps' draws side by side (the default; [`Self::one_group_at_a_time`]).
+    paired: bool,
 }
 
 impl FastEvaluator {
@@ -231,7 +242,17 @@ impl FastEvaluator {
             model: m,
             feedback_gains,
             isa,
+            paired: true,
         }
+    }
+
+    /// The same evaluator with its kernels one group of samples and one step's draws at a time
+    /// instead of in pairs (sixteen lanes): the same numbers bit for bit, which
+    /// `tests/fast_cpu.rs` holds them to; slower.
+    #[doc(hidden)]
+    pub fn one_group_at_a_time(mut self) -> Self {
+        self.paired = false;
+        self
     }
 
     /// The instruction set it runs on.
@@ -303,7 +324,8 @@ impl FastEvaluator {
     }
 
     /// Every sample's cost, in sample order, from the request's table of draws (`None`: drawn
-    /// group by group).
+    /// group by group). Groups go through the rollouts in pairs ([`kernel::costs_pair`], the
+    /// same numbers as one at a time), the last alone when their number is odd.
     fn costs(
         &self,
         table: Option<&LaneTable>,
@@ -314,26 +336,39 @@ impl FastEvaluator {
         let samples = self.reference.params.samples;
         let steps = p.controls.len();
         let mut costs = vec![0.0; samples];
-        let group = |(g, out): (usize, &mut [f64])| {
-            let c = match table {
-                Some(t) => {
-                    let (target, z) = t.group(g);
-                    dispatch::costs(self.isa, &self.model, p, resp, fb, target, z)
+        let per = if self.paired { 2 } else { 1 };
+        let pair = |(k, out): (usize, &mut [f64])| {
+            let (g, groups) = (per * k, out.len().div_ceil(W));
+            // Without a table (a request too large to keep), the groups are drawn here.
+            let mut drawn = [vec![], vec![]];
+            let mut target = [F8::zero(); 2];
+            if table.is_none() {
+                for (h, zh) in drawn.iter_mut().enumerate().take(groups) {
+                    *zh = vec![[F8::zero(); 3]; steps];
+                    let lanes = group_lanes((g + h) * W, samples);
+                    target[h] = dispatch::draw(self.isa, p, lanes, zh, self.paired);
                 }
-                None => {
-                    let mut z = vec![[F8::zero(); 3]; steps];
-                    let target = dispatch::draw(self.isa, p, group_lanes(g * W, samples), &mut z);
-                    dispatch::costs(self.isa, &self.model, p, resp, fb, target, &z)
+            }
+            let mut z: [&[[F8; 3]]; 2] = [&drawn[0], &drawn[1]];
+            if let Some(t) = table {
+                for h in 0..groups {
+                    (target[h], z[h]) = t.group(g + h);
                 }
+            }
+            let c = if groups == 2 {
+                dispatch::costs_pair(self.isa, &self.model, p, resp, fb, target, z)
+            } else {
+                let c = dispatch::costs(self.isa, &self.model, p, resp, fb, target[0], z[0]);
+                [c, F8::zero()]
             };
-            for (o, &c) in out.iter_mut().zip(&c.0) {
+            for (o, &c) in out.iter_mut().zip(c[0].0.iter().chain(&c[1].0)) {
                 *o = f64::from(c);
             }
         };
         if super::rollout::parallel() && samples > 4 * W {
-            costs.par_chunks_mut(W).enumerate().for_each(group);
+            costs.par_chunks_mut(per * W).enumerate().for_each(pair);
         } else {
-            costs.chunks_mut(W).enumerate().for_each(group);
+            costs.chunks_mut(per * W).enumerate().for_each(pair);
         }
         costs
     }
@@ -344,7 +379,15 @@ impl FastEvaluator {
         let fb = self.feedback(r);
         let (samples, steps) = (self.reference.params.samples, p.controls.len());
         // One table of draws for the costs and the tail's gradient.
-        let table = lane_table(self.isa, Stream::Rollout, r, &p, samples, steps);
+        let table = lane_table(
+            self.isa,
+            self.paired,
+            Stream::Rollout,
+            r,
+            &p,
+            samples,
+            steps,
+        );
         let costs = self.costs(table.as_deref(), &p, &resp, fb.as_ref());
         let super::rollout::Tail {
             worst,
@@ -370,7 +413,7 @@ impl FastEvaluator {
             }
             let target = match &table {
                 Some(t) => t.gather(lanes, &mut z),
-                None => dispatch::draw(self.isa, &p, lanes, &mut z),
+                None => dispatch::draw(self.isa, &p, lanes, &mut z, self.paired),
             };
             dispatch::gradient(
                 self.isa,
@@ -490,7 +533,15 @@ impl FastEvaluator {
         let posterior: Vec<(f64, f64)> = (0..nm)
             .map(|m| snap.target_posterior(&ev.library, m))
             .collect();
-        let table = lane_table(self.isa, Stream::Entropy, r, &p, samples, lookahead);
+        let table = lane_table(
+            self.isa,
+            self.paired,
+            Stream::Entropy,
+            r,
+            &p,
+            samples,
+            lookahead,
+        );
         let ego = dispatch::ego_lookahead::<N>(self.isa, &self.model, &p, &la);
         let group = |scratch: &mut kernel::LookaheadScratch<N>, g: usize| -> D8<N> {
             let lanes = group_lanes(g * W, samples);
@@ -515,7 +566,7 @@ impl FastEvaluator {
                 Some(t) => t.group(g).1,
                 None => {
                     let mut z = vec![[F8::zero(); 3]; lookahead];
-                    dispatch::draw_entropy(self.isa, &p, lanes, &mut z);
+                    dispatch::draw_entropy(self.isa, &p, lanes, &mut z, self.paired);
                     drawn = z;
                     &drawn
                 }
@@ -588,8 +639,10 @@ impl FastEvaluator {
 /// with the same key.
 struct LaneTable {
     /// The instruction set that drew it (the same bits on every one; kept apart so that a
-    /// test comparing instruction sets compares their draws too).
+    /// test comparing instruction sets compares their draws too), and whether in pairs of
+    /// steps (the same bits too, kept apart for the same reason).
     isa: Isa,
+    paired: bool,
     stream: Stream,
     key: RequestKey,
     samples: usize,
@@ -602,6 +655,7 @@ struct LaneTable {
 impl LaneTable {
     fn build(
         isa: Isa,
+        paired: bool,
         stream: Stream,
         p: &Prepared,
         key: RequestKey,
@@ -614,8 +668,8 @@ impl LaneTable {
         let draw = |(g, (tg, zg)): (usize, (&mut F8, &mut [[F8; 3]]))| {
             let (lanes, zg) = (group_lanes(g * W, samples), &mut zg[..steps]);
             *tg = match stream {
-                Stream::Rollout => dispatch::draw(isa, p, lanes, zg),
-                Stream::Entropy => dispatch::draw_entropy(isa, p, lanes, zg),
+                Stream::Rollout => dispatch::draw(isa, p, lanes, zg, paired),
+                Stream::Entropy => dispatch::draw_entropy(isa, p, lanes, zg, paired),
             };
         };
         let chunk = steps.max(1);
@@ -634,6 +688,7 @@ impl LaneTable {
         }
         Self {
             isa,
+            paired,
             stream,
             key,
             samples,
@@ -646,12 +701,14 @@ impl LaneTable {
     fn matches(
         &self,
         isa: Isa,
+        paired: bool,
         stream: Stream,
         key: &RequestKey,
         samples: usize,
         steps: usize,
     ) -> bool {
         self.isa == isa
+            && self.paired == paired
             && self.stream == stream
             && self.key == *key
             && self.samples == samples
@@ -716,6 +773,7 @@ static LANE_CACHE: std::sync::Mutex<Vec<std::sync::Arc<LaneTable>>> =
 /// request is too large to cache.
 fn lane_table(
     isa: Isa,
+    paired: bool,
     stream: Stream,
     r: &Request<'_>,
     p: &Prepared,
@@ -731,7 +789,7 @@ fn lane_table(
         // Newest first: a step's requests find the tables its earlier batches drew.
         if let Some(i) = cache
             .iter()
-            .rposition(|t| t.matches(isa, stream, &r.key, samples, steps))
+            .rposition(|t| t.matches(isa, paired, stream, &r.key, samples, steps))
         {
             let t = cache.remove(i);
             cache.push(t.clone());
@@ -739,12 +797,14 @@ fn lane_table(
         }
     }
     // Built outside the lock (a table another thread built meanwhile holds the same numbers).
-    let table = std::sync::Arc::new(LaneTable::build(isa, stream, p, r.key, samples, steps));
+    let table = std::sync::Arc::new(LaneTable::build(
+        isa, paired, stream, p, r.key, samples, steps,
+    ));
     let mut cache = lock();
     if !cache
         .iter()
         .rev()
-        .any(|t| t.matches(isa, stream, &r.key, samples, steps))
+        .any(|t| t.matches(isa, paired, stream, &r.key, samples, steps))
     {
         cache.push(table.clone());
         let mut total: usize = cache.iter().map(|t| t.size()).sum();
