@@ -332,6 +332,7 @@ impl FastEvaluator {
         p: &Prepared,
         resp: &Response,
         fb: Option<&Feedback>,
+        split: bool,
     ) -> Vec<f64> {
         let samples = self.reference.params.samples;
         let steps = p.controls.len();
@@ -365,7 +366,7 @@ impl FastEvaluator {
                 *o = f64::from(c);
             }
         };
-        if super::rollout::parallel() && samples > 4 * W {
+        if split && samples > 4 * W {
             costs.par_chunks_mut(per * W).enumerate().for_each(pair);
         } else {
             costs.chunks_mut(per * W).enumerate().for_each(pair);
@@ -373,7 +374,7 @@ impl FastEvaluator {
         costs
     }
 
-    fn evaluate_cvar(&self, r: &Request<'_>) -> Evaluation {
+    fn evaluate_cvar(&self, r: &Request<'_>, split: bool) -> Evaluation {
         let p = self.prepare(r);
         let resp = self.response(r);
         let fb = self.feedback(r);
@@ -387,8 +388,9 @@ impl FastEvaluator {
             &p,
             samples,
             steps,
+            split,
         );
-        let costs = self.costs(table.as_deref(), &p, &resp, fb.as_ref());
+        let costs = self.costs(table.as_deref(), &p, &resp, fb.as_ref(), split);
         let super::rollout::Tail {
             worst,
             mean,
@@ -444,7 +446,7 @@ impl FastEvaluator {
         }
     }
 
-    fn expected_entropy(&self, r: &Request<'_>) -> (f64, Vec<PathControl>) {
+    fn expected_entropy(&self, r: &Request<'_>, split: bool) -> (f64, Vec<PathControl>) {
         let ev = &self.reference;
         if r.snapshot.filters.len() < ev.library.num_modes() {
             return super::entropy::expected_entropy(ev, r);
@@ -452,7 +454,10 @@ impl FastEvaluator {
         let lookahead = ev.params.entropy_lookahead.min(r.controls.len());
         let block = ev.params.entropy_block.max(1);
         if r.entropy == Entropy::Value {
-            return (self.entropy_n::<0>(r, lookahead, block).0, Vec::new());
+            return (
+                self.entropy_n::<0>(r, lookahead, block, split).0,
+                Vec::new(),
+            );
         }
         // Two slots per block (a_s, a_d), or one (a_s) where the lookahead does not read the
         // lateral controls.
@@ -463,14 +468,14 @@ impl FastEvaluator {
             blocks
         };
         match slots.div_ceil(2) {
-            0 | 1 => self.entropy_n::<2>(r, lookahead, block),
-            2 => self.entropy_n::<4>(r, lookahead, block),
-            3 => self.entropy_n::<6>(r, lookahead, block),
-            4 => self.entropy_n::<8>(r, lookahead, block),
-            5 => self.entropy_n::<10>(r, lookahead, block),
-            6 => self.entropy_n::<12>(r, lookahead, block),
-            7 => self.entropy_n::<14>(r, lookahead, block),
-            _ => self.entropy_n::<{ 2 * super::MAX_ENTROPY_BLOCKS }>(r, lookahead, block),
+            0 | 1 => self.entropy_n::<2>(r, lookahead, block, split),
+            2 => self.entropy_n::<4>(r, lookahead, block, split),
+            3 => self.entropy_n::<6>(r, lookahead, block, split),
+            4 => self.entropy_n::<8>(r, lookahead, block, split),
+            5 => self.entropy_n::<10>(r, lookahead, block, split),
+            6 => self.entropy_n::<12>(r, lookahead, block, split),
+            7 => self.entropy_n::<14>(r, lookahead, block, split),
+            _ => self.entropy_n::<{ 2 * super::MAX_ENTROPY_BLOCKS }>(r, lookahead, block, split),
         }
     }
 
@@ -482,6 +487,7 @@ impl FastEvaluator {
         r: &Request<'_>,
         lookahead: usize,
         block: usize,
+        split: bool,
     ) -> (f64, Vec<PathControl>) {
         let ev = &self.reference;
         let snap = r.snapshot;
@@ -541,6 +547,7 @@ impl FastEvaluator {
             &p,
             samples,
             lookahead,
+            split,
         );
         let ego = dispatch::ego_lookahead::<N>(self.isa, &self.model, &p, &la);
         let group = |scratch: &mut kernel::LookaheadScratch<N>, g: usize| -> D8<N> {
@@ -583,7 +590,7 @@ impl FastEvaluator {
             )
         };
         let groups = samples.div_ceil(W);
-        let per_group: Vec<D8<N>> = if super::rollout::parallel() && groups > 1 {
+        let per_group: Vec<D8<N>> = if split && groups > 1 {
             (0..groups)
                 .into_par_iter()
                 .map_init(kernel::LookaheadScratch::default, group)
@@ -627,7 +634,17 @@ impl FastEvaluator {
 
     /// Evaluates one request (the unit of work; results do not depend on batching).
     pub fn evaluate_one(&self, r: &Request<'_>) -> Evaluation {
-        super::assemble(r, || self.evaluate_cvar(r), || self.expected_entropy(r))
+        self.evaluate_split(r, super::rollout::parallel())
+    }
+
+    /// Evaluates one request, its samples split over the pool's threads or not (the same
+    /// numbers either way).
+    fn evaluate_split(&self, r: &Request<'_>, split: bool) -> Evaluation {
+        super::assemble(
+            r,
+            || self.evaluate_cvar(r, split),
+            || self.expected_entropy(r, split),
+        )
     }
 }
 
@@ -661,6 +678,7 @@ impl LaneTable {
         key: RequestKey,
         samples: usize,
         steps: usize,
+        split: bool,
     ) -> Self {
         let groups = samples.div_ceil(W);
         let mut target = vec![F8::zero(); groups];
@@ -673,7 +691,7 @@ impl LaneTable {
             };
         };
         let chunk = steps.max(1);
-        if super::rollout::parallel() && groups > 4 {
+        if split && groups > 4 {
             target
                 .par_iter_mut()
                 .zip(z.par_chunks_mut(chunk))
@@ -764,6 +782,10 @@ fn lane_table_size(samples: usize, steps: usize) -> usize {
 const LANE_CACHE_BUDGET: usize = 1 << 17;
 const LANE_CACHE_MAX_TABLE: usize = LANE_CACHE_BUDGET / 4;
 
+/// A batch of fewer requests than this many per thread has each request's samples split over
+/// the threads too ([`FastEvaluator::evaluate`]).
+const SPLIT_BELOW: usize = 2;
+
 /// The most recently used lane tables, newest last. A table is a pure function of its key and
 /// sizes, so sharing it between evaluators, threads and batches cannot change a result.
 static LANE_CACHE: std::sync::Mutex<Vec<std::sync::Arc<LaneTable>>> =
@@ -779,6 +801,7 @@ fn lane_table(
     p: &Prepared,
     samples: usize,
     steps: usize,
+    split: bool,
 ) -> Option<std::sync::Arc<LaneTable>> {
     if lane_table_size(samples, steps) > LANE_CACHE_MAX_TABLE {
         return None;
@@ -798,7 +821,7 @@ fn lane_table(
     }
     // Built outside the lock (a table another thread built meanwhile holds the same numbers).
     let table = std::sync::Arc::new(LaneTable::build(
-        isa, paired, stream, p, r.key, samples, steps,
+        isa, paired, stream, p, r.key, samples, steps, split,
     ));
     let mut cache = lock();
     if !cache
@@ -832,9 +855,13 @@ impl Evaluator for FastEvaluator {
 
     fn evaluate(&self, requests: &[Request<'_>], out: &mut Vec<Evaluation>) {
         out.clear();
+        // A batch with requests enough to keep every thread busy gains nothing from splitting
+        // each request's samples too, and pays for the tasks.
+        let threads = rayon::current_num_threads();
+        let split = threads > 1 && requests.len() < SPLIT_BELOW * threads;
         requests
             .par_iter()
-            .map(|r| self.evaluate_one(r))
+            .map(|r| self.evaluate_split(r, split))
             .collect_into_vec(out);
     }
 }
