@@ -97,6 +97,7 @@ fn normals_pair(p: &Prepared, stream: u32, samples: U8, t: usize, fourth: bool) 
     }
     out
 }
+
 /// The interaction geometry, the pressure feature's and the cost's shapes, in f32.
 #[derive(Debug, Clone, Copy)]
 pub(crate) enum Geometry {
@@ -315,7 +316,7 @@ const ROLLOUT: u32 = 1;
 /// The entropy lookahead's stream id.
 const ENTROPY: u32 = 2;
 
-/// One rollout step of eight lanes from `(x, sh, vh)` with the step's normals `z`, control `u`
+/// One rollout step of the lanes from `(x, sh, vh)` with the step's normals `z`, control `u`
 /// and target speeds `vt`: the new state and the lanes whose speed was clipped at zero.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
