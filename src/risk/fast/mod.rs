@@ -179,7 +179,8 @@ pub struct FastEvaluator {
     model: Model,
     feedback_gains: Option<Vec<[[f32; 4]; 2]>>,
     isa: Isa,
-    /// Two groups' rollouts and two steps' draws side by side (the default; [`Self::one_group_at_a_time`]).
+    /// Two groups' rollouts and two steps' draws side by side (the default; see
+    /// [`Self::one_group_at_a_time`]).
     paired: bool,
 }
 
