@@ -382,78 +382,54 @@ fn start<const L: usize, const N: usize>(p: &Prepared) -> [D<L, N>; 4] {
     ]
 }
 
-/// The lanes' normals of the rollout stream at step `t` (the fourth, the target speed's, at
-/// t = 0 only).
-#[inline(always)]
-fn rollout_normals(p: &Prepared, samples: U8, t: usize) -> [F8; 4] {
-    normals(p.counter, counter3(ROLLOUT, samples, t), p.key, t == 0)
-}
-
 /// The lanes' draws of the rollout stream over `z.len()` steps: the normals each step uses
-/// into `z`, and the target speed's normal (the fourth at t = 0) returned. Steps are drawn in
-/// pairs ([`normals_pair`]; the pair of steps 0 and 1 computes a fourth normal for step 1 too,
-/// which is dropped: the third is the same number either way).
+/// into `z`, and the target speed's normal (the fourth at t = 0) returned. When `paired`, steps
+/// are drawn in pairs ([`normals_pair`]; the pair of steps 0 and 1 computes a fourth normal for
+/// step 1 too, which is dropped: the third is the same number either way).
 #[inline(always)]
 pub(crate) fn draw(p: &Prepared, samples: U8, z: &mut [[F8; 3]], paired: bool) -> F8 {
-    if !paired {
-        let mut target = F8::zero();
-        for (t, zt) in z.iter_mut().enumerate() {
-            let n = rollout_normals(p, samples, t);
-            if t == 0 {
-                target = n[3];
-            }
-            *zt = [n[0], n[1], n[2]];
+    match z {
+        [z0, z1, rest @ ..] if paired => {
+            let [n0, n1] = normals_pair(p, ROLLOUT, samples, 0, true);
+            *z0 = [n0[0], n0[1], n0[2]];
+            *z1 = [n1[0], n1[1], n1[2]];
+            draw_steps(p, ROLLOUT, samples, 2, rest, true);
+            n0[3]
         }
-        return target;
-    }
-    let target;
-    let rest = if let [z0, z1, rest @ ..] = z {
-        let [n0, n1] = normals_pair(p, ROLLOUT, samples, 0, true);
-        target = n0[3];
-        *z0 = [n0[0], n0[1], n0[2]];
-        *z1 = [n1[0], n1[1], n1[2]];
-        rest
-    } else {
-        let n = rollout_normals(p, samples, 0);
-        if let Some(z0) = z.first_mut() {
+        [z0, rest @ ..] => {
+            let n = normals(p.counter, counter3(ROLLOUT, samples, 0), p.key, true);
             *z0 = [n[0], n[1], n[2]];
+            draw_steps(p, ROLLOUT, samples, 1, rest, paired);
+            n[3]
         }
-        return n[3];
-    };
-    draw_pairs(p, ROLLOUT, samples, 2, rest);
-    target
+        [] => normals(p.counter, counter3(ROLLOUT, samples, 0), p.key, true)[3],
+    }
 }
 
-/// The normals of steps `t0`, `t0 + 1`, ... of a stream (three per step, no fourth) into `z`,
-/// in pairs of steps ([`normals_pair`]), the last alone when `z.len()` is odd.
+/// The normals of steps `t0`, `t0 + 1`, ... of a stream (three per step, no fourth) into `z`:
+/// in pairs of steps ([`normals_pair`]) when `paired`, the rest one step at a time.
 #[inline(always)]
-fn draw_pairs(p: &Prepared, stream: u32, samples: U8, t0: usize, z: &mut [[F8; 3]]) {
-    let last_t = (t0 + z.len()).saturating_sub(1);
-    let mut pairs = z.chunks_exact_mut(2);
-    for (i, pair) in pairs.by_ref().enumerate() {
+fn draw_steps(p: &Prepared, stream: u32, samples: U8, t0: usize, z: &mut [[F8; 3]], paired: bool) {
+    let pairs = if paired { z.len() / 2 } else { 0 };
+    let (two, one) = z.split_at_mut(2 * pairs);
+    for (i, pair) in two.chunks_exact_mut(2).enumerate() {
         let [n0, n1] = normals_pair(p, stream, samples, t0 + 2 * i, false);
         pair[0] = [n0[0], n0[1], n0[2]];
         pair[1] = [n1[0], n1[1], n1[2]];
     }
-    if let [last] = pairs.into_remainder() {
-        let n = normals(p.counter, counter3(stream, samples, last_t), p.key, false);
-        *last = [n[0], n[1], n[2]];
+    for (i, zt) in one.iter_mut().enumerate() {
+        let t = t0 + 2 * pairs + i;
+        let n = normals(p.counter, counter3(stream, samples, t), p.key, false);
+        *zt = [n[0], n[1], n[2]];
     }
 }
 
 /// The lanes' draws of the entropy lookahead's stream over `z.len()` steps: the three normals
 /// each lookahead step uses (the third of step 0 also draws the true target speed), in pairs of
-/// steps as [`draw`].
+/// steps as [`draw`] when `paired`.
 #[inline(always)]
 pub(crate) fn draw_entropy(p: &Prepared, samples: U8, z: &mut [[F8; 3]], paired: bool) -> F8 {
-    if paired {
-        draw_pairs(p, ENTROPY, samples, 0, z);
-    } else {
-        for (t, zt) in z.iter_mut().enumerate() {
-            let n = normals(p.counter, counter3(ENTROPY, samples, t), p.key, false);
-            *zt = [n[0], n[1], n[2]];
-        }
-    }
+    draw_steps(p, ENTROPY, samples, 0, z, paired);
     F8::zero()
 }
 
