@@ -306,8 +306,9 @@ pub(crate) struct Response {
 
 /// Feedback gains per step (`K_t`, rows a_s and a_d) and the noise-free mean path `mu_t`.
 #[derive(Debug, Clone)]
-pub(crate) struct Feedback {
-    pub gains: Vec<[[f32; 4]; 2]>,
+pub(crate) struct Feedback<'a> {
+    /// The evaluator's (one set per step, the last repeated beyond them).
+    pub gains: &'a [[[f32; 4]; 2]],
     pub mean: Vec<[f32; 4]>,
 }
 
@@ -323,7 +324,7 @@ const ENTROPY: u32 = 2;
 fn rollout_step<const L: usize>(
     m: &Model,
     r: &Response,
-    fb: Option<&Feedback>,
+    fb: Option<&Feedback<'_>>,
     t: usize,
     x: &[D<L, 0>; 4],
     sh: D<L, 0>,
@@ -382,54 +383,75 @@ fn start<const L: usize, const N: usize>(p: &Prepared) -> [D<L, N>; 4] {
     ]
 }
 
-/// The lanes' draws of the rollout stream over `z.len()` steps: the normals each step uses
-/// into `z`, and the target speed's normal (the fourth at t = 0) returned. When `paired`, steps
-/// are drawn in pairs ([`normals_pair`]; the pair of steps 0 and 1 computes a fourth normal for
-/// step 1 too, which is dropped: the third is the same number either way).
+/// The lanes' draws of the rollout stream over `steps` steps: the normals each step uses
+/// appended to `z`, and the target speed's normal (the fourth at t = 0) returned. When `paired`,
+/// steps are drawn in pairs ([`normals_pair`]; the pair of steps 0 and 1 computes a fourth
+/// normal for step 1 too, which is dropped: the third is the same number either way). Appending
+/// (rather than writing into a slice) lets a table of draws be filled without first being
+/// zeroed.
 #[inline(always)]
-pub(crate) fn draw(p: &Prepared, samples: U8, z: &mut [[F8; 3]], paired: bool) -> F8 {
-    match z {
-        [z0, z1, rest @ ..] if paired => {
-            let [n0, n1] = normals_pair(p, ROLLOUT, samples, 0, true);
-            *z0 = [n0[0], n0[1], n0[2]];
-            *z1 = [n1[0], n1[1], n1[2]];
-            draw_steps(p, ROLLOUT, samples, 2, rest, true);
-            n0[3]
+pub(crate) fn draw(
+    p: &Prepared,
+    samples: U8,
+    steps: usize,
+    z: &mut Vec<[F8; 3]>,
+    paired: bool,
+) -> F8 {
+    z.reserve(steps);
+    if steps >= 2 && paired {
+        let [n0, n1] = normals_pair(p, ROLLOUT, samples, 0, true);
+        z.push([n0[0], n0[1], n0[2]]);
+        z.push([n1[0], n1[1], n1[2]]);
+        draw_steps(p, ROLLOUT, samples, 2, steps - 2, z, true);
+        n0[3]
+    } else {
+        let n = normals(p.counter, counter3(ROLLOUT, samples, 0), p.key, true);
+        if steps > 0 {
+            z.push([n[0], n[1], n[2]]);
+            draw_steps(p, ROLLOUT, samples, 1, steps - 1, z, paired);
         }
-        [z0, rest @ ..] => {
-            let n = normals(p.counter, counter3(ROLLOUT, samples, 0), p.key, true);
-            *z0 = [n[0], n[1], n[2]];
-            draw_steps(p, ROLLOUT, samples, 1, rest, paired);
-            n[3]
-        }
-        [] => normals(p.counter, counter3(ROLLOUT, samples, 0), p.key, true)[3],
+        n[3]
     }
 }
 
-/// The normals of steps `t0`, `t0 + 1`, ... of a stream (three per step, no fourth) into `z`:
-/// in pairs of steps ([`normals_pair`]) when `paired`, the rest one step at a time.
+/// The normals of steps `t0`, `t0 + 1`, ..., `t0 + steps - 1` of a stream (three per step, no
+/// fourth) appended to `z`: in pairs of steps ([`normals_pair`]) when `paired`, the rest one
+/// step at a time.
 #[inline(always)]
-fn draw_steps(p: &Prepared, stream: u32, samples: U8, t0: usize, z: &mut [[F8; 3]], paired: bool) {
-    let pairs = if paired { z.len() / 2 } else { 0 };
-    let (two, one) = z.split_at_mut(2 * pairs);
-    for (i, pair) in two.chunks_exact_mut(2).enumerate() {
+fn draw_steps(
+    p: &Prepared,
+    stream: u32,
+    samples: U8,
+    t0: usize,
+    steps: usize,
+    z: &mut Vec<[F8; 3]>,
+    paired: bool,
+) {
+    let pairs = if paired { steps / 2 } else { 0 };
+    for i in 0..pairs {
         let [n0, n1] = normals_pair(p, stream, samples, t0 + 2 * i, false);
-        pair[0] = [n0[0], n0[1], n0[2]];
-        pair[1] = [n1[0], n1[1], n1[2]];
+        z.push([n0[0], n0[1], n0[2]]);
+        z.push([n1[0], n1[1], n1[2]]);
     }
-    for (i, zt) in one.iter_mut().enumerate() {
-        let t = t0 + 2 * pairs + i;
+    for t in t0 + 2 * pairs..t0 + steps {
         let n = normals(p.counter, counter3(stream, samples, t), p.key, false);
-        *zt = [n[0], n[1], n[2]];
+        z.push([n[0], n[1], n[2]]);
     }
 }
 
-/// The lanes' draws of the entropy lookahead's stream over `z.len()` steps: the three normals
-/// each lookahead step uses (the third of step 0 also draws the true target speed), in pairs of
-/// steps as [`draw`] when `paired`.
+/// The lanes' draws of the entropy lookahead's stream over `steps` steps appended to `z`: the
+/// three normals each lookahead step uses (the third of step 0 also draws the true target
+/// speed), in pairs of steps as [`draw`] when `paired`.
 #[inline(always)]
-pub(crate) fn draw_entropy(p: &Prepared, samples: U8, z: &mut [[F8; 3]], paired: bool) -> F8 {
-    draw_steps(p, ENTROPY, samples, 0, z, paired);
+pub(crate) fn draw_entropy(
+    p: &Prepared,
+    samples: U8,
+    steps: usize,
+    z: &mut Vec<[F8; 3]>,
+    paired: bool,
+) -> F8 {
+    z.reserve(steps);
+    draw_steps(p, ENTROPY, samples, 0, steps, z, paired);
     F8::zero()
 }
 
@@ -439,7 +461,7 @@ pub(crate) fn costs(
     m: &Model,
     p: &Prepared,
     r: &Response,
-    fb: Option<&Feedback>,
+    fb: Option<&Feedback<'_>>,
     target: F8,
     z: &[[F8; 3]],
 ) -> F8 {
@@ -466,7 +488,7 @@ pub(crate) fn costs_pair(
     m: &Model,
     p: &Prepared,
     r: &Response,
-    fb: Option<&Feedback>,
+    fb: Option<&Feedback<'_>>,
     target: [F8; 2],
     z: [&[[F8; 3]]; 2],
 ) -> [F8; 2] {
@@ -497,7 +519,7 @@ pub(crate) fn gradient(
     m: &Model,
     p: &Prepared,
     r: &Response,
-    fb: Option<&Feedback>,
+    fb: Option<&Feedback<'_>>,
     target: F8,
     z: &[[F8; 3]],
     grad: &mut Vec<[F8; 2]>,

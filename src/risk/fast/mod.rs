@@ -25,7 +25,9 @@
 //! **Draws kept.** A request's draws depend on its key, the stream (rollouts or lookahead) and
 //! the sizes only, and the planner evaluates each key once per SCP iteration within a step: the
 //! evaluator keeps the f32 normals of its most recent keys in lane order (about 4 MiB), as the
-//! reference keeps its f64 ones.
+//! reference keeps its f64 ones. A table the cache drops is drawn over by the next one built (at
+//! most 1 MiB of such buffers kept), so requests with fresh keys neither allocate nor zero
+//! their tables.
 //!
 //! A request whose belief has fewer filters than the library has modes (before the first
 //! observation, or a caller without a belief) has its `E[H]` computed by the reference: its
@@ -132,13 +134,25 @@ mod dispatch {
         };
     }
 
-    entry!(draw(p: &Prepared, samples: U8, z: &mut [[F8; 3]], paired: bool) -> F8);
-    entry!(draw_entropy(p: &Prepared, samples: U8, z: &mut [[F8; 3]], paired: bool) -> F8);
+    entry!(draw(
+        p: &Prepared,
+        samples: U8,
+        steps: usize,
+        z: &mut Vec<[F8; 3]>,
+        paired: bool
+    ) -> F8);
+    entry!(draw_entropy(
+        p: &Prepared,
+        samples: U8,
+        steps: usize,
+        z: &mut Vec<[F8; 3]>,
+        paired: bool
+    ) -> F8);
     entry!(costs(
         m: &Model,
         p: &Prepared,
         r: &Response,
-        fb: Option<&Feedback>,
+        fb: Option<&Feedback<'_>>,
         target: F8,
         z: &[[F8; 3]]
     ) -> F8);
@@ -146,7 +160,7 @@ mod dispatch {
         m: &Model,
         p: &Prepared,
         r: &Response,
-        fb: Option<&Feedback>,
+        fb: Option<&Feedback<'_>>,
         target: [F8; 2],
         z: [&[[F8; 3]]; 2]
     ) -> [F8; 2]);
@@ -154,7 +168,7 @@ mod dispatch {
         m: &Model,
         p: &Prepared,
         r: &Response,
-        fb: Option<&Feedback>,
+        fb: Option<&Feedback<'_>>,
         target: F8,
         z: &[[F8; 3]],
         grad: &mut Vec<[F8; 2]>,
@@ -283,7 +297,7 @@ impl FastEvaluator {
     }
 
     /// The noise-free mean path under the plan (in f64, then f32), for the feedback term.
-    fn feedback(&self, r: &Request<'_>) -> Option<Feedback> {
+    fn feedback(&self, r: &Request<'_>) -> Option<Feedback<'_>> {
         let gains = self.feedback_gains.as_ref()?;
         if gains.is_empty() {
             return None;
@@ -302,10 +316,7 @@ impl FastEvaluator {
                 mu[3] + u.a_d * dt,
             ];
         }
-        Some(Feedback {
-            gains: gains.clone(),
-            mean,
-        })
+        Some(Feedback { gains, mean })
     }
 
     fn response(&self, r: &Request<'_>) -> Response {
@@ -332,7 +343,7 @@ impl FastEvaluator {
         table: Option<&LaneTable>,
         p: &Prepared,
         resp: &Response,
-        fb: Option<&Feedback>,
+        fb: Option<&Feedback<'_>>,
         split: bool,
     ) -> Vec<f64> {
         let samples = self.reference.params.samples;
@@ -346,9 +357,8 @@ impl FastEvaluator {
             let mut target = [F8::zero(); 2];
             if table.is_none() {
                 for (h, zh) in drawn.iter_mut().enumerate().take(groups) {
-                    *zh = vec![[F8::zero(); 3]; steps];
                     let lanes = group_lanes((g + h) * W, samples);
-                    target[h] = dispatch::draw(self.isa, p, lanes, zh, self.paired);
+                    target[h] = dispatch::draw(self.isa, p, lanes, steps, zh, self.paired);
                 }
             }
             let mut z: [&[[F8; 3]]; 2] = [&drawn[0], &drawn[1]];
@@ -408,7 +418,7 @@ impl FastEvaluator {
         let mut scratch = kernel::GradientScratch::default();
         // The tail's draws from the table the costs were rolled out from (the same numbers as
         // drawing them again: a lane's draws depend on its sample alone).
-        let mut z = vec![[F8::zero(); 3]; steps];
+        let mut z = Vec::with_capacity(steps);
         for chunk in worst.chunks(W) {
             let mut lanes = U8::splat(chunk[chunk.len() - 1] as u32);
             for (l, &k) in chunk.iter().enumerate() {
@@ -416,7 +426,10 @@ impl FastEvaluator {
             }
             let target = match &table {
                 Some(t) => t.gather(lanes, &mut z),
-                None => dispatch::draw(self.isa, &p, lanes, &mut z, self.paired),
+                None => {
+                    z.clear();
+                    dispatch::draw(self.isa, &p, lanes, steps, &mut z, self.paired)
+                }
             };
             dispatch::gradient(
                 self.isa,
@@ -573,8 +586,8 @@ impl FastEvaluator {
             let z: &[[F8; 3]] = match &table {
                 Some(t) => t.group(g).1,
                 None => {
-                    let mut z = vec![[F8::zero(); 3]; lookahead];
-                    dispatch::draw_entropy(self.isa, &p, lanes, &mut z, self.paired);
+                    let mut z = Vec::with_capacity(lookahead);
+                    dispatch::draw_entropy(self.isa, &p, lanes, lookahead, &mut z, self.paired);
                     drawn = z;
                     &drawn
                 }
@@ -656,6 +669,15 @@ impl FastEvaluator {
 /// mode's request (its rollouts and its entropy lookahead) once per SCP iteration within a step,
 /// with the same key.
 struct LaneTable {
+    id: TableId,
+    target: Vec<F8>,
+    /// Per (group, t), group-major.
+    z: Vec<[F8; 3]>,
+}
+
+/// What a table's draws are a function of.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct TableId {
     /// The instruction set that drew it (the same bits on every one; kept apart so that a
     /// test comparing instruction sets compares their draws too), and whether in pairs of
     /// steps (the same bits too, kept apart for the same reason).
@@ -665,82 +687,66 @@ struct LaneTable {
     key: RequestKey,
     samples: usize,
     steps: usize,
-    target: Vec<F8>,
-    /// Per (group, t), group-major.
-    z: Vec<[F8; 3]>,
+}
+
+impl TableId {
+    /// The table's size in the cache's budget, in lane vectors (32 bytes each).
+    fn size(&self) -> usize {
+        lane_table_size(self.samples, self.steps)
+    }
 }
 
 impl LaneTable {
-    fn build(
-        isa: Isa,
-        paired: bool,
-        stream: Stream,
-        p: &Prepared,
-        key: RequestKey,
-        samples: usize,
-        steps: usize,
-        split: bool,
-    ) -> Self {
-        let groups = samples.div_ceil(W);
-        let mut target = vec![F8::zero(); groups];
-        let mut z = vec![[F8::zero(); 3]; groups * steps.max(1)];
-        let draw = |(g, (tg, zg)): (usize, (&mut F8, &mut [[F8; 3]]))| {
-            let (lanes, zg) = (group_lanes(g * W, samples), &mut zg[..steps]);
-            *tg = match stream {
-                Stream::Rollout => dispatch::draw(isa, p, lanes, zg, paired),
-                Stream::Entropy => dispatch::draw_entropy(isa, p, lanes, zg, paired),
-            };
-        };
-        let chunk = steps.max(1);
-        if split && groups > 4 {
-            target
-                .par_iter_mut()
-                .zip(z.par_chunks_mut(chunk))
-                .enumerate()
-                .for_each(draw);
-        } else {
-            target
-                .iter_mut()
-                .zip(z.chunks_mut(chunk))
-                .enumerate()
-                .for_each(draw);
-        }
-        Self {
+    /// The table of `id` drawn into `buffers` (emptied first: the buffers of a table the
+    /// cache dropped, or new ones).
+    fn build(id: TableId, p: &Prepared, split: bool, buffers: Buffers) -> Self {
+        let TableId {
             isa,
             paired,
             stream,
-            key,
             samples,
             steps,
-            target,
-            z,
+            ..
+        } = id;
+        let groups = samples.div_ceil(W);
+        let (mut target, mut z) = buffers;
+        target.clear();
+        z.clear();
+        let draw = |g: usize, zg: &mut Vec<[F8; 3]>| {
+            let lanes = group_lanes(g * W, samples);
+            match stream {
+                Stream::Rollout => dispatch::draw(isa, p, lanes, steps, zg, paired),
+                Stream::Entropy => dispatch::draw_entropy(isa, p, lanes, steps, zg, paired),
+            }
+        };
+        if split && groups > 4 {
+            let drawn: Vec<(F8, Vec<[F8; 3]>)> = (0..groups)
+                .into_par_iter()
+                .map(|g| {
+                    let mut zg = Vec::with_capacity(steps);
+                    (draw(g, &mut zg), zg)
+                })
+                .collect();
+            z.reserve(groups * steps);
+            for (tg, zg) in drawn {
+                target.push(tg);
+                z.extend_from_slice(&zg);
+            }
+        } else {
+            // Drawn straight into the table, group after group.
+            target.reserve(groups);
+            z.reserve(groups * steps);
+            for g in 0..groups {
+                target.push(draw(g, &mut z));
+            }
         }
-    }
-
-    fn matches(
-        &self,
-        isa: Isa,
-        paired: bool,
-        stream: Stream,
-        key: &RequestKey,
-        samples: usize,
-        steps: usize,
-    ) -> bool {
-        self.isa == isa
-            && self.paired == paired
-            && self.stream == stream
-            && self.key == *key
-            && self.samples == samples
-            && self.steps == steps
-    }
-
-    fn size(&self) -> usize {
-        lane_table_size(self.samples, self.steps)
+        Self { id, target, z }
     }
 
     /// The draws of arbitrary samples, one per lane, into `z` (per step); returns their target
     /// speeds' normals.
-    fn gather(&self, lanes: U8, z: &mut [[F8; 3]]) -> F8 {
+    fn gather(&self, lanes: U8, z: &mut Vec<[F8; 3]>) -> F8 {
+        z.resize(self.id.steps, [F8::zero(); 3]);
         let mut target = F8::zero();
         for (l, &k) in lanes.0.iter().enumerate() {
             let (g, i) = (k as usize / W, k as usize % W);
@@ -756,8 +762,8 @@ impl LaneTable {
     }
 
     fn group(&self, g: usize) -> (F8, &[[F8; 3]]) {
-        let n = self.steps.max(1);
-        (self.target[g], &self.z[g * n..g * n + self.steps])
+        let n = self.id.steps;
+        (self.target[g], &self.z[g * n..(g + 1) * n])
     }
 }
 
@@ -787,10 +793,65 @@ const LANE_CACHE_MAX_TABLE: usize = LANE_CACHE_BUDGET / 4;
 /// the threads too ([`FastEvaluator::evaluate`]).
 const SPLIT_BELOW: usize = 2;
 
-/// The most recently used lane tables, newest last. A table is a pure function of its key and
-/// sizes, so sharing it between evaluators, threads and batches cannot change a result.
-static LANE_CACHE: std::sync::Mutex<Vec<std::sync::Arc<LaneTable>>> =
-    std::sync::Mutex::new(Vec::new());
+/// A table's two buffers (its targets' normals and its steps').
+type Buffers = (Vec<F8>, Vec<[F8; 3]>);
+
+/// The most recently used lane tables, and the buffers of tables it dropped that no one else
+/// held, which the next tables are drawn into: with fresh keys (the planner's first evaluation
+/// of a step, every batch of `bench evaluator --draws fresh`) every request builds a table and
+/// the cache drops one, and reusing the memory saves allocating, zeroing and freeing it.
+struct LaneCache {
+    /// Newest last, each with its id (kept beside the table so that a lookup reads one
+    /// contiguous array, not every table's memory).
+    tables: Vec<(TableId, std::sync::Arc<LaneTable>)>,
+    /// The sum of the tables' sizes.
+    total: usize,
+    /// Dropped tables' buffers, at most [`LANE_CACHE_MAX_TABLE`] lane vectors of capacity in
+    /// all (a table of that size, or many small ones).
+    spare: Vec<Buffers>,
+}
+
+impl LaneCache {
+    /// The cached table of `id`, made the newest.
+    fn find(&mut self, id: &TableId) -> Option<std::sync::Arc<LaneTable>> {
+        // Newest first: a step's requests find the tables its earlier batches drew.
+        let i = self.tables.iter().rposition(|(t, _)| t == id)?;
+        let entry = self.tables.remove(i);
+        let table = entry.1.clone();
+        self.tables.push(entry);
+        Some(table)
+    }
+
+    /// Caches `table` (unless a table of its id is cached already: another thread built the
+    /// same numbers meanwhile), dropping the oldest tables beyond the budget.
+    fn insert(&mut self, table: &std::sync::Arc<LaneTable>) {
+        if self.tables.iter().rev().any(|(t, _)| *t == table.id) {
+            return;
+        }
+        self.tables.push((table.id, table.clone()));
+        self.total += table.id.size();
+        while self.total > LANE_CACHE_BUDGET {
+            let (id, old) = self.tables.remove(0);
+            self.total -= id.size();
+            if let Ok(old) = std::sync::Arc::try_unwrap(old) {
+                let capacity = |b: &Buffers| b.0.capacity() + 3 * b.1.capacity();
+                let kept: usize = self.spare.iter().map(capacity).sum();
+                let buffers = (old.target, old.z);
+                if kept + capacity(&buffers) <= LANE_CACHE_MAX_TABLE {
+                    self.spare.push(buffers);
+                }
+            }
+        }
+    }
+}
+
+/// The lane tables of every evaluator. A table is a pure function of its id, so sharing it
+/// between evaluators, threads and batches cannot change a result.
+static LANE_CACHE: std::sync::Mutex<LaneCache> = std::sync::Mutex::new(LaneCache {
+    tables: Vec::new(),
+    total: 0,
+    spare: Vec::new(),
+});
 
 /// The cached (or a newly built and cached) table of a request's draws, or `None` when the
 /// request is too large to cache.
@@ -807,35 +868,25 @@ fn lane_table(
     if lane_table_size(samples, steps) > LANE_CACHE_MAX_TABLE {
         return None;
     }
+    let id = TableId {
+        isa,
+        paired,
+        stream,
+        key: r.key,
+        samples,
+        steps,
+    };
     let lock = || LANE_CACHE.lock().unwrap_or_else(|e| e.into_inner());
-    {
+    let buffers = {
         let mut cache = lock();
-        // Newest first: a step's requests find the tables its earlier batches drew.
-        if let Some(i) = cache
-            .iter()
-            .rposition(|t| t.matches(isa, paired, stream, &r.key, samples, steps))
-        {
-            let t = cache.remove(i);
-            cache.push(t.clone());
+        if let Some(t) = cache.find(&id) {
             return Some(t);
         }
-    }
+        cache.spare.pop().unwrap_or_default()
+    };
     // Built outside the lock (a table another thread built meanwhile holds the same numbers).
-    let table = std::sync::Arc::new(LaneTable::build(
-        isa, paired, stream, p, r.key, samples, steps, split,
-    ));
-    let mut cache = lock();
-    if !cache
-        .iter()
-        .rev()
-        .any(|t| t.matches(isa, paired, stream, &r.key, samples, steps))
-    {
-        cache.push(table.clone());
-        let mut total: usize = cache.iter().map(|t| t.size()).sum();
-        while total > LANE_CACHE_BUDGET {
-            total -= cache.remove(0).size();
-        }
-    }
+    let table = std::sync::Arc::new(LaneTable::build(id, p, split, buffers));
+    lock().insert(&table);
     Some(table)
 }
 
