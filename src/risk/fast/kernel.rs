@@ -6,7 +6,7 @@
 //! `fast::dispatch`, compiled once for the target's baseline and once with AVX2 enabled,
 //! each get their own copy of the whole kernel in their instruction set.
 
-use super::lanes::{D, D8, F, F8, F16, F32, M, M8, U, U8, U16, W};
+use super::lanes::{D, D8, F, F8, F16, M, M8, U, U8, U16, W};
 
 /// Philox multipliers and Weyl key increments (as [`crate::rng`]).
 const M0: u32 = 0xD251_1F53;
@@ -14,39 +14,26 @@ const M1: u32 = 0xCD9E_8D57;
 const W0: u32 = 0x9E37_79B9;
 const W1: u32 = 0xBB67_AE85;
 
-/// Philox4x32-10 of `L` counters that share their first three words. The ten rounds are
-/// written out (not a loop), so that a caller's next words and its current normals are one
-/// stretch of straight-line code the compiler can interleave ([`draw_steps`]).
+/// Philox4x32-10 of `L` counters that share their first three words.
 #[inline(always)]
 pub(crate) fn philox<const L: usize>(c: [u32; 3], c3: U<L>, key: [u32; 2]) -> [U<L>; 4] {
     let mut ctr = [U::splat(c[0]), U::splat(c[1]), U::splat(c[2]), c3];
-    ctr = philox_round(ctr, key, 0);
-    ctr = philox_round(ctr, key, 1);
-    ctr = philox_round(ctr, key, 2);
-    ctr = philox_round(ctr, key, 3);
-    ctr = philox_round(ctr, key, 4);
-    ctr = philox_round(ctr, key, 5);
-    ctr = philox_round(ctr, key, 6);
-    ctr = philox_round(ctr, key, 7);
-    ctr = philox_round(ctr, key, 8);
-    philox_round(ctr, key, 9)
-}
-
-/// Philox's round `r` (from 0), its key bumped `r` times by the Weyl increments.
-#[inline(always)]
-fn philox_round<const L: usize>(ctr: [U<L>; 4], key: [u32; 2], r: u32) -> [U<L>; 4] {
-    let k = [
-        key[0].wrapping_add(W0.wrapping_mul(r)),
-        key[1].wrapping_add(W1.wrapping_mul(r)),
-    ];
-    let (hi0, lo0) = ctr[0].mul_hi_lo(M0);
-    let (hi1, lo1) = ctr[2].mul_hi_lo(M1);
-    [
-        hi1.xor(ctr[1]).xor_splat(k[0]),
-        lo1,
-        hi0.xor(ctr[3]).xor_splat(k[1]),
-        lo0,
-    ]
+    let mut k = key;
+    for round in 0..10 {
+        if round > 0 {
+            k[0] = k[0].wrapping_add(W0);
+            k[1] = k[1].wrapping_add(W1);
+        }
+        let (hi0, lo0) = ctr[0].mul_hi_lo(M0);
+        let (hi1, lo1) = ctr[2].mul_hi_lo(M1);
+        ctr = [
+            hi1.xor(ctr[1]).xor_splat(k[0]),
+            lo1,
+            hi0.xor(ctr[3]).xor_splat(k[1]),
+            lo0,
+        ];
+    }
+    ctr
 }
 
 /// Box-Muller: `(r cos 2 pi u2, r sin 2 pi u2)`, `r = sqrt(-2 ln u1)`. The uniforms
@@ -90,44 +77,25 @@ pub(crate) fn counter3(stream: u32, samples: U8, t: usize) -> U8 {
     c
 }
 
-/// The Philox words of steps `t` and `t + 1` of one stream for the lanes' samples, side by side
-/// in sixteen lanes (the first eight step `t`'s).
+/// The normals of steps `t` and `t + 1` of one stream for the lanes' samples, side by side in
+/// sixteen lanes (the first eight step `t`'s). Each lane computes exactly what [`normals`] on
+/// eight lanes computes, so the numbers are the same bits; sixteen lanes give the processor two
+/// independent chains of dependent operations to interleave (Philox's ten rounds, the
+/// polynomials of `ln` and `cos`), which on AVX2 nearly halves the draws' time.
 #[inline(always)]
-fn pair_words(p: &Prepared, stream: u32, samples: U8, t: usize) -> [U16; 4] {
+fn normals_pair(p: &Prepared, stream: u32, samples: U8, t: usize, fourth: bool) -> [[F8; 4]; 2] {
     let c3 = U16::join(
         counter3(stream, samples, t),
         counter3(stream, samples, t + 1),
     );
-    philox(p.counter, c3, p.key)
-}
-
-/// The normals of two steps from their words ([`pair_words`]): per step the first two, the
-/// third and (when `fourth`) the fourth, else zero. Each lane computes exactly what
-/// [`normals`] on eight lanes computes, so the numbers are the same bits. The wide lanes give
-/// the processor independent chains of dependent operations to interleave (the polynomials of
-/// `ln` and `cos`): the two steps side by side, and both of a step's Box-Muller transforms in
-/// one `ln` and one `cos`/`sin` of thirty-two lanes (the third normal's `sin`, which
-/// [`normals`] does not use, is computed and dropped: `cos` needs both polynomials anyway).
-#[inline(always)]
-fn pair_normals(x: [U16; 4], fourth: bool) -> [[F8; 4]; 2] {
-    let u1 = F32::join(x[0].u01(), x[2].u01());
-    let r = (u1.ln_normal() * -2.0).max(F::zero()).sqrt();
-    let (c, s) = F32::join(x[1].u01(), x[3].u01()).cos_sin_tau();
-    let ([r01, r23], [c01, c23], [s01, s23]) = (r.halves(), c.halves(), s.halves());
-    let d = if fourth { r23 * s23 } else { F16::zero() };
-    let ([a0, a1], [b0, b1], [c0, c1], [d0, d1]) = (
-        (r01 * c01).halves(),
-        (r01 * s01).halves(),
-        (r23 * c23).halves(),
-        d.halves(),
-    );
-    [[a0, b0, c0, d0], [a1, b1, c1, d1]]
-}
-
-/// The normals of steps `t` and `t + 1` ([`pair_words`], [`pair_normals`]).
-#[inline(always)]
-fn normals_pair(p: &Prepared, stream: u32, samples: U8, t: usize, fourth: bool) -> [[F8; 4]; 2] {
-    pair_normals(pair_words(p, stream, samples, t), fourth)
+    let mut out = [[F8::zero(); 4]; 2];
+    for (k, x) in normals(p.counter, c3, p.key, fourth)
+        .into_iter()
+        .enumerate()
+    {
+        [out[0][k], out[1][k]] = x.halves();
+    }
+    out
 }
 
 /// The interaction geometry, the pressure feature's and the cost's shapes, in f32.
@@ -460,20 +428,8 @@ fn draw_steps(
     paired: bool,
 ) {
     let pairs = if paired { steps / 2 } else { 0 };
-    if pairs > 0 {
-        // Each pair's normals beside the next pair's words: a rollout step's Box-Muller is a few
-        // chains of dependent operations, which the next Philox block fills in around (more
-        // than the processor's window would find on its own, a block of each being hundreds of
-        // instructions long).
-        let mut x = pair_words(p, stream, samples, t0);
-        for i in 1..pairs {
-            let next = pair_words(p, stream, samples, t0 + 2 * i);
-            let [n0, n1] = pair_normals(x, false);
-            z.push([n0[0], n0[1], n0[2]]);
-            z.push([n1[0], n1[1], n1[2]]);
-            x = next;
-        }
-        let [n0, n1] = pair_normals(x, false);
+    for i in 0..pairs {
+        let [n0, n1] = normals_pair(p, stream, samples, t0 + 2 * i, false);
         z.push([n0[0], n0[1], n0[2]]);
         z.push([n1[0], n1[1], n1[2]]);
     }

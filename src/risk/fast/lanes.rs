@@ -7,11 +7,10 @@
 //! any x86-64). [`D`] carries a value and `N` derivatives per lane, forward mode, like
 //! [`crate::autodiff::Dual`]; `D<L, 0>` is a plain value. Eight lanes ([`F8`], [`U8`], [`M8`],
 //! [`D8`]) are a group of samples; sixteen ([`F16`], [`U16`]) are two groups, or two steps'
-//! draws, side by side, and thirty-two ([`F32`]) both Box-Muller transforms of two steps: each
-//! operation then becomes two (or four) independent instructions, which keeps the processor's
-//! scheduler busy where one group's chain of dependent operations (Philox's rounds, a
-//! polynomial, a rollout's steps) would leave it waiting on latencies. A lane's operations, and
-//! so its bits, are the same at any width.
+//! draws, side by side: each operation then becomes two independent instructions, which keeps
+//! the processor's scheduler busy where one group's chain of dependent operations (Philox's
+//! rounds, a polynomial, a rollout's steps) would leave it waiting on latencies. A lane's
+//! operations, and so its bits, are the same at either width.
 //!
 //! **Only correctly rounded operations.** Every function here is built from IEEE-754 additions,
 //! multiplications, divisions, square roots, comparisons, selections and integer operations on
@@ -67,8 +66,6 @@ pub type M8 = M<W>;
 pub type F16 = F<{ 2 * W }>;
 /// Sixteen `u32`.
 pub type U16 = U<{ 2 * W }>;
-/// Thirty-two `f32`: both of two steps' Box-Muller transforms (`kernel::pair_normals`).
-pub type F32 = F<{ 4 * W }>;
 
 macro_rules! lanes {
     ($ty:ident, $elem:ty, |$i:ident| $e:expr) => {{
@@ -401,22 +398,6 @@ impl U16 {
     #[inline(always)]
     pub fn join(a: U8, b: U8) -> Self {
         lanes!(U, u32, |i| if i < W { a.0[i] } else { b.0[i - W] })
-    }
-}
-
-impl F32 {
-    /// Thirty-two lanes: `a`'s sixteen, then `b`'s.
-    #[inline(always)]
-    pub fn join(a: F16, b: F16) -> Self {
-        lanes!(F, f32, |i| if i < 2 * W { a.0[i] } else { b.0[i - 2 * W] })
-    }
-    /// The first sixteen lanes and the last sixteen.
-    #[inline(always)]
-    pub fn halves(self) -> [F16; 2] {
-        [
-            F(std::array::from_fn(|i| self.0[i])),
-            F(std::array::from_fn(|i| self.0[2 * W + i])),
-        ]
     }
 }
 

@@ -5,9 +5,8 @@
 //! computes, by the same formulas in f32 (as the shaders do):
 //! * every sample's cost from its forward rollout, eight samples per lane group, two groups side
 //!   by side in sixteen lanes (`kernel::costs_pair`); the Philox words are the reference's (the
-//!   same counters and key), two steps' at a time in sixteen lanes, each pair's beside the next
-//!   pair's, turned into normals by f32 Box-Muller with the vectorised `ln`, `sqrt` and
-//!   `cos`/`sin` of [`lanes`] (a pair of steps' transforms in thirty-two lanes);
+//!   same counters and key), two steps' at a time in sixteen lanes, turned into normals by f32
+//!   Box-Muller with the vectorised `ln`, `sqrt` and `cos`/`sin` of [`lanes`];
 //! * the tail (the `m` largest costs, ties to the lower sample index), CVaR, VaR and the mean in
 //!   f64 from the f32 costs, summed in sample order;
 //! * the CVaR gradient by the adjoint recursion through the tail's samples, eight per group, in
