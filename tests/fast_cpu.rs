@@ -139,6 +139,46 @@ fn the_same_bits_on_every_instruction_set_thread_count_and_batch_split() {
 }
 
 /// 100,000 requests in one batch.
+/// The cache of draws drops its oldest tables and draws new ones into their memory: a
+/// request's tables drawn again over buffers that other requests' tables (of other sizes) held
+/// give the same bits as the first time.
+#[test]
+fn tables_drawn_over_dropped_ones_give_the_same_bits() {
+    let suites = parity::random_suites();
+    let first: Vec<Vec<u64>> = suites
+        .iter()
+        .map(|suite| {
+            let mut out = Vec::new();
+            FastEvaluator::new(suite.reference.clone())
+                .evaluate(&parity::requests(&suite.cases), &mut out);
+            bits(&out)
+        })
+        .collect();
+    // Two rounds of every suite's requests under keys of their own: far more tables (S up to
+    // 1,000) than the cache's 4 MiB holds, so every table above is dropped and its memory drawn
+    // over.
+    for round in 1..=2u32 {
+        for suite in &suites {
+            let reqs: Vec<_> = parity::requests(&suite.cases)
+                .into_iter()
+                .map(|mut r| {
+                    r.key.step = r.key.step.wrapping_add(round * 1_000_003);
+                    r
+                })
+                .collect();
+            let mut out = Vec::new();
+            FastEvaluator::new(suite.reference.clone()).evaluate(&reqs, &mut out);
+            assert_eq!(out.len(), reqs.len());
+        }
+    }
+    for (suite, want) in suites.iter().zip(&first) {
+        let mut out = Vec::new();
+        FastEvaluator::new(suite.reference.clone())
+            .evaluate(&parity::requests(&suite.cases), &mut out);
+        assert!(bits(&out) == *want, "{}: drawn again", suite.label);
+    }
+}
+
 #[test]
 fn a_hundred_thousand_requests_in_one_batch() {
     let m = report(
