@@ -177,6 +177,13 @@ fn tables_drawn_over_dropped_ones_give_the_same_bits() {
             .evaluate(&parity::requests(&suite.cases), &mut out);
         assert!(bits(&out) == *want, "{}: drawn again", suite.label);
     }
+    // Small tables drawn into large ones' buffers count by those buffers: the cache stays
+    // within its 4 MiB and the 1 MiB of buffers it keeps, whatever mix of sizes it has seen.
+    let held = beliefsteer::risk::fast::lane_cache_bytes();
+    assert!(
+        held <= (5 << 20) + (64 << 10),
+        "the cache of draws holds {held} bytes"
+    );
 }
 
 #[test]

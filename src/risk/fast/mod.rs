@@ -689,13 +689,6 @@ struct TableId {
     steps: usize,
 }
 
-impl TableId {
-    /// The table's size in the cache's budget, in lane vectors (32 bytes each).
-    fn size(&self) -> usize {
-        lane_table_size(self.samples, self.steps)
-    }
-}
-
 impl LaneTable {
     /// The table of `id` drawn into `buffers` (emptied first: the buffers of a table the
     /// cache dropped, or new ones).
@@ -765,6 +758,18 @@ impl LaneTable {
         let n = self.id.steps;
         (self.target[g], &self.z[g * n..(g + 1) * n])
     }
+
+    /// The memory it holds, in lane vectors: its buffers' capacities, which a table drawn into
+    /// a dropped table's larger buffers exceeds its own size by.
+    fn footprint(&self) -> usize {
+        footprint(&(self.target.capacity(), self.z.capacity()))
+    }
+}
+
+/// The memory of buffers of these capacities (targets', steps'), in lane vectors (32 bytes
+/// each).
+fn footprint(&(target, z): &(usize, usize)) -> usize {
+    target.saturating_add(z.saturating_mul(3)).saturating_add(1)
 }
 
 /// Which of a request's random streams a lane table holds.
@@ -776,7 +781,7 @@ enum Stream {
     Entropy,
 }
 
-/// A table's size in the cache's budget, in lane vectors (32 bytes each).
+/// A table's size in lane vectors (32 bytes each), drawn into buffers of its own size.
 fn lane_table_size(samples: usize, steps: usize) -> usize {
     samples
         .div_ceil(W)
@@ -784,10 +789,14 @@ fn lane_table_size(samples: usize, steps: usize) -> usize {
         .saturating_add(1)
 }
 
-/// What the lane-table cache may hold (in lane vectors: 4 MiB) and the largest table it takes
-/// (larger requests draw each group as it is rolled out).
+/// What the lane-table cache may hold (in lane vectors: 4 MiB, counted by the tables' buffers'
+/// capacities) and the largest table it takes (larger requests draw each group as it is rolled
+/// out).
 const LANE_CACHE_BUDGET: usize = 1 << 17;
 const LANE_CACHE_MAX_TABLE: usize = LANE_CACHE_BUDGET / 4;
+
+/// The most dropped tables' buffers the cache keeps for reuse.
+const LANE_CACHE_MAX_SPARE: usize = 64;
 
 /// A batch of fewer requests than this many per thread has each request's samples split over
 /// the threads too ([`FastEvaluator::evaluate`]).
@@ -801,10 +810,10 @@ type Buffers = (Vec<F8>, Vec<[F8; 3]>);
 /// of a step, every batch of `bench evaluator --draws fresh`) every request builds a table and
 /// the cache drops one, and reusing the memory saves allocating, zeroing and freeing it.
 struct LaneCache {
-    /// Newest last, each with its id (kept beside the table so that a lookup reads one
-    /// contiguous array, not every table's memory).
-    tables: Vec<(TableId, std::sync::Arc<LaneTable>)>,
-    /// The sum of the tables' sizes.
+    /// Newest last, each with its id and footprint (kept beside the table so that a lookup
+    /// reads one contiguous array, not every table's memory).
+    tables: Vec<(TableId, usize, std::sync::Arc<LaneTable>)>,
+    /// The sum of the tables' footprints ([`LaneTable::footprint`]).
     total: usize,
     /// Dropped tables' buffers, at most [`LANE_CACHE_MAX_TABLE`] lane vectors of capacity in
     /// all (a table of that size, or many small ones).
@@ -815,9 +824,9 @@ impl LaneCache {
     /// The cached table of `id`, made the newest.
     fn find(&mut self, id: &TableId) -> Option<std::sync::Arc<LaneTable>> {
         // Newest first: a step's requests find the tables its earlier batches drew.
-        let i = self.tables.iter().rposition(|(t, _)| t == id)?;
+        let i = self.tables.iter().rposition(|(t, ..)| t == id)?;
         let entry = self.tables.remove(i);
-        let table = entry.1.clone();
+        let table = entry.2.clone();
         self.tables.push(entry);
         Some(table)
     }
@@ -825,22 +834,38 @@ impl LaneCache {
     /// Caches `table` (unless a table of its id is cached already: another thread built the
     /// same numbers meanwhile), dropping the oldest tables beyond the budget.
     fn insert(&mut self, table: &std::sync::Arc<LaneTable>) {
-        if self.tables.iter().rev().any(|(t, _)| *t == table.id) {
+        if self.tables.iter().rev().any(|(t, ..)| *t == table.id) {
             return;
         }
-        self.tables.push((table.id, table.clone()));
-        self.total += table.id.size();
+        let size = table.footprint();
+        self.tables.push((table.id, size, table.clone()));
+        self.total += size;
         while self.total > LANE_CACHE_BUDGET {
-            let (id, old) = self.tables.remove(0);
-            self.total -= id.size();
+            let (_, size, old) = self.tables.remove(0);
+            self.total -= size;
             if let Ok(old) = std::sync::Arc::try_unwrap(old) {
-                let capacity = |b: &Buffers| b.0.capacity() + 3 * b.1.capacity();
+                let capacity = |b: &Buffers| footprint(&(b.0.capacity(), b.1.capacity()));
                 let kept: usize = self.spare.iter().map(capacity).sum();
                 let buffers = (old.target, old.z);
-                if kept + capacity(&buffers) <= LANE_CACHE_MAX_TABLE {
+                if kept + capacity(&buffers) <= LANE_CACHE_MAX_TABLE
+                    && self.spare.len() < LANE_CACHE_MAX_SPARE
+                {
                     self.spare.push(buffers);
                 }
             }
+        }
+    }
+
+    /// Dropped buffers for a table of `groups` groups of `steps` steps: the smallest that holds
+    /// it, else the newest (which it grows), else new ones.
+    fn take_spare(&mut self, groups: usize, steps: usize) -> Buffers {
+        let need = groups.saturating_mul(steps);
+        let fits = (0..self.spare.len())
+            .filter(|&i| self.spare[i].1.capacity() >= need && self.spare[i].0.capacity() >= groups)
+            .min_by_key(|&i| self.spare[i].1.capacity());
+        match fits.or(self.spare.len().checked_sub(1)) {
+            Some(i) => self.spare.swap_remove(i),
+            None => Buffers::default(),
         }
     }
 }
@@ -852,6 +877,21 @@ static LANE_CACHE: std::sync::Mutex<LaneCache> = std::sync::Mutex::new(LaneCache
     total: 0,
     spare: Vec::new(),
 });
+
+/// The memory the fast evaluator's cache of draws holds, in bytes: its tables' buffers and the
+/// dropped ones it keeps for reuse, by capacity (at most 5 MiB and a little: the tests hold it
+/// to that).
+#[doc(hidden)]
+pub fn lane_cache_bytes() -> usize {
+    let cache = LANE_CACHE.lock().unwrap_or_else(|e| e.into_inner());
+    let tables: usize = cache.tables.iter().map(|(_, size, _)| size).sum();
+    let spare: usize = cache
+        .spare
+        .iter()
+        .map(|b| footprint(&(b.0.capacity(), b.1.capacity())))
+        .sum();
+    (tables + spare) * std::mem::size_of::<F8>()
+}
 
 /// The cached (or a newly built and cached) table of a request's draws, or `None` when the
 /// request is too large to cache.
@@ -882,7 +922,7 @@ fn lane_table(
         if let Some(t) = cache.find(&id) {
             return Some(t);
         }
-        cache.spare.pop().unwrap_or_default()
+        cache.take_spare(samples.div_ceil(W), steps)
     };
     // Built outside the lock (a table another thread built meanwhile holds the same numbers).
     let table = std::sync::Arc::new(LaneTable::build(id, p, split, buffers));
