@@ -391,16 +391,7 @@ impl FastEvaluator {
         let fb = self.feedback(r);
         let (samples, steps) = (self.reference.params.samples, p.controls.len());
         // One table of draws for the costs and the tail's gradient.
-        let table = lane_table(
-            self.isa,
-            self.paired,
-            Stream::Rollout,
-            r,
-            &p,
-            samples,
-            steps,
-            split,
-        );
+        let table = self.lane_table(Stream::Rollout, r, &p, samples, steps, split);
         let costs = self.costs(table.as_deref(), &p, &resp, fb.as_ref(), split);
         let super::rollout::Tail {
             worst,
@@ -553,16 +544,7 @@ impl FastEvaluator {
         let posterior: Vec<(f64, f64)> = (0..nm)
             .map(|m| snap.target_posterior(&ev.library, m))
             .collect();
-        let table = lane_table(
-            self.isa,
-            self.paired,
-            Stream::Entropy,
-            r,
-            &p,
-            samples,
-            lookahead,
-            split,
-        );
+        let table = self.lane_table(Stream::Entropy, r, &p, samples, lookahead, split);
         let ego = dispatch::ego_lookahead::<N>(self.isa, &self.model, &p, &la);
         let group = |scratch: &mut kernel::LookaheadScratch<N>, g: usize| -> D8<N> {
             let lanes = group_lanes(g * W, samples);
@@ -644,6 +626,44 @@ impl FastEvaluator {
             total / n,
             super::entropy::spread_gradient(d, r.controls.len(), lookahead, block),
         )
+    }
+
+    /// The cached (or a newly built and cached) table of a request's draws of `stream` in this
+    /// evaluator's instruction set and pairing, or `None` when the request is too large to
+    /// cache.
+    fn lane_table(
+        &self,
+        stream: Stream,
+        r: &Request<'_>,
+        p: &Prepared,
+        samples: usize,
+        steps: usize,
+        split: bool,
+    ) -> Option<std::sync::Arc<LaneTable>> {
+        if lane_table_size(samples, steps) > LANE_CACHE_MAX_TABLE {
+            return None;
+        }
+        let id = TableId {
+            isa: self.isa,
+            paired: self.paired,
+            stream,
+            key: r.key,
+            samples,
+            steps,
+        };
+        let lock = || LANE_CACHE.lock().unwrap_or_else(|e| e.into_inner());
+        let buffers = {
+            let mut cache = lock();
+            if let Some(t) = cache.find(&id) {
+                return Some(t);
+            }
+            cache.take_spare(samples.div_ceil(W), steps)
+        };
+        // Built outside the lock (a table another thread built meanwhile holds the same
+        // numbers).
+        let table = std::sync::Arc::new(LaneTable::build(id, p, split, buffers));
+        lock().insert(&table);
+        Some(table)
     }
 
     /// Evaluates one request (the unit of work; results do not depend on batching).
@@ -762,14 +782,19 @@ impl LaneTable {
     /// The memory it holds, in lane vectors: its buffers' capacities, which a table drawn into
     /// a dropped table's larger buffers exceeds its own size by.
     fn footprint(&self) -> usize {
-        footprint(&(self.target.capacity(), self.z.capacity()))
+        footprint(self.target.capacity(), self.z.capacity())
     }
 }
 
 /// The memory of buffers of these capacities (targets', steps'), in lane vectors (32 bytes
 /// each).
-fn footprint(&(target, z): &(usize, usize)) -> usize {
+fn footprint(target: usize, z: usize) -> usize {
     target.saturating_add(z.saturating_mul(3)).saturating_add(1)
+}
+
+/// The memory of a dropped table's buffers ([`footprint`]).
+fn spare_footprint((target, z): &Buffers) -> usize {
+    footprint(target.capacity(), z.capacity())
 }
 
 /// Which of a request's random streams a lane table holds.
@@ -781,12 +806,11 @@ enum Stream {
     Entropy,
 }
 
-/// A table's size in lane vectors (32 bytes each), drawn into buffers of its own size.
+/// A table's size in lane vectors (32 bytes each), drawn into buffers of its own size (a
+/// table of no steps counted as of one).
 fn lane_table_size(samples: usize, steps: usize) -> usize {
-    samples
-        .div_ceil(W)
-        .saturating_mul(steps.max(1).saturating_mul(3).saturating_add(1))
-        .saturating_add(1)
+    let groups = samples.div_ceil(W);
+    footprint(groups, groups.saturating_mul(steps.max(1)))
 }
 
 /// What the lane-table cache may hold (in lane vectors: 4 MiB, counted by the tables' buffers'
@@ -844,10 +868,9 @@ impl LaneCache {
             let (_, size, old) = self.tables.remove(0);
             self.total -= size;
             if let Ok(old) = std::sync::Arc::try_unwrap(old) {
-                let capacity = |b: &Buffers| footprint(&(b.0.capacity(), b.1.capacity()));
-                let kept: usize = self.spare.iter().map(capacity).sum();
+                let kept: usize = self.spare.iter().map(spare_footprint).sum();
                 let buffers = (old.target, old.z);
-                if kept + capacity(&buffers) <= LANE_CACHE_MAX_TABLE
+                if kept + spare_footprint(&buffers) <= LANE_CACHE_MAX_TABLE
                     && self.spare.len() < LANE_CACHE_MAX_SPARE
                 {
                     self.spare.push(buffers);
@@ -885,49 +908,8 @@ static LANE_CACHE: std::sync::Mutex<LaneCache> = std::sync::Mutex::new(LaneCache
 pub fn lane_cache_bytes() -> usize {
     let cache = LANE_CACHE.lock().unwrap_or_else(|e| e.into_inner());
     let tables: usize = cache.tables.iter().map(|(_, size, _)| size).sum();
-    let spare: usize = cache
-        .spare
-        .iter()
-        .map(|b| footprint(&(b.0.capacity(), b.1.capacity())))
-        .sum();
+    let spare: usize = cache.spare.iter().map(spare_footprint).sum();
     (tables + spare) * std::mem::size_of::<F8>()
-}
-
-/// The cached (or a newly built and cached) table of a request's draws, or `None` when the
-/// request is too large to cache.
-fn lane_table(
-    isa: Isa,
-    paired: bool,
-    stream: Stream,
-    r: &Request<'_>,
-    p: &Prepared,
-    samples: usize,
-    steps: usize,
-    split: bool,
-) -> Option<std::sync::Arc<LaneTable>> {
-    if lane_table_size(samples, steps) > LANE_CACHE_MAX_TABLE {
-        return None;
-    }
-    let id = TableId {
-        isa,
-        paired,
-        stream,
-        key: r.key,
-        samples,
-        steps,
-    };
-    let lock = || LANE_CACHE.lock().unwrap_or_else(|e| e.into_inner());
-    let buffers = {
-        let mut cache = lock();
-        if let Some(t) = cache.find(&id) {
-            return Some(t);
-        }
-        cache.take_spare(samples.div_ceil(W), steps)
-    };
-    // Built outside the lock (a table another thread built meanwhile holds the same numbers).
-    let table = std::sync::Arc::new(LaneTable::build(id, p, split, buffers));
-    lock().insert(&table);
-    Some(table)
 }
 
 /// The lanes of the group of samples from `k0` (the last group padded with repeats of the last
